@@ -1,0 +1,47 @@
+"""The trained classifier as users load it: ``load_classifier(path).predict_proba(events)``."""
+
+import pickle
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from collision_learner.model import CollisionLSTM, ModelConfig, scale_events
+
+FORMAT_VERSION = 1
+
+
+class CollisionClassifier:
+    """Answers "does a forward move from this event collide?" for raw integer events (N, n+1)."""
+
+    def __init__(self, config: ModelConfig, seed: int = 0):
+        torch.manual_seed(seed)
+        self.config = config
+        self.network = CollisionLSTM(config).eval()
+
+    def predict_proba(self, events) -> np.ndarray:
+        """Collision probability of each event; events are integer rows (x1, ..., xn, speed)."""
+        with torch.no_grad():
+            return torch.sigmoid(self.network(scale_events(events, self.config))).numpy()
+
+    def predict(self, events) -> np.ndarray:
+        """True where a forward move is predicted to collide."""
+        return self.predict_proba(events) >= self.config.threshold
+
+    def save(self, path) -> None:
+        torch.save({"format_version": FORMAT_VERSION, "config": self.config.to_dict(),
+                    "state_dict": self.network.state_dict()}, Path(path))
+
+
+def load_classifier(path) -> CollisionClassifier:
+    """Load a classifier written by ``CollisionClassifier.save`` (``model.pt`` in an experiment's output)."""
+    path = Path(path)
+    try:
+        saved = torch.load(path, map_location="cpu", weights_only=True)
+    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as error:
+        raise ValueError(f"cannot load classifier from {str(path)!r}: {error}") from None
+    if not isinstance(saved, dict) or saved.get("format_version") != FORMAT_VERSION:
+        raise ValueError(f"{str(path)!r} is not a collision classifier of format version {FORMAT_VERSION}")
+    classifier = CollisionClassifier(ModelConfig(**saved["config"]))
+    classifier.network.load_state_dict(saved["state_dict"])
+    return classifier

@@ -1,0 +1,292 @@
+"""``experiment``: independent self-learning trials, reproducing the paper's Table I and Fig. 3.
+
+Writes into ``--out``: results.json, table1.md, fig3_movements.png, metrics.png, map.png, map.txt, and
+per trial trial_<k>/model.pt (load with ``load_classifier``) and trial_<k>/memory.npz (``load_memory``).
+results.json is rewritten after every finished trial, so a crash loses at most the trials still running.
+"""
+
+import argparse
+import json
+import multiprocessing
+import os
+import queue
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from collision_learner.memory import EventMemory
+from collision_learner.model import ModelConfig
+from collision_learner.plots import plot_map, plot_metrics, plot_movements
+from collision_learner.report import first_perfect_iteration, table_one, table_one_markdown
+from collision_learner.self_learning import DEFAULT_MAX_MOVES_PER_COLLISION, SelfLearner, evaluation_walk
+from collision_learner.training import TrainingConfig
+from uav_grid_sim.grid import GridMap, MapError, generate_map, load_map
+from uav_grid_sim.motion import SPEEDS
+from uav_grid_sim.world import World
+
+
+@dataclass(frozen=True)
+class MapSpec:
+    width: int = 25
+    height: int = 25
+    obstacle_count: int = 8
+    min_size: int = 1
+    max_size: int = 4
+    file: str = ""          # a text map; overrides the random map when given
+
+    def build(self, seed: int) -> GridMap:
+        if self.file:
+            return load_map(self.file)
+        return generate_map(self.width, self.height, self.obstacle_count, self.min_size, self.max_size, seed)
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    trial: int               # 1-based
+    seed: int                # walk, weight initialisation and batch order
+    map_seed: int
+    map: MapSpec
+    model: ModelConfig
+    training: TrainingConfig
+    iterations: int
+    eval_steps: int
+    max_moves_per_collision: int
+    out: str
+
+
+def save_memory(memory: EventMemory, path) -> None:
+    events, labels = memory.arrays()
+    np.savez(path, events=events, labels=labels)
+
+
+def load_memory(path) -> EventMemory:
+    """The memory (dynamic dataset) saved as trial_<k>/memory.npz."""
+    with np.load(path) as saved:
+        return EventMemory.from_arrays(saved["events"], saved["labels"])
+
+
+def run_trial(spec: TrialSpec, progress=None) -> dict:
+    """Learn up to ``spec.iterations`` iterations, save model and memory, then run the evaluation walks."""
+    torch.set_num_threads(1)  # one trial per core; a tiny LSTM gains nothing from more threads
+    started = time.perf_counter()
+    grid = spec.map.build(spec.map_seed)
+    learner = SelfLearner(World(grid, spec.model.max_range), spec.model, spec.training, spec.seed,
+                          spec.max_moves_per_collision)
+    records = []
+    while learner.collisions < spec.iterations * len(SPEEDS):
+        record = learner.learn_next_collision()
+        if record is None:
+            break
+        records.append(record.to_dict())
+        if progress is not None:
+            progress.put(1)
+    folder = Path(spec.out) / f"trial_{spec.trial}"
+    folder.mkdir(parents=True, exist_ok=True)
+    learner.classifier.save(folder / "model.pt")
+    save_memory(learner.memory, folder / "memory.npz")
+    learning_seconds = time.perf_counter() - started
+    walks = [asdict(evaluation_walk(World(grid, spec.model.max_range), learner.classifier, spec.eval_steps,
+                                    speed, spec.seed)) for speed in SPEEDS] if spec.eval_steps else []
+    for walk in walks:
+        walk["forward_share"] = walk["forward_moves"] / walk["steps"]
+    return {"trial": spec.trial, "seed": spec.seed, "map_seed": spec.map_seed,
+            "stopped_early": len(records) < spec.iterations * len(SPEEDS),
+            "first_perfect_iteration": first_perfect_iteration(records),
+            "learning_seconds": learning_seconds, "collisions": records, "evaluation": walks}
+
+
+def _positive(text: str) -> int:
+    return _integer(text, 1, "a positive integer")
+
+
+def _non_negative(text: str) -> int:
+    return _integer(text, 0, "an integer of 0 or more")
+
+
+def _integer(text: str, lowest: int, expected: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+    if value < lowest:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+    return value
+
+
+def _number(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not np.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    model, training = ModelConfig(), TrainingConfig()
+    parser = argparse.ArgumentParser(
+        prog="experiment", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description="Run independent trials of the self-learning collision avoider (no ROS needed) and "
+                    "write results.json, Table I, the Fig. 3 and metric plots, the map, models and memories.")
+    run = parser.add_argument_group("run")
+    run.add_argument("--trials", type=_positive, default=3, help="independent trials (the paper ran 3)")
+    run.add_argument("--iterations", type=_positive, default=50,
+                     help="iterations per trial; one iteration = one collision learnt at each speed 1, 2, 3")
+    run.add_argument("--seed", type=int, default=0, help="base seed; trial k (from 0) uses seed+k")
+    run.add_argument("--out", default="results", help="output folder (created; files in it are replaced)")
+    run.add_argument("--jobs", type=_positive, default=min(3, os.cpu_count() or 1),
+                     help="trials run in parallel, one process each; results do not depend on it")
+    run.add_argument("--eval-steps", type=_non_negative, default=10_000,
+                     help="steps of the evaluation walk at each speed after learning (veto on every window); 0 skips it")
+    run.add_argument("--max-moves-per-collision", type=_positive, default=DEFAULT_MAX_MOVES_PER_COLLISION,
+                     help="a trial stops early when no collision comes within this many moves")
+    world = parser.add_argument_group("world")
+    world.add_argument("--map", dest="map_file", default="", metavar="FILE",
+                       help="text map ('#' obstacle, '.' free, 'S' start; first line is north) instead of a random one")
+    world.add_argument("--map-per-trial", action="store_true",
+                       help="draw a new random map for each trial from its seed, instead of one map from --seed for all")
+    world.add_argument("--width", type=_positive, default=MapSpec.width, help="grid width in cells")
+    world.add_argument("--height", type=_positive, default=MapSpec.height, help="grid height in cells")
+    world.add_argument("--obstacles", type=_non_negative, default=MapSpec.obstacle_count,
+                       help="rectangular obstacles on a random map")
+    world.add_argument("--min-size", type=_positive, default=MapSpec.min_size, help="smallest obstacle side in cells")
+    world.add_argument("--max-size", type=_positive, default=MapSpec.max_size, help="largest obstacle side in cells")
+    world.add_argument("--max-range", type=_positive, default=model.max_range, help="sensor range in cells")
+    net = parser.add_argument_group("model and training (paper's values by default)")
+    net.add_argument("--window", type=_positive, default=model.window_length, help="readings per event (n)")
+    net.add_argument("--hidden", type=_positive, default=model.hidden_size, help="LSTM units")
+    net.add_argument("--threshold", type=_number, default=model.threshold, help="collision probability threshold")
+    net.add_argument("--input-scale", type=_number, default=model.input_scale,
+                     help="readings and speed (both in cells) are divided by this before the LSTM")
+    net.add_argument("--learning-rate", type=_number, default=training.learning_rate, help="Adam learning rate")
+    net.add_argument("--batch-size", type=_positive, default=training.batch_size, help="mini-batch size")
+    net.add_argument("--min-epochs", type=_non_negative, default=training.min_epochs,
+                     help="epochs each training phase runs at least")
+    net.add_argument("--max-epochs", type=_positive, default=training.max_epochs,
+                     help="epochs after which a training phase stops even if memory is not fitted")
+    net.add_argument("--fit-margin", type=_number, default=training.fit_margin,
+                     help="a phase stops once every memory event is this far on the right side of 0.5")
+    net.add_argument("--cold-start", action="store_true",
+                     help="re-initialise the network before every training phase instead of continuing from the last")
+    return parser
+
+
+def specs_from_arguments(arguments) -> list:
+    """TrialSpecs for parsed arguments; raises ValueError (or MapError) naming any bad value."""
+    map_spec = MapSpec(arguments.width, arguments.height, arguments.obstacles, arguments.min_size,
+                       arguments.max_size, arguments.map_file)
+    model = ModelConfig(window_length=arguments.window, max_range=arguments.max_range, hidden_size=arguments.hidden,
+                        threshold=arguments.threshold, input_scale=arguments.input_scale)
+    training = TrainingConfig(learning_rate=arguments.learning_rate, batch_size=arguments.batch_size,
+                              min_epochs=arguments.min_epochs, max_epochs=arguments.max_epochs,
+                              fit_margin=arguments.fit_margin, warm_start=not arguments.cold_start)
+    map_spec.build(arguments.seed)  # fail before any work on a map that cannot be built
+    return [TrialSpec(trial=k + 1, seed=arguments.seed + k,
+                      map_seed=arguments.seed + k if arguments.map_per_trial else arguments.seed,
+                      map=map_spec, model=model, training=training, iterations=arguments.iterations,
+                      eval_steps=arguments.eval_steps, max_moves_per_collision=arguments.max_moves_per_collision,
+                      out=arguments.out)
+            for k in range(arguments.trials)]
+
+
+def run_trials(specs: list, jobs: int, on_trial_done=lambda trials: None, show_progress: bool = True) -> list:
+    """Run the trials (in ``jobs`` processes), calling ``on_trial_done`` with all finished trials after each."""
+    total = sum(spec.iterations * len(SPEEDS) for spec in specs)
+    finished = []
+    with tqdm(total=total, unit="collision", desc="learning", disable=not show_progress, file=sys.stderr) as bar:
+        if jobs == 1:
+            progress = queue.SimpleQueue()
+            for spec in specs:
+                finished.append(run_trial(spec, progress))
+                bar.update(progress.qsize())
+                on_trial_done(finished)
+            return finished
+        context = multiprocessing.get_context("spawn")
+        with context.Manager() as manager, context.Pool(min(jobs, len(specs))) as pool:
+            progress = manager.Queue()
+            pending = [pool.apply_async(run_trial, (spec, progress)) for spec in specs]
+            while pending:
+                try:
+                    bar.update(progress.get(timeout=0.2))
+                except queue.Empty:
+                    pass
+                for result in [p for p in pending if p.ready()]:
+                    pending.remove(result)
+                    finished.append(result.get())
+                    finished.sort(key=lambda trial: trial["trial"])
+                    on_trial_done(finished)
+            while not progress.empty():
+                bar.update(progress.get())
+    return finished
+
+
+def write_json(data, path: Path) -> None:
+    """Atomically: a crash mid-write leaves the previous file, never a truncated one."""
+    temporary = path.with_suffix(".json.tmp")
+    temporary.write_text(json.dumps(data, indent=1))
+    os.replace(temporary, path)
+
+
+def summary_lines(trials: list) -> list:
+    lines = []
+    for trial in trials:
+        last = trial["collisions"][-1] if trial["collisions"] else None
+        line = f"trial {trial['trial']} (seed {trial['seed']}): "
+        line += "no collision learnt" if last is None else (
+            f"{last['iteration']} iterations, {last['moves']} moves, 100% accuracy first at iteration "
+            f"{trial['first_perfect_iteration'] or 'never'}, final {last['metrics']['misclassified']} misclassified")
+        if trial["stopped_early"]:
+            line += " (stopped early: no new collision within --max-moves-per-collision)"
+        for walk in trial["evaluation"]:
+            line += (f"\n  evaluation walk at speed {walk['speed']}: {walk['collisions']} collisions in "
+                     f"{walk['steps']} steps, {100 * walk['forward_share']:.1f}% forward moves")
+        lines.append(line)
+    return lines
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    arguments = parser.parse_args(argv)
+    try:
+        specs = specs_from_arguments(arguments)
+    except (ValueError, MapError) as error:
+        parser.error(str(error))
+    out = Path(arguments.out)
+    out.mkdir(parents=True, exist_ok=True)
+    grid = specs[0].map.build(specs[0].map_seed)
+    (out / "map.txt").write_text(grid.to_text())
+    config = {"arguments": vars(arguments), "model": specs[0].model.to_dict(), "training": specs[0].training.to_dict(),
+              "map": asdict(specs[0].map)}
+
+    def save(trials):
+        write_json({"config": config, "trials": trials}, out / "results.json")
+
+    started = time.perf_counter()
+    try:
+        trials = run_trials(specs, arguments.jobs, save)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; finished trials are in {out / 'results.json'}", file=sys.stderr)
+        return 130
+    table = table_one(trials, min(arguments.iterations, 50))
+    markdown = table_one_markdown(table, min(arguments.iterations, 50))
+    write_json({"config": config, "trials": trials,
+                "table1": {metric: [asdict(best) for best in bests] for metric, bests in table.items()},
+                "wall_seconds": time.perf_counter() - started}, out / "results.json")
+    (out / "table1.md").write_text(markdown)
+    plot_movements(trials, out / "fig3_movements.png")
+    plot_metrics(trials, out / "metrics.png")
+    plot_map(grid, out / "map.png", trials[0]["collisions"])
+    print(markdown)
+    print("\n".join(summary_lines(trials)))
+    print(f"\n{len(trials)} trials in {time.perf_counter() - started:.1f} s; outputs in {out}/")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,67 @@
+"""The paper's classifier: a many-to-one LSTM over (x1, ..., xn, speed), one feature per time step."""
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    window_length: int = 3      # n readings per event (the paper's Fig. 1 draws n = 3)
+    max_range: int = 20         # sensor cap in cells; readings are 1..max_range
+    hidden_size: int = 10       # LSTM units
+    threshold: float = 0.5      # probability at or above which an event is called a collision
+    # Readings and speed are both in cells and are divided by this one number, so "reading <= speed"
+    # stays a straight line in input space. See scale_events for the sign of the speed.
+    input_scale: float = 1.0
+
+    def __post_init__(self):
+        if self.window_length < 1:
+            raise ValueError(f"window_length n must be at least 1, got {self.window_length!r}")
+        if self.max_range < 1:
+            raise ValueError(f"max_range must be at least 1 cell, got {self.max_range!r}")
+        if self.hidden_size < 1:
+            raise ValueError(f"hidden_size must be at least 1, got {self.hidden_size!r}")
+        if not 0.0 < self.threshold < 1.0:
+            raise ValueError(f"threshold must lie strictly between 0 and 1, got {self.threshold!r}")
+        if not self.input_scale > 0:
+            raise ValueError(f"input_scale must be positive, got {self.input_scale!r}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class CollisionLSTM(nn.Module):
+    def __init__(self, config: ModelConfig):
+        super().__init__()
+        self.config = config
+        self.lstm = nn.LSTM(input_size=1, hidden_size=config.hidden_size, batch_first=True)
+        self.head = nn.Linear(config.hidden_size, 1)
+
+    def forward(self, scaled: torch.Tensor) -> torch.Tensor:
+        """(B, n+1) scaled inputs -> (B,) logits; the sigmoid is folded into the loss for stability."""
+        outputs, _ = self.lstm(scaled.unsqueeze(-1))
+        return self.head(outputs[:, -1]).squeeze(-1)
+
+
+def scale_events(events, config: ModelConfig) -> torch.Tensor:
+    """Raw integer events (N, n+1) -> float tensor for the network, checking shape and value ranges."""
+    events = np.asarray(events)
+    width = config.window_length + 1
+    if events.ndim != 2 or events.shape[1] != width:
+        raise ValueError(f"events must have shape (N, {width}) = (N, n readings + speed), got {events.shape}")
+    if events.size:
+        readings, speeds = events[:, :-1], events[:, -1]
+        if readings.min() < 1 or readings.max() > config.max_range:
+            raise ValueError(f"readings must lie in 1..{config.max_range}, got {readings.min()}..{readings.max()}")
+        if speeds.min() < 1:
+            raise ValueError(f"speeds must be at least 1, got {speeds.min()}")
+    scaled = torch.as_tensor(events, dtype=torch.float32) / config.input_scale
+    # The speed enters negated: every time step shares the LSTM's input weights, and only the sign lets
+    # them tell the speed step from a reading step. With both positive the network must find the step
+    # from its history, and it learns spurious dependences on the older readings instead (measured:
+    # ~70 vs ~20 misclassified of 24,000 after 15 iterations, median of 6 seeds).
+    scaled[:, -1] = -scaled[:, -1]
+    return scaled

@@ -1,0 +1,70 @@
+"""The safety veto and the random walk that respects it: the two halves of every step's decision.
+
+The learner side answers "may the UAV move forward from this event?"; the controller side picks an
+action among those the answer allows. The in-process loop, the ROS nodes and the evaluation walk all
+use these two pieces, so they decide identically.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from collision_learner.classifier import CollisionClassifier
+from collision_learner.events import Event
+from collision_learner.memory import EventMemory
+from uav_grid_sim.motion import ROTATIONS, Action
+
+ALL_ACTIONS = (*ROTATIONS, Action.FORWARD)
+
+
+@dataclass(frozen=True)
+class VetoDecision:
+    veto: bool           # forward is forbidden
+    probability: float   # the model's collision probability (nan where the model was not asked)
+    known: bool          # the event was in memory
+
+
+class SafetyVeto:
+    """While gathering, only events in memory are judged (new ones are explored); ``judge_all`` judges every event.
+
+    Answers are cached per event until the model changes, because a walk revisits the same few
+    thousand events many times and one batched forward pass is far cheaper than many single ones.
+    """
+
+    def __init__(self, classifier: CollisionClassifier, memory: EventMemory, judge_all: bool = False):
+        self.classifier = classifier
+        self.memory = memory
+        self.judge_all = judge_all
+        self._probabilities: dict[Event, float] = {}
+
+    def model_changed(self) -> None:
+        """Forget cached answers and pre-compute those for every event in memory in one batch."""
+        self._probabilities.clear()
+        events, _ = self.memory.arrays()
+        if len(events):
+            self._probabilities.update(zip(map(tuple, events.tolist()),
+                                           self.classifier.predict_proba(events).tolist()))
+
+    def probability(self, event: Event) -> float:
+        probability = self._probabilities.get(event)
+        if probability is None:
+            probability = float(self.classifier.predict_proba(np.array([event]))[0])
+            self._probabilities[event] = probability
+        return probability
+
+    def decide(self, event: Event) -> VetoDecision:
+        known = event in self.memory
+        if not (known or self.judge_all):
+            return VetoDecision(False, float("nan"), False)
+        probability = self.probability(event)
+        return VetoDecision(probability >= self.classifier.config.threshold, probability, known)
+
+
+def allowed_actions(veto: bool) -> tuple:
+    return ROTATIONS if veto else ALL_ACTIONS
+
+
+def choose_action(veto: bool, rng: np.random.Generator) -> Action:
+    """Uniformly among the actions the veto allows."""
+    actions = allowed_actions(veto)
+    return actions[int(rng.integers(len(actions)))]

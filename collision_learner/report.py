@@ -1,0 +1,71 @@
+"""Table I as the paper prints it: the best precision, recall and accuracy within the first N iterations."""
+
+from dataclasses import dataclass
+
+# The paper's Table I (highest value within 50 iterations, and the iteration it was reached).
+PAPER_TABLE_I = {
+    "precision": ((1.0, 36), (1.0, 46), (1.0, 39)),
+    "recall": ((0.9888, 31), (0.9996, 43), (0.9904, 46)),
+    "accuracy": ((0.9986, 36), (0.9999, 44), (0.9990, 46)),
+}
+METRIC_TITLES = {"precision": "Precision", "recall": "Recall", "accuracy": "Accuracy"}
+
+
+@dataclass(frozen=True)
+class Best:
+    value: float
+    iteration: int  # the first iteration at which the value was reached
+
+
+def best_within(records: list, metric: str, iterations: int) -> Best:
+    """Highest ``metric`` over the collisions of the first ``iterations`` iterations (first reached wins)."""
+    best = Best(float("-inf"), 0)
+    for record in records:
+        if record["iteration"] <= iterations and record["metrics"][metric] > best.value:
+            best = Best(record["metrics"][metric], record["iteration"])
+    return best
+
+
+def fewest_misclassified(records: list, iterations: int) -> Best:
+    best = Best(float("inf"), 0)
+    for record in records:
+        if record["iteration"] <= iterations and record["metrics"]["misclassified"] < best.value:
+            best = Best(record["metrics"]["misclassified"], record["iteration"])
+    return best
+
+
+def first_perfect_iteration(records: list):
+    """The first iteration after which no test event is misclassified, or None."""
+    return next((r["iteration"] for r in records if r["metrics"]["misclassified"] == 0), None)
+
+
+def table_one(trials: list, iterations: int = 50) -> dict:
+    """{metric: [Best per trial]} plus the fewest misclassified events, for ``trials`` as in results.json."""
+    table = {metric: [best_within(t["collisions"], metric, iterations) for t in trials] for metric in METRIC_TITLES}
+    table["misclassified"] = [fewest_misclassified(t["collisions"], iterations) for t in trials]
+    return table
+
+
+def _cell(best: Best, percent: bool) -> str:
+    if best.iteration == 0:
+        return "n/a"
+    value = f"{100 * best.value:.2f}%" if percent else f"{best.value:d}"
+    return f"{value} ({best.iteration})"
+
+
+def table_one_markdown(table: dict, iterations: int) -> str:
+    count = len(table["precision"])
+    lines = [f"Highest value within {iterations} iterations (iteration first reached)", "",
+             "| Event type | " + " | ".join(f"Trial {k + 1}" for k in range(count)) + " |",
+             "|---|" + "---|" * count]
+    for metric, title in METRIC_TITLES.items():
+        lines.append(f"| {title} (iter #) | " + " | ".join(_cell(b, True) for b in table[metric]) + " |")
+    lines.append("| Fewest misclassified of the test set (iter #) | "
+                 + " | ".join(_cell(b, False) for b in table["misclassified"]) + " |")
+    lines += ["", "The paper's Table I, for comparison:", "",
+              "| Event type | Trial 1 | Trial 2 | Trial 3 |", "|---|---|---|---|"]
+    for metric, title in METRIC_TITLES.items():
+        lines.append(f"| {title} (iter #) | "
+                     + " | ".join(_cell(Best(v, i), True) for v, i in PAPER_TABLE_I[metric]) + " |")
+    lines.append("| Fewest misclassified of the test set | 37 | 2 | 21 |")
+    return "\n".join(lines) + "\n"

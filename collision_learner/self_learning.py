@@ -1,0 +1,147 @@
+"""The paper's self-learning loop: gather events by random walk, learn from every collision.
+
+One step: the window of readings and the speed form an event -> the veto judges it (only known events
+while gathering) -> an action is drawn among the allowed ones -> the world steps -> a forward move
+labels the event with its outcome -> memory stores it -> a collision triggers training on all of
+memory, a reset to the start pose and the next speed of the schedule 1 -> 2 -> 3 -> 1.
+"""
+
+from dataclasses import asdict, dataclass
+from typing import Optional
+
+import numpy as np
+
+from collision_learner.classifier import CollisionClassifier
+from collision_learner.events import COLLISION, SAFE, ReadingWindow, all_events, true_labels
+from collision_learner.memory import EventMemory
+from collision_learner.metrics import Metrics
+from collision_learner.model import ModelConfig
+from collision_learner.policy import SafetyVeto, choose_action
+from collision_learner.training import Trainer, TrainingConfig
+from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Action
+from uav_grid_sim.world import World
+
+DEFAULT_MAX_MOVES_PER_COLLISION = 500_000
+
+
+def speed_for_run(collisions_so_far: int) -> int:
+    """The speed schedule: 1 for the first run, then the next speed after every collision."""
+    return SPEEDS[collisions_so_far % len(SPEEDS)]
+
+
+def iteration_of(collision_number: int) -> int:
+    """One iteration is one collision learnt at each speed; collision numbers start at 1."""
+    return (collision_number - 1) // len(SPEEDS) + 1
+
+
+def start_run(world: World, window: ReadingWindow, speed: int) -> int:
+    """Reset to the start and turn one full round so the window holds real readings; returns the moves made."""
+    world.reset()
+    world.set_speed(speed)
+    window.clear()
+    for _ in range(HEADING_COUNT):
+        window.push(world.step(Action.ROTATE_LEFT).reading)
+    return HEADING_COUNT
+
+
+@dataclass(frozen=True)
+class CollisionRecord:
+    collision: int           # 1-based, within the trial
+    iteration: int
+    speed: int
+    moves: int               # cumulative moves of the trial (every action, the filling turns included)
+    event: tuple             # (x1, ..., xn, speed) that collided
+    pose: tuple              # (x, y, heading) where it collided
+    safe_events: int         # memory after storing the collision
+    collision_events: int
+    training: dict           # TrainingReport fields
+    metrics: dict            # Metrics.summary() on the all-events test set after training
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class SelfLearner:
+    def __init__(self, world: World, model_config: ModelConfig = ModelConfig(),
+                 training_config: TrainingConfig = TrainingConfig(), seed: int = 0,
+                 max_moves_per_collision: int = DEFAULT_MAX_MOVES_PER_COLLISION):
+        if world.max_range != model_config.max_range:
+            raise ValueError(f"the world's max_range ({world.max_range}) differs from the model's "
+                             f"({model_config.max_range})")
+        self.world = world
+        self.rng = np.random.default_rng(seed)
+        self.classifier = CollisionClassifier(model_config, seed)
+        self.trainer = Trainer(self.classifier.network, training_config, seed)
+        self.memory = EventMemory()
+        self.veto = SafetyVeto(self.classifier, self.memory)
+        self.window = ReadingWindow(model_config.window_length)
+        self.max_moves_per_collision = max_moves_per_collision
+        self.test_events = all_events(model_config.window_length, model_config.max_range)
+        self.test_labels = true_labels(self.test_events)
+        self.moves = 0
+        self.collisions = 0
+
+    def evaluate(self) -> Metrics:
+        return Metrics.of(self.classifier.predict(self.test_events), self.test_labels)
+
+    def learn_next_collision(self) -> Optional[CollisionRecord]:
+        """Walk until a collision, learn it; None if none came within max_moves_per_collision moves."""
+        speed = speed_for_run(self.collisions)
+        run_moves = start_run(self.world, self.window, speed)
+        while run_moves < self.max_moves_per_collision:
+            event = self.window.event(speed)
+            action = choose_action(self.veto.decide(event).veto, self.rng)
+            result = self.world.step(action)
+            run_moves += 1
+            if action == Action.FORWARD and (result.collided or event not in self.memory):
+                self.memory.store(event, COLLISION if result.collided else SAFE)
+            if result.collided:
+                self.moves += run_moves
+                return self._learn(event, result.pose, speed)
+            self.window.push(result.reading)
+        self.moves += run_moves
+        return None
+
+    def _learn(self, event, pose, speed) -> CollisionRecord:
+        self.collisions += 1
+        report = self.trainer.train(*self.memory.arrays())
+        self.veto.model_changed()
+        return CollisionRecord(
+            collision=self.collisions, iteration=iteration_of(self.collisions), speed=speed, moves=self.moves,
+            event=event, pose=(pose.x, pose.y, pose.heading), safe_events=self.memory.safe_count,
+            collision_events=self.memory.collision_count, training=asdict(report),
+            metrics=self.evaluate().summary())
+
+
+@dataclass(frozen=True)
+class WalkReport:
+    speed: int
+    steps: int
+    forward_moves: int
+    collisions: int
+
+    @property
+    def forward_share(self) -> float:
+        return self.forward_moves / self.steps if self.steps else 0.0
+
+
+def evaluation_walk(world: World, classifier: CollisionClassifier, steps: int, speed: int,
+                    seed: int) -> WalkReport:
+    """A random walk with the veto applied to every window, known or not; a collision restarts the run."""
+    rng = np.random.default_rng(seed)
+    veto = SafetyVeto(classifier, EventMemory(), judge_all=True)
+    window = ReadingWindow(classifier.config.window_length)
+    taken = start_run(world, window, speed)
+    forward_moves = collisions = 0
+    while taken < steps:
+        action = choose_action(veto.decide(window.event(speed)).veto, rng)
+        result = world.step(action)
+        taken += 1
+        if action == Action.FORWARD:
+            forward_moves += 1
+        if result.collided:
+            collisions += 1
+            taken += start_run(world, window, speed)
+        else:
+            window.push(result.reading)
+    return WalkReport(speed, taken, forward_moves, collisions)

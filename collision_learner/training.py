@@ -1,0 +1,87 @@
+"""Training on the whole memory: mini-batch Adam on binary cross-entropy, with a stopping rule.
+
+The stopping rule (``TrainingConfig``): training warm-starts from the weights and optimiser state of
+the previous phase, runs at least ``min_epochs``, and stops at the first epoch after which every event
+in memory is classified correctly with ``fit_margin`` to spare (a collision at probability >= 0.5 +
+margin, a safe event <= 0.5 - margin), or at ``max_epochs``. Memory is small (hundreds to a few
+thousand events), so fitting it exactly is cheap and is what generalises to the unseen events.
+"""
+
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from collision_learner.model import CollisionLSTM, scale_events
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    learning_rate: float = 0.001
+    batch_size: int = 128
+    min_epochs: int = 1
+    max_epochs: int = 300
+    fit_margin: float = 0.2
+    warm_start: bool = True
+
+    def __post_init__(self):
+        if not self.learning_rate > 0:
+            raise ValueError(f"learning_rate must be positive, got {self.learning_rate!r}")
+        if self.batch_size < 1:
+            raise ValueError(f"batch_size must be at least 1, got {self.batch_size!r}")
+        if not 0 <= self.min_epochs <= self.max_epochs or self.max_epochs < 1:
+            raise ValueError(f"need 0 <= min_epochs <= max_epochs and max_epochs >= 1, "
+                             f"got min_epochs={self.min_epochs!r}, max_epochs={self.max_epochs!r}")
+        if not 0.0 <= self.fit_margin < 0.5:
+            raise ValueError(f"fit_margin must lie in [0, 0.5), got {self.fit_margin!r}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class TrainingReport:
+    epochs: int
+    loss: float       # mean binary cross-entropy over memory after the last epoch
+    seconds: float
+    fitted: bool      # the stopping rule's fit criterion was met (else max_epochs ran out)
+
+
+class Trainer:
+    def __init__(self, network: CollisionLSTM, config: TrainingConfig, seed: int):
+        self.network = network
+        self.config = config
+        self._generator = torch.Generator().manual_seed(seed)
+        self._initial_state = {k: v.clone() for k, v in network.state_dict().items()}
+        self._optimizer = torch.optim.Adam(network.parameters(), lr=config.learning_rate)
+        self._loss = nn.BCEWithLogitsLoss()
+
+    def train(self, events: np.ndarray, labels: np.ndarray) -> TrainingReport:
+        started = time.perf_counter()
+        if not self.config.warm_start:
+            self.network.load_state_dict(self._initial_state)
+            self._optimizer = torch.optim.Adam(self.network.parameters(), lr=self.config.learning_rate)
+        inputs = scale_events(events, self.network.config)
+        targets = torch.as_tensor(labels, dtype=torch.float32)
+        positive = targets > 0.5
+        margin = self.config.fit_margin
+        epochs, fitted, loss = 0, False, float("nan")
+        self.network.train()
+        while epochs < self.config.max_epochs:
+            for batch in torch.randperm(len(inputs), generator=self._generator).split(self.config.batch_size):
+                self._optimizer.zero_grad()
+                self._loss(self.network(inputs[batch]), targets[batch]).backward()
+                self._optimizer.step()
+            epochs += 1
+            with torch.no_grad():
+                logits = self.network(inputs)
+                loss = float(self._loss(logits, targets))
+                probabilities = torch.sigmoid(logits)
+            fitted = bool(torch.all(torch.where(positive, probabilities >= 0.5 + margin,
+                                                probabilities <= 0.5 - margin)))
+            if fitted and epochs >= self.config.min_epochs:
+                break
+        self.network.eval()
+        return TrainingReport(epochs, loss, time.perf_counter() - started, fitted)

@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+PACKAGE = "uav_collision_learning"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=["uav_grid_sim", "uav_grid_sim.*", "collision_learner", "collision_learner.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    python_requires=">=3.10",
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="uav_collision_learning maintainers",
+    description="Self-supervised collision learning for a simulated UAV (ROS 2 Jazzy, Python)",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "experiment = collision_learner.experiment:main",
+        ],
+    },
+)

@@ -1,0 +1,161 @@
+import json
+
+import numpy as np
+import pytest
+
+from collision_learner.classifier import load_classifier
+from collision_learner.events import COLLISION, SAFE
+from collision_learner.experiment import load_memory, main
+from collision_learner.memory import EventMemory
+from collision_learner.model import ModelConfig
+from collision_learner.policy import ALL_ACTIONS, SafetyVeto, choose_action
+from collision_learner.self_learning import SelfLearner, evaluation_walk, iteration_of, speed_for_run
+from collision_learner.training import Trainer, TrainingConfig
+from uav_grid_sim.grid import generate_map
+from uav_grid_sim.motion import ROTATIONS, Action
+from uav_grid_sim.world import World
+
+
+def learn(collisions: int, seed: int = 0) -> tuple:
+    learner = SelfLearner(World(generate_map(seed=0)), seed=seed)
+    return learner, [learner.learn_next_collision() for _ in range(collisions)]
+
+
+def test_speed_schedule_and_iterations():
+    assert [speed_for_run(k) for k in range(7)] == [1, 2, 3, 1, 2, 3, 1]
+    assert [iteration_of(k) for k in range(1, 8)] == [1, 1, 1, 2, 2, 2, 3]
+
+
+def test_each_collision_is_stored_trained_on_and_counted():
+    learner, records = learn(6)
+    assert [r.speed for r in records] == [1, 2, 3, 1, 2, 3]
+    assert [r.iteration for r in records] == [1, 1, 1, 2, 2, 2]
+    assert all(later.moves > earlier.moves for earlier, later in zip(records, records[1:]))
+    for record in records:
+        assert learner.memory.label(record.event) == COLLISION
+        assert record.event[-1] == record.speed and record.event[-2] <= record.speed   # a real collision
+        assert record.metrics["true_positives"] + record.metrics["false_negatives"] == 2400
+    assert records[-1].collision_events == 6 and records[-1].safe_events == learner.memory.safe_count
+    events, labels = learner.memory.arrays()
+    assert np.array_equal(labels, (events[:, -2] <= events[:, -1]).astype(int))    # no mislabelled event
+
+
+def test_same_seed_same_walk_and_numbers_other_seed_differs():
+    _, first = learn(4, seed=5)
+    _, again = learn(4, seed=5)
+    _, other = learn(4, seed=6)
+    assert [r.to_dict() | {"training": None} for r in first] == [r.to_dict() | {"training": None} for r in again]
+    assert [r.training["loss"] for r in first] == [r.training["loss"] for r in again]
+    assert [r.moves for r in first] != [r.moves for r in other]
+
+
+def test_accuracy_rises_in_a_short_learning_run():
+    _, records = learn(24)
+    early, late = records[2].metrics["misclassified"], records[-1].metrics["misclassified"]
+    assert late < early / 2, (early, late)
+    assert records[-1].metrics["accuracy"] > 0.97
+
+
+def test_training_stops_once_memory_is_fitted_with_margin():
+    memory = EventMemory()
+    for event in [(5, 4, 3, 1), (9, 8, 7, 2), (4, 3, 1, 1), (6, 5, 2, 2)]:
+        memory.store(event, int(event[-2] <= event[-1]))
+    learner = SelfLearner(World(generate_map(seed=0)), seed=1)
+    trainer = Trainer(learner.classifier.network, TrainingConfig(max_epochs=3000, fit_margin=0.3), seed=1)
+    report = trainer.train(*memory.arrays())
+    assert report.fitted and report.epochs < 3000
+    probabilities = learner.classifier.predict_proba(memory.arrays()[0])
+    assert np.all(probabilities[[0, 1]] <= 0.2) and np.all(probabilities[[2, 3]] >= 0.8)
+
+
+def test_veto_judges_only_known_events_while_gathering():
+    learner, _ = learn(3)
+    known = next(e for e, in zip(map(tuple, learner.memory.arrays()[0].tolist())) if learner.memory.label(e))
+    unknown = (20, 20, 1, 1)
+    assert unknown not in learner.memory
+    assert learner.veto.decide(known).veto and learner.veto.decide(known).known
+    assert not learner.veto.decide(unknown).veto and np.isnan(learner.veto.decide(unknown).probability)
+    judge_all = SafetyVeto(learner.classifier, learner.memory, judge_all=True).decide(unknown)
+    assert judge_all.probability == pytest.approx(learner.classifier.predict_proba(np.array([unknown]))[0])
+    rng = np.random.default_rng(0)
+    assert {choose_action(True, rng) for _ in range(200)} == set(ROTATIONS)
+    assert {choose_action(False, rng) for _ in range(200)} == set(ALL_ACTIONS)
+
+
+def test_evaluation_walk_counts_steps_forwards_and_collisions():
+    learner, _ = learn(3)
+    walk = evaluation_walk(World(learner.world.grid), learner.classifier, 2000, speed=3, seed=0)
+    assert walk.steps >= 2000 and 0 < walk.forward_moves < walk.steps
+    assert walk.collisions >= 0
+
+
+def test_load_classifier_reproduces_predictions(tmp_path):
+    learner, _ = learn(3)
+    learner.classifier.save(tmp_path / "model.pt")
+    loaded = load_classifier(tmp_path / "model.pt")
+    events = learner.test_events[:500]
+    assert np.allclose(loaded.predict_proba(events), learner.classifier.predict_proba(events))
+    with pytest.raises(ValueError, match="events must have shape \\(N, 4\\)"):
+        loaded.predict_proba(np.array([[1, 2, 3]]))
+    with pytest.raises(ValueError, match="readings must lie in 1..20, got 0..21"):
+        loaded.predict_proba(np.array([[0, 21, 3, 1]]))
+    (tmp_path / "junk.pt").write_bytes(b"not a model")
+    with pytest.raises(ValueError, match="cannot load classifier from .*junk.pt"):
+        load_classifier(tmp_path / "junk.pt")
+
+
+def test_experiment_writes_every_output_and_they_load(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["--trials", "2", "--iterations", "2", "--eval-steps", "300", "--jobs", "1", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "| Accuracy (iter #) |" in printed and "The paper's Table I" in printed
+    for name in ("results.json", "table1.md", "fig3_movements.png", "metrics.png", "map.png", "map.txt"):
+        assert (out / name).stat().st_size > 0, name
+    results = json.loads((out / "results.json").read_text())
+    assert [t["seed"] for t in results["trials"]] == [0, 1]
+    first = results["trials"][0]
+    assert [c["speed"] for c in first["collisions"]] == [1, 2, 3, 1, 2, 3]
+    assert set(first["collisions"][0]) >= {"speed", "iteration", "moves", "safe_events", "collision_events",
+                                           "training", "metrics"}
+    assert [w["speed"] for w in first["evaluation"]] == [1, 2, 3]
+    memory = load_memory(out / "trial_1" / "memory.npz")
+    assert memory.collision_count == 6
+    classifier = load_classifier(out / "trial_1" / "model.pt")
+    assert classifier.predict_proba(np.array([[5, 4, 3, 1]])).shape == (1,)
+
+
+def test_parallel_trials_give_the_same_numbers_as_sequential(tmp_path):
+    arguments = ["--trials", "2", "--iterations", "1", "--eval-steps", "0"]
+    main(arguments + ["--jobs", "1", "--out", str(tmp_path / "a")])
+    main(arguments + ["--jobs", "2", "--out", str(tmp_path / "b")])
+    strip = lambda trials: [[{k: v for k, v in c.items() if k != "training"} | {"loss": c["training"]["loss"]}
+                             for c in t["collisions"]] for t in trials]
+    a = json.loads((tmp_path / "a" / "results.json").read_text())["trials"]
+    b = json.loads((tmp_path / "b" / "results.json").read_text())["trials"]
+    assert strip(a) == strip(b)
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--trials", "-1"], "argument --trials: expected a positive integer, got '-1'"),
+    (["--iterations", "0"], "argument --iterations: expected a positive integer, got '0'"),
+    (["--window", "0"], "argument --window: expected a positive integer, got '0'"),
+    (["--eval-steps", "ten"], "argument --eval-steps: expected an integer of 0 or more, got 'ten'"),
+    (["--threshold", "1.5"], "threshold must lie strictly between 0 and 1, got 1.5"),
+    (["--learning-rate", "nan"], "argument --learning-rate: expected a finite number, got 'nan'"),
+    (["--min-epochs", "9", "--max-epochs", "3"], "min_epochs=9, max_epochs=3"),
+    (["--obstacles", "400"], "could place only"),
+])
+def test_bad_options_are_named_without_a_traceback(arguments, message, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(arguments + ["--out", "/nonexistent/never-written"])
+    assert exit_.value.code == 2
+    error = capsys.readouterr().err
+    assert message in error and "Traceback" not in error
+
+
+def test_map_file_without_start_is_refused(tmp_path, capsys):
+    (tmp_path / "map.txt").write_text("....\n.#..\n")
+    with pytest.raises(SystemExit):
+        main(["--map", str(tmp_path / "map.txt"), "--out", str(tmp_path / "out")])
+    assert "found 0 start cells 'S', expected exactly one" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

@@ -1,0 +1,124 @@
+import textwrap
+
+import numpy as np
+import pytest
+
+from uav_grid_sim.grid import MapError, generate_map, load_map, parse_map
+from uav_grid_sim.motion import Action, Pose
+from uav_grid_sim.sensor import range_reading
+from uav_grid_sim.world import World
+
+E, NE, N, NW, W, SW, S, SE = range(8)
+
+
+def test_text_map_rows_run_north_to_south(box_map):
+    assert (box_map.width, box_map.height) == (7, 5)
+    assert box_map.start == Pose(1, 1, E)
+    assert box_map.to_text().splitlines()[3] == ".S....."
+
+
+def test_border_counts_as_blocked(box_map):
+    # From (1, 1): 6 cells to the east edge, 4 to the north edge, 2 to the west and south edges.
+    readings = {heading: range_reading(box_map, 1, 1, heading, 20) for heading in range(8)}
+    assert readings == {E: 6, N: 4, W: 2, S: 2, NE: 4, NW: 2, SW: 2, SE: 2}
+
+
+def test_reading_is_capped_at_max_range(box_map):
+    assert range_reading(box_map, 1, 1, E, 3) == 3
+    assert range_reading(box_map, 1, 1, E, 6) == 6
+    assert range_reading(box_map, 1, 1, W, 1) == 1
+
+
+def test_diagonal_ray_checks_one_cell_in_x_and_y_per_step():
+    grid = parse_map(textwrap.dedent("""\
+        .....
+        ...#.
+        .....
+        .S...
+        .....
+    """))
+    assert range_reading(grid, 1, 1, NE, 20) == 2     # (3, 3) is the obstacle
+    # Passing between two diagonal neighbours is allowed: only cells on the diagonal matter.
+    squeezed = parse_map(".....\n.....\n.#...\n.S#..\n.....\n")
+    assert range_reading(squeezed, 1, 1, NE, 20) == 4  # (1, 2) and (2, 1) are blocked, (5, 5) is outside
+
+
+@pytest.mark.parametrize("speed", [1, 2, 3])
+def test_forward_collides_exactly_when_reading_at_most_speed(speed):
+    row = "S" + "." * 9        # 10 cells wide, 1 high: the east edge is 10 cells ahead
+    world = World(parse_map(row), speed=speed)
+    x = 0
+    while True:
+        before = world.reading()
+        assert before == 10 - x
+        result = world.step(Action.FORWARD)
+        if before <= speed:
+            assert result.collided and result.pose.x == x   # stays where it was
+            break
+        x += speed
+        assert not result.collided and result.pose == Pose(x, 0, E)
+    with pytest.raises(RuntimeError, match="reset"):
+        world.step(Action.ROTATE_LEFT)
+    assert world.reset() == 10 and not world.crashed
+
+
+def test_diagonal_forward_moves_speed_cells_in_x_and_y(box_map):
+    world = World(box_map, speed=2)
+    world.step(Action.ROTATE_LEFT)                       # NE
+    result = world.step(Action.FORWARD)                  # reading 4 > 2
+    assert result.pose == Pose(3, 3, NE) and not result.collided
+    assert result.reading == 2                           # (4, 4) free, (5, 5) outside the 5-row grid
+    assert world.step(Action.FORWARD).collided
+
+
+def test_rotations_turn_45_degrees_and_wrap(box_map):
+    world = World(box_map)
+    assert [world.step(Action.ROTATE_RIGHT).pose.heading for _ in range(3)] == [SE, S, SW]
+    assert [world.step(Action.ROTATE_LEFT).pose.heading for _ in range(4)] == [S, SE, E, NE]
+
+
+def test_speed_outside_one_to_three_is_refused(box_map):
+    with pytest.raises(ValueError, match="speed must be one of"):
+        World(box_map, speed=4)
+
+
+def test_generated_map_is_seeded_and_keeps_start_neighbourhood_free():
+    first, again, other = generate_map(seed=3), generate_map(seed=3), generate_map(seed=4)
+    assert np.array_equal(first.blocked, again.blocked)
+    assert not np.array_equal(first.blocked, other.blocked)
+    x, y = first.start.x, first.start.y
+    assert not first.blocked[y - 1:y + 2, x - 1:x + 2].any()
+    assert first.blocked.sum() >= 8     # 8 obstacles of at least one cell each
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"width": 0}, "width must be a positive integer, got 0"),
+    ({"obstacle_count": -1}, "obstacle_count must be 0 or more, got -1"),
+    ({"min_size": 5, "max_size": 2}, "min_size \\(5\\) must not exceed max_size \\(2\\)"),
+    ({"width": 5, "height": 5, "obstacle_count": 50}, "could place only"),
+])
+def test_bad_map_parameters_are_named(kwargs, message):
+    with pytest.raises(MapError, match=message):
+        generate_map(**kwargs)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("", "no rows"),
+    ("....\n....\n", "found 0 start cells"),
+    ("S..S\n", "found 2 start cells"),
+    ("S...\n...\n", "row 2 has 3 cells, expected 4"),
+    ("S.x.\n", "row 1, column 3 holds 'x'"),
+])
+def test_bad_map_text_is_named(text, message):
+    with pytest.raises(MapError, match=message):
+        parse_map(text)
+
+
+def test_map_file_round_trips_and_unreadable_file_is_named(tmp_path):
+    grid = generate_map(seed=1)
+    path = tmp_path / "map.txt"
+    path.write_text(grid.to_text())
+    loaded = load_map(path)
+    assert np.array_equal(loaded.blocked, grid.blocked) and loaded.start == grid.start
+    with pytest.raises(MapError, match="cannot read map file .*missing.txt"):
+        load_map(tmp_path / "missing.txt")

@@ -91,7 +91,8 @@ def run_trial(spec: TrialSpec, progress=None) -> dict:
     save_memory(learner.memory, folder / "memory.npz")
     learning_seconds = time.perf_counter() - started
     walks = [asdict(evaluation_walk(World(grid, spec.model.max_range), learner.classifier, spec.eval_steps,
-                                    speed, spec.seed)) for speed in SPEEDS] if spec.eval_steps else []
+                                    speed, spec.seed, learner.test_events))
+             for speed in SPEEDS] if spec.eval_steps else []
     for walk in walks:
         walk["forward_share"] = walk["forward_moves"] / walk["steps"]
     return {"trial": spec.trial, "seed": spec.seed, "map_seed": spec.map_seed,
@@ -140,8 +141,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="iterations per trial; one iteration = one collision learnt at each speed 1, 2, 3")
     run.add_argument("--seed", type=int, default=0, help="base seed; trial k (from 0) uses seed+k")
     run.add_argument("--out", default="results", help="output folder (created; files in it are replaced)")
-    run.add_argument("--jobs", type=_positive, default=min(3, os.cpu_count() or 1),
-                     help="trials run in parallel, one process each; results do not depend on it")
+    run.add_argument("--jobs", type=_non_negative, default=0,
+                     help="processes running trials in parallel; the default %(default)s means one per trial, at "
+                          "most twice the cores; results do not depend on it")
     run.add_argument("--eval-steps", type=_non_negative, default=10_000,
                      help="steps of the evaluation walk at each speed after learning (veto on every window); 0 skips it")
     run.add_argument("--max-moves-per-collision", type=_positive, default=DEFAULT_MAX_MOVES_PER_COLLISION,
@@ -172,6 +174,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="epochs after which a training phase stops even if memory is not fitted")
     net.add_argument("--fit-margin", type=_number, default=training.fit_margin,
                      help="a phase stops once every memory event is this far on the right side of 0.5")
+    net.add_argument("--balance-classes", action=argparse.BooleanOptionalAction, default=training.balance_classes,
+                     help="weigh collision events by the safe/collision ratio of memory in the loss")
     net.add_argument("--cold-start", action="store_true",
                      help="re-initialise the network before every training phase instead of continuing from the last")
     return parser
@@ -185,7 +189,8 @@ def specs_from_arguments(arguments) -> list:
                         threshold=arguments.threshold, input_scale=arguments.input_scale)
     training = TrainingConfig(learning_rate=arguments.learning_rate, batch_size=arguments.batch_size,
                               min_epochs=arguments.min_epochs, max_epochs=arguments.max_epochs,
-                              fit_margin=arguments.fit_margin, warm_start=not arguments.cold_start)
+                              fit_margin=arguments.fit_margin, warm_start=not arguments.cold_start,
+                              balance_classes=arguments.balance_classes)
     map_spec.build(arguments.seed)  # fail before any work on a map that cannot be built
     return [TrialSpec(trial=k + 1, seed=arguments.seed + k,
                       map_seed=arguments.seed + k if arguments.map_per_trial else arguments.seed,
@@ -269,7 +274,7 @@ def main(argv=None) -> int:
 
     started = time.perf_counter()
     try:
-        trials = run_trials(specs, arguments.jobs, save)
+        trials = run_trials(specs, arguments.jobs or min(len(specs), 2 * (os.cpu_count() or 1)), save)
     except KeyboardInterrupt:
         print(f"\ninterrupted; finished trials are in {out / 'results.json'}", file=sys.stderr)
         return 130

@@ -13,9 +13,10 @@ class ModelConfig:
     max_range: int = 20         # sensor cap in cells; readings are 1..max_range
     hidden_size: int = 10       # LSTM units
     threshold: float = 0.5      # probability at or above which an event is called a collision
-    # Readings and speed are both in cells and are divided by this one number, so "reading <= speed"
-    # stays a straight line in input space. See scale_events for the sign of the speed.
-    input_scale: float = 1.0
+    # Cells per input unit, for readings and speed alike, so "reading <= speed" stays a straight line
+    # in input space. Larger inputs make the gates switch sharply between neighbouring cells; of
+    # 4, 2, 1, 0.5, 0.25 and 0.1 cells, 0.5 learnt fastest. See scale_events for the speed's sign.
+    input_scale: float = 0.5
 
     def __post_init__(self):
         if self.window_length < 1:
@@ -62,6 +63,7 @@ def scale_events(events, config: ModelConfig) -> torch.Tensor:
     # The speed enters negated: every time step shares the LSTM's input weights, and only the sign lets
     # them tell the speed step from a reading step. With both positive the network must find the step
     # from its history, and it learns spurious dependences on the older readings instead (measured:
-    # ~70 vs ~20 misclassified of 24,000 after 15 iterations, median of 6 seeds).
+    # ~70 vs ~20 misclassified of 24,000 after 15 iterations, median of 6 seeds, networks trained to
+    # convergence on the same memories).
     scaled[:, -1] = -scaled[:, -1]
     return scaled

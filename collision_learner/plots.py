@@ -5,6 +5,7 @@ import matplotlib
 matplotlib.use("Agg")  # files only; no display is needed or assumed
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from uav_grid_sim.grid import GridMap  # noqa: E402
 from uav_grid_sim.motion import HEADING_VECTORS  # noqa: E402
@@ -39,8 +40,12 @@ def plot_metrics(trials: list, path) -> None:
             axes.plot(list(last_of_iteration), list(last_of_iteration.values()), label=f"trial {trial['trial']}")
         axes.set_title(title)
         axes.grid(alpha=0.3)
+        axes.xaxis.set_major_locator(MaxNLocator(integer=True))
         if metric == "misclassified":
             axes.set_yscale("symlog", linthresh=1)
+            axes.set_ylim(bottom=0)
+        elif metric == "accuracy":
+            axes.set_ylim(0.88, 1.002)   # "predict all safe" already scores 0.90 on the test set
         else:
             axes.set_ylim(0, 1.02)
     for axes in panels[1]:

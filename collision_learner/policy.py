@@ -40,7 +40,10 @@ class SafetyVeto:
     def model_changed(self) -> None:
         """Forget cached answers and pre-compute those for every event in memory in one batch."""
         self._probabilities.clear()
-        events, _ = self.memory.arrays()
+        self.precompute(self.memory.arrays()[0])
+
+    def precompute(self, events: np.ndarray) -> None:
+        """Cache the model's answers for these (N, n+1) events in one batched forward pass."""
         if len(events):
             self._probabilities.update(zip(map(tuple, events.tolist()),
                                            self.classifier.predict_proba(events).tolist()))

@@ -17,21 +17,17 @@ class Best:
     iteration: int  # the first iteration at which the value was reached
 
 
-def best_within(records: list, metric: str, iterations: int) -> Best:
-    """Highest ``metric`` over the collisions of the first ``iterations`` iterations (first reached wins)."""
-    best = Best(float("-inf"), 0)
+def best_within(records: list, metric: str, iterations: int, lowest: bool = False) -> Best:
+    """Highest (or ``lowest``) ``metric`` over the collisions of the first ``iterations`` iterations;
+    the first iteration that reached it wins ties. Iteration 0 means no record was in range."""
+    best = None
     for record in records:
-        if record["iteration"] <= iterations and record["metrics"][metric] > best.value:
-            best = Best(record["metrics"][metric], record["iteration"])
-    return best
-
-
-def fewest_misclassified(records: list, iterations: int) -> Best:
-    best = Best(float("inf"), 0)
-    for record in records:
-        if record["iteration"] <= iterations and record["metrics"]["misclassified"] < best.value:
-            best = Best(record["metrics"]["misclassified"], record["iteration"])
-    return best
+        value = record["metrics"][metric]
+        if record["iteration"] > iterations:
+            continue
+        if best is None or (value < best.value if lowest else value > best.value):
+            best = Best(value, record["iteration"])
+    return best or Best(0, 0)
 
 
 def first_perfect_iteration(records: list):
@@ -42,7 +38,7 @@ def first_perfect_iteration(records: list):
 def table_one(trials: list, iterations: int = 50) -> dict:
     """{metric: [Best per trial]} plus the fewest misclassified events, for ``trials`` as in results.json."""
     table = {metric: [best_within(t["collisions"], metric, iterations) for t in trials] for metric in METRIC_TITLES}
-    table["misclassified"] = [fewest_misclassified(t["collisions"], iterations) for t in trials]
+    table["misclassified"] = [best_within(t["collisions"], "misclassified", iterations, lowest=True) for t in trials]
     return table
 
 

@@ -126,10 +126,14 @@ class WalkReport:
 
 
 def evaluation_walk(world: World, classifier: CollisionClassifier, steps: int, speed: int,
-                    seed: int) -> WalkReport:
-    """A random walk with the veto applied to every window, known or not; a collision restarts the run."""
+                    seed: int, precomputed: np.ndarray = None) -> WalkReport:
+    """A random walk with the veto applied to every window, known or not; a collision restarts the run.
+
+    ``precomputed`` events (e.g. the all-events test set) are judged in one batch up front."""
     rng = np.random.default_rng(seed)
     veto = SafetyVeto(classifier, EventMemory(), judge_all=True)
+    if precomputed is not None:
+        veto.precompute(precomputed)
     window = ReadingWindow(classifier.config.window_length)
     taken = start_run(world, window, speed)
     forward_moves = collisions = 0

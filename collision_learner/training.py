@@ -4,8 +4,8 @@ The stopping rule (``TrainingConfig``): training warm-starts from the weights an
 the previous phase, runs at least ``min_epochs``, and stops at the first epoch after which every event
 in memory is classified correctly with ``fit_margin`` to spare (a collision at probability >= 0.5 +
 margin, a safe event <= 0.5 - margin), or at ``max_epochs``. Fitting memory alone stops too early to
-generalise at the paper's learning rate: on 6 seeds, 25 epochs a phase reached 100 % on the test set
-by iteration 30 in 4 of them, against 0 of 6 for 1 epoch and 3 of 6 for 10.
+generalise at the paper's learning rate. Iteration of the first 100 % on the test set, median of 10
+seeds: 19 with 25 epochs a phase, 14 with 40 (1 epoch: none of 6 seeds by iteration 30).
 """
 
 import time
@@ -22,10 +22,13 @@ from collision_learner.model import CollisionLSTM, scale_events
 class TrainingConfig:
     learning_rate: float = 0.001
     batch_size: int = 128
-    min_epochs: int = 25
+    min_epochs: int = 40
     max_epochs: int = 300
     fit_margin: float = 0.2
     warm_start: bool = True
+    # Weigh collisions by safe/collision events in memory: collisions are the rare class (~1 in 8),
+    # and the events wrongly called safe are what the veto must not miss.
+    balance_classes: bool = True
 
     def __post_init__(self):
         if not self.learning_rate > 0:
@@ -56,18 +59,33 @@ class Trainer:
         self.config = config
         self._generator = torch.Generator().manual_seed(seed)
         self._initial_state = {k: v.clone() for k, v in network.state_dict().items()}
-        self._optimizer = torch.optim.Adam(network.parameters(), lr=config.learning_rate)
+        self._optimizer = self._new_optimizer()
         self._loss = nn.BCEWithLogitsLoss()
+
+    def _new_optimizer(self) -> torch.optim.Adam:
+        # fused: one kernel for all parameters, ~20 % faster a step on a model this small
+        return torch.optim.Adam(self.network.parameters(), lr=self.config.learning_rate, fused=True)
+
+    def _fit(self, inputs: torch.Tensor, targets: torch.Tensor) -> tuple[float, bool]:
+        """(mean loss over memory, whether every event is fitted with the margin)."""
+        with torch.no_grad():
+            logits = self.network(inputs)
+            probabilities = torch.sigmoid(logits)
+        margin = self.config.fit_margin
+        fitted = torch.where(targets > 0.5, probabilities >= 0.5 + margin, probabilities <= 0.5 - margin)
+        return float(self._loss(logits, targets)), bool(torch.all(fitted))
 
     def train(self, events: np.ndarray, labels: np.ndarray) -> TrainingReport:
         started = time.perf_counter()
         if not self.config.warm_start:
             self.network.load_state_dict(self._initial_state)
-            self._optimizer = torch.optim.Adam(self.network.parameters(), lr=self.config.learning_rate)
+            self._optimizer = self._new_optimizer()
         inputs = scale_events(events, self.network.config)
         targets = torch.as_tensor(labels, dtype=torch.float32)
-        positive = targets > 0.5
-        margin = self.config.fit_margin
+        if self.config.balance_classes:
+            collisions = float(targets.sum())
+            collision_weight = (len(targets) - collisions) / max(collisions, 1.0)
+            self._loss = nn.BCEWithLogitsLoss(pos_weight=torch.tensor(collision_weight))
         epochs, fitted, loss = 0, False, float("nan")
         self.network.train()
         while epochs < self.config.max_epochs:
@@ -76,13 +94,9 @@ class Trainer:
                 self._loss(self.network(inputs[batch]), targets[batch]).backward()
                 self._optimizer.step()
             epochs += 1
-            with torch.no_grad():
-                logits = self.network(inputs)
-                loss = float(self._loss(logits, targets))
-                probabilities = torch.sigmoid(logits)
-            fitted = bool(torch.all(torch.where(positive, probabilities >= 0.5 + margin,
-                                                probabilities <= 0.5 - margin)))
-            if fitted and epochs >= self.config.min_epochs:
-                break
+            if epochs >= self.config.min_epochs:
+                loss, fitted = self._fit(inputs, targets)
+                if fitted:
+                    break
         self.network.eval()
         return TrainingReport(epochs, loss, time.perf_counter() - started, fitted)

@@ -22,6 +22,13 @@ from pathlib import Path
 from collision_learner.experiment import build_parser, run_trials, specs_from_arguments, write_json
 
 
+def stays_perfect_from(records: list):
+    """The iteration from which every later collision's model classified the whole test set right."""
+    wrong = [r["iteration"] for r in records if r["metrics"]["misclassified"]]
+    last_wrong = wrong[-1] if wrong else 0
+    return last_wrong + 1 if last_wrong < records[-1]["iteration"] else None
+
+
 def learning_figures(seeds: int, iterations: int, out: str) -> dict:
     arguments = build_parser().parse_args(["--trials", str(seeds), "--iterations", str(iterations), "--out", out])
     started = time.perf_counter()
@@ -37,6 +44,7 @@ def learning_figures(seeds: int, iterations: int, out: str) -> dict:
         "reached": len(reached),
         "median": statistics.median(ranked), "min": ranked[0], "max": ranked[-1],
         "final_misclassified_per_seed": [t["collisions"][-1]["metrics"]["misclassified"] for t in trials],
+        "perfect_from_then_on_per_seed": [stays_perfect_from(t["collisions"]) for t in trials],
         "evaluation": {speed: {"collisions_per_seed": [w["collisions"] for w in ws],
                                "forward_share_mean": statistics.mean(w["forward_share"] for w in ws)}
                        for speed, ws in walks.items()},
@@ -73,6 +81,7 @@ def main() -> None:
           f"per seed {figures['first_perfect_iteration_per_seed']}")
     print("paper's best: 99.99 % (2 wrong) at iteration 44, never 100 %")
     print(f"misclassified after the last iteration, per seed: {figures['final_misclassified_per_seed']}")
+    print(f"iteration from which it stays at 100 %, per seed: {figures['perfect_from_then_on_per_seed']}")
     for speed, walk in figures["evaluation"].items():
         print(f"evaluation walk, speed {speed}: collisions per seed {walk['collisions_per_seed']}, "
               f"forward share {100 * walk['forward_share_mean']:.1f} %")

@@ -170,6 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
     net.add_argument("--batch-size", type=_positive, default=training.batch_size, help="mini-batch size")
     net.add_argument("--min-epochs", type=_non_negative, default=training.min_epochs,
                      help="epochs each training phase runs at least")
+    net.add_argument("--min-steps", type=_non_negative, default=training.min_steps,
+                     help="...or this many mini-batch steps, whichever comes first (0: epochs only)")
     net.add_argument("--max-epochs", type=_positive, default=training.max_epochs,
                      help="epochs after which a training phase stops even if memory is not fitted")
     net.add_argument("--fit-margin", type=_number, default=training.fit_margin,
@@ -188,7 +190,8 @@ def specs_from_arguments(arguments) -> list:
     model = ModelConfig(window_length=arguments.window, max_range=arguments.max_range, hidden_size=arguments.hidden,
                         threshold=arguments.threshold, input_scale=arguments.input_scale)
     training = TrainingConfig(learning_rate=arguments.learning_rate, batch_size=arguments.batch_size,
-                              min_epochs=arguments.min_epochs, max_epochs=arguments.max_epochs,
+                              min_epochs=arguments.min_epochs, min_steps=arguments.min_steps,
+                              max_epochs=arguments.max_epochs,
                               fit_margin=arguments.fit_margin, warm_start=not arguments.cold_start,
                               balance_classes=arguments.balance_classes)
     map_spec.build(arguments.seed)  # fail before any work on a map that cannot be built

@@ -8,7 +8,7 @@ from matplotlib.patches import Rectangle  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from uav_grid_sim.grid import GridMap  # noqa: E402
-from uav_grid_sim.motion import HEADING_VECTORS  # noqa: E402
+from uav_grid_sim.motion import HEADING_VECTORS, SPEEDS  # noqa: E402
 
 SPEED_COLOURS = {1: "tab:green", 2: "tab:orange", 3: "tab:red"}
 
@@ -30,14 +30,16 @@ def plot_movements(trials: list, path) -> None:
 
 
 def plot_metrics(trials: list, path) -> None:
-    """PPV, TPR, ACC and the misclassified count on the all-events test set, at the end of each iteration."""
+    """PPV, TPR, ACC and the misclassified count on the all-events test set after every collision,
+    placed at collision / 3 so the x axis reads in iterations."""
     figure, panels = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
     titles = (("precision", "precision (PPV)"), ("recall", "recall (TPR)"), ("accuracy", "accuracy (ACC)"),
               ("misclassified", "misclassified test events"))
     for axes, (metric, title) in zip(panels.flat, titles):
         for trial in trials:
-            last_of_iteration = {r["iteration"]: r["metrics"][metric] for r in trial["collisions"]}
-            axes.plot(list(last_of_iteration), list(last_of_iteration.values()), label=f"trial {trial['trial']}")
+            records = trial["collisions"]
+            axes.plot([r["collision"] / len(SPEEDS) for r in records], [r["metrics"][metric] for r in records],
+                      label=f"trial {trial['trial']}")
         axes.set_title(title)
         axes.grid(alpha=0.3)
         axes.xaxis.set_major_locator(MaxNLocator(integer=True))

@@ -1,11 +1,13 @@
 """Training on the whole memory: mini-batch Adam on binary cross-entropy, with a stopping rule.
 
-The stopping rule (``TrainingConfig``): training warm-starts from the weights and optimiser state of
-the previous phase, runs at least ``min_epochs``, and stops at the first epoch after which every event
-in memory is classified correctly with ``fit_margin`` to spare (a collision at probability >= 0.5 +
-margin, a safe event <= 0.5 - margin), or at ``max_epochs``. Fitting memory alone stops too early to
-generalise at the paper's learning rate. Iteration of the first 100 % on the test set, median of 10
-seeds: 19 with 25 epochs a phase, 14 with 40 (1 epoch: none of 6 seeds by iteration 30).
+The stopping rule (``TrainingConfig``): warm start from the weights and optimiser state of the
+previous phase; train at least ``min_epochs`` epochs or ``min_steps`` mini-batch steps, whichever
+comes first; then stop at the first epoch after which every event in memory is classified correctly
+with ``fit_margin`` to spare (a collision at probability >= 0.5 + margin, a safe event <= 0.5 -
+margin), or at ``max_epochs``. Fitting memory alone stops too early to generalise at the paper's
+learning rate. Iteration of the first 100 % on the test set, median of 10 seeds: 19 with 25 epochs a
+phase, 14.5 with 40. The step budget of 160 only shortens phases once memory outgrows 4 mini-batches:
+the median stayed 14.5 (one seed moved from 37 to 43) and the 3 x 50 run fell from 79 s to 53 s.
 """
 
 import time
@@ -23,6 +25,7 @@ class TrainingConfig:
     learning_rate: float = 0.001
     batch_size: int = 128
     min_epochs: int = 40
+    min_steps: int = 160        # 0: no step budget, min_epochs alone
     max_epochs: int = 300
     fit_margin: float = 0.2
     warm_start: bool = True
@@ -35,6 +38,8 @@ class TrainingConfig:
             raise ValueError(f"learning_rate must be positive, got {self.learning_rate!r}")
         if self.batch_size < 1:
             raise ValueError(f"batch_size must be at least 1, got {self.batch_size!r}")
+        if self.min_steps < 0:
+            raise ValueError(f"min_steps must be 0 or more, got {self.min_steps!r}")
         if not 0 <= self.min_epochs <= self.max_epochs or self.max_epochs < 1:
             raise ValueError(f"need 0 <= min_epochs <= max_epochs and max_epochs >= 1, "
                              f"got min_epochs={self.min_epochs!r}, max_epochs={self.max_epochs!r}")
@@ -86,15 +91,16 @@ class Trainer:
             collisions = float(targets.sum())
             collision_weight = (len(targets) - collisions) / max(collisions, 1.0)
             self._loss = nn.BCEWithLogitsLoss(pos_weight=torch.tensor(collision_weight))
-        epochs, fitted, loss = 0, False, float("nan")
+        epochs, steps, fitted, loss = 0, 0, False, float("nan")
         self.network.train()
         while epochs < self.config.max_epochs:
             for batch in torch.randperm(len(inputs), generator=self._generator).split(self.config.batch_size):
                 self._optimizer.zero_grad()
                 self._loss(self.network(inputs[batch]), targets[batch]).backward()
                 self._optimizer.step()
+                steps += 1
             epochs += 1
-            if epochs >= self.config.min_epochs:
+            if epochs >= self.config.min_epochs or (self.config.min_steps and steps >= self.config.min_steps):
                 loss, fitted = self._fit(inputs, targets)
                 if fitted:
                     break

@@ -68,6 +68,19 @@ def test_training_stops_once_memory_is_fitted_with_margin():
     assert np.all(probabilities[[0, 1]] <= 0.2) and np.all(probabilities[[2, 3]] >= 0.8)
 
 
+def test_step_budget_ends_the_minimum_before_min_epochs():
+    events = np.array([(a, b, c, s) for a in (4, 9) for b in (2, 7, 12) for c in range(1, 18) for s in (1, 2, 3)])
+    labels = (events[:, -2] <= events[:, -1]).astype(int)
+    assert len(events) == 306                                   # 3 mini-batches of 128
+    learner = SelfLearner(World(generate_map(seed=0)), seed=1)
+    fit_first = Trainer(learner.classifier.network, TrainingConfig(min_epochs=0, max_epochs=3000), seed=1)
+    assert fit_first.train(events, labels).fitted
+    budget = Trainer(learner.classifier.network, TrainingConfig(min_epochs=40, min_steps=3, fit_margin=0.0), seed=1)
+    assert budget.train(events, labels).epochs == 1             # 3 steps done and still fitted: stop
+    epochs_only = Trainer(learner.classifier.network, TrainingConfig(min_epochs=40, min_steps=0, fit_margin=0.0), seed=1)
+    assert epochs_only.train(events, labels).epochs == 40
+
+
 def test_veto_judges_only_known_events_while_gathering():
     learner, _ = learn(3)
     known = next(e for e, in zip(map(tuple, learner.memory.arrays()[0].tolist())) if learner.memory.label(e))

@@ -1,0 +1,16 @@
+uint8 PHASE_GATHERING=0
+uint8 PHASE_TRAINING=1
+
+builtin_interfaces/Time stamp
+uint8 phase
+uint32 iteration                # iteration of the last collision learnt (one collision at each speed)
+uint32 collisions               # collisions learnt
+uint32 safe_events              # memory size, by label
+uint32 collision_events
+float32 last_loss               # of the last training phase; NaN before the first
+float32 last_training_seconds
+# On the all-events test set after the last training phase (0 before the first):
+float32 precision
+float32 recall
+float32 accuracy
+uint32 misclassified

@@ -19,6 +19,7 @@ setup(
     entry_points={
         "console_scripts": [
             "experiment = collision_learner.experiment:main",
+            "grid_sim = uav_grid_sim.sim_node:main",
         ],
     },
 )

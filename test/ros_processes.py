@@ -1,0 +1,68 @@
+"""Starting real nodes as separate processes on a private DDS domain, and listening to them."""
+
+import os
+import random
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXECUTABLES = ROOT / "colcon_ws" / "install" / "uav_collision_learning" / "lib" / "uav_collision_learning"
+
+
+def ros_environment(log_dir: Path) -> dict:
+    """This process's environment on a domain of its own, logs in ``log_dir``, discovery on loopback."""
+    if "uav_collision_msgs" not in os.environ.get("AMENT_PREFIX_PATH", ""):
+        pytest.fail("run the tests through scripts/ros-env (see the README): the ROS workspace is not sourced")
+    environment = dict(os.environ, ROS_LOG_DIR=str(log_dir), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    environment.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1, 100)))
+    return environment
+
+
+class NodeProcess:
+    """An executable from the workspace install (where `ros2 run` finds it), stopped with SIGINT."""
+
+    def __init__(self, executable: str, environment: dict, *ros_arguments: str):
+        self.path = EXECUTABLES / executable
+        command = [str(self.path)] + (["--ros-args", *ros_arguments] if ros_arguments else [])
+        self.process = subprocess.Popen(command, env=environment, stdout=subprocess.PIPE,
+                                        stderr=subprocess.STDOUT, text=True)
+        self.lines = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.process.stdout:
+            self.lines.append(line.rstrip())
+
+    def output(self) -> str:
+        return "\n".join(self.lines)
+
+    def wait_for_output(self, text: str, timeout: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if any(text in line for line in self.lines):
+                return
+            time.sleep(0.02)
+        raise AssertionError(f"{self.path.name} did not print {text!r} in {timeout} s; it printed:\n{self.output()}")
+
+    def wait(self, timeout: float = 15.0) -> int:
+        """The exit code of a process expected to end by itself."""
+        code = self.process.wait(timeout=timeout)
+        self._reader.join(timeout=2)
+        return code
+
+    def stop(self) -> int:
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self._reader.join(timeout=2)
+        return self.process.returncode

@@ -1,0 +1,191 @@
+"""grid_sim as a separate process over real DDS, against the plain-Python world."""
+
+import math
+import os
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from geometry_msgs.msg import Twist  # noqa: E402
+from nav_msgs.msg import OccupancyGrid, Odometry  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
+from sensor_msgs.msg import Range  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from uav_collision_msgs.msg import CollisionEvent  # noqa: E402
+
+from ros_processes import EXECUTABLES, NodeProcess, ros_environment  # noqa: E402
+from uav_grid_sim.commands import Command, encode_twist, stamp_step  # noqa: E402
+from uav_grid_sim.grid import parse_map  # noqa: E402
+from uav_grid_sim.motion import Action  # noqa: E402
+from uav_grid_sim.world import World  # noqa: E402
+
+MAP = "..#....\n.......\n.......\n.S.....\n.......\n"   # 7 x 5, start (1, 1) facing east, one block at (2, 4)
+LEFT, RIGHT = Command(Action.ROTATE_LEFT), Command(Action.ROTATE_RIGHT)
+
+
+def forward(speed):
+    return Command(Action.FORWARD, speed)
+
+
+class Probe:
+    """The test's own node: publishes cmd_vel, calls reset, records what grid_sim publishes."""
+
+    def __init__(self):
+        self.node = rclpy.create_node("probe")
+        self.ranges, self.odoms, self.collisions, self.maps = [], [], [], []
+        self.node.create_subscription(Range, "range", self.ranges.append, 10)
+        self.node.create_subscription(Odometry, "odom", self.odoms.append, 10)
+        self.node.create_subscription(CollisionEvent, "collision", self.collisions.append, 10)
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(OccupancyGrid, "map", self.maps.append, latched)
+        self.commands = self.node.create_publisher(Twist, "cmd_vel", 10)
+        self.reset_client = self.node.create_client(Trigger, "reset")
+
+    def spin_until(self, condition, timeout=5.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            rclpy.spin_once(self.node, timeout_sec=0.02)
+        return condition()
+
+    def send(self, command=None, **fields):
+        twist = Twist()
+        if command is not None:
+            (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y,
+                                                               twist.angular.z) = encode_twist(command, 1.0)
+        for path, value in fields.items():
+            group, axis = path.split("_")
+            setattr(getattr(twist, group), axis, value)
+        self.commands.publish(twist)
+
+    def step(self, command):
+        """Send one command and wait for the reading and odometry of the step it causes."""
+        seen = len(self.ranges), len(self.odoms)
+        self.send(command)
+        assert self.spin_until(lambda: len(self.ranges) > seen[0] and len(self.odoms) > seen[1]), \
+            f"no reading after {command}"
+        return self.ranges[-1], self.odoms[-1]
+
+    def reset(self):
+        assert self.reset_client.wait_for_service(timeout_sec=5)
+        future = self.reset_client.call_async(Trigger.Request())
+        assert self.spin_until(future.done)
+        return future.result()
+
+
+@pytest.fixture(scope="module")
+def ros(tmp_path_factory):
+    environment = ros_environment(tmp_path_factory.mktemp("ros_log"))
+    os.environ.update({k: environment[k] for k in ("ROS_DOMAIN_ID", "ROS_LOG_DIR", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    rclpy.init()
+    yield environment
+    rclpy.shutdown()
+
+
+@pytest.fixture
+def sim(ros, tmp_path):
+    map_file = tmp_path / "map.txt"
+    map_file.write_text(MAP)
+    process = NodeProcess("grid_sim", ros, "-p", f"map_file:={map_file}")
+    probe = Probe()
+    assert probe.spin_until(lambda: probe.maps and probe.reset_client.service_is_ready(), timeout=15), process.output()
+    probe.reset()                                  # a known first reading, whatever was missed at start-up
+    assert probe.spin_until(lambda: probe.ranges)
+    yield probe, process
+    probe.node.destroy_node()
+    assert process.stop() == 0, process.output()
+
+
+def yaw(odom):
+    return 2 * math.atan2(odom.pose.pose.orientation.z, odom.pose.pose.orientation.w) % (2 * math.pi)
+
+
+def test_twists_move_the_uav_and_range_and_odom_agree_with_the_core(sim):
+    probe, _ = sim
+    world = World(parse_map(MAP))
+    last_step = stamp_step(probe.ranges[-1].header.stamp.sec, probe.ranges[-1].header.stamp.nanosec)
+    for command in [LEFT, forward(2), RIGHT, RIGHT, forward(1), RIGHT, RIGHT, forward(2), LEFT]:
+        expected = world.step(command.action) if command.action != Action.FORWARD else (
+            world.set_speed(command.speed) or world.step(command.action))
+        reading, odom = probe.step(command)
+        assert not expected.collided
+        assert reading.range == pytest.approx(expected.reading)
+        assert (odom.pose.pose.position.x, odom.pose.pose.position.y) == pytest.approx(
+            (expected.pose.x + 0.5, expected.pose.y + 0.5))
+        assert yaw(odom) == pytest.approx(expected.pose.heading * math.pi / 4)
+        assert odom.twist.twist.linear.x == pytest.approx(world.speed)
+        step = stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec)
+        assert step == last_step + 1 and odom.header.stamp == reading.header.stamp
+        last_step = step
+    assert reading.header.frame_id == "range_sensor" and reading.max_range == pytest.approx(20)
+
+
+def test_forward_into_a_wall_collides_and_freezes_the_world_until_reset(sim):
+    probe, process = sim
+    for _ in range(4):
+        reading, _ = probe.step(LEFT)                # now facing west, the edge 2 cells away
+    assert reading.range == pytest.approx(2)
+    probe.send(forward(2))
+    assert probe.spin_until(lambda: probe.collisions)
+    collision = probe.collisions[-1]
+    assert (collision.x, collision.y, collision.heading, collision.speed) == (1, 1, 4, 2)
+    seen = len(probe.ranges)
+    probe.send(LEFT)
+    assert not probe.spin_until(lambda: len(probe.ranges) > seen, timeout=0.5)
+    process.wait_for_output("ignored cmd_vel: the run ended in a collision")
+    assert probe.reset().success
+    assert probe.spin_until(lambda: len(probe.ranges) > seen)
+    assert probe.ranges[-1].range == pytest.approx(6)     # back at the start, facing east
+    reading, odom = probe.step(LEFT)
+    assert reading.range == pytest.approx(4) and yaw(odom) == pytest.approx(math.pi / 4)
+
+
+@pytest.mark.parametrize("fields, logged", [
+    ({"linear_x": float("nan")}, "linear.x=nan is not a finite number"),
+    ({"angular_z": float("inf")}, "angular.z=inf is not a finite number"),
+    ({"linear_x": 1.0, "angular_z": math.pi / 4}, "holds a turn"),
+    ({"linear_x": 4.0}, "linear.x=4.0 is not 1, 2 or 3 cells"),
+    ({"linear_x": -1.0}, "linear.x=-1.0 is not 1, 2 or 3 cells"),
+    ({"angular_z": math.pi / 2}, "angular.z=1.57"),
+    ({"linear_y": 1.0}, "linear.y=1.0 must be 0"),
+    ({}, "cmd_vel is all zero"),
+])
+def test_a_bad_cmd_vel_is_rejected_and_the_world_does_not_step(sim, fields, logged):
+    probe, process = sim
+    before = probe.ranges[-1]
+    probe.send(**fields)
+    process.wait_for_output(logged)
+    assert not probe.spin_until(lambda: probe.ranges[-1] is not before, timeout=0.3)
+    reading, odom = probe.step(LEFT)                # the next valid command is the very next step
+    assert stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec) == \
+        stamp_step(before.header.stamp.sec, before.header.stamp.nanosec) + 1
+    assert reading.range == pytest.approx(4) and yaw(odom) == pytest.approx(math.pi / 4)
+
+
+def test_map_is_a_latched_occupancy_grid(sim):
+    probe, _ = sim
+    late = Probe()
+    assert late.spin_until(lambda: late.maps)
+    grid = late.maps[-1]
+    assert (grid.info.width, grid.info.height, grid.info.resolution) == (7, 5, 1.0)
+    assert [i for i, value in enumerate(grid.data) if value == 100] == [4 * 7 + 2]   # row y = 4, column 2
+    late.node.destroy_node()
+
+
+def test_install_layout_is_what_ros2_run_expects(ros):
+    from ament_index_python.packages import get_package_prefix, get_package_share_directory
+    prefix = get_package_prefix("uav_collision_learning")
+    assert EXECUTABLES == __import__("pathlib").Path(prefix) / "lib" / "uav_collision_learning"
+    assert os.access(EXECUTABLES / "grid_sim", os.X_OK)
+    assert (__import__("pathlib").Path(get_package_share_directory("uav_collision_learning")) / "package.xml").is_file()
+
+
+def test_a_bad_parameter_stops_grid_sim_with_a_clear_error(ros, tmp_path):
+    missing = NodeProcess("grid_sim", ros, "-p", f"map_file:={tmp_path / 'none.txt'}")
+    assert missing.wait() == 2
+    assert "cannot read map file" in missing.output() and "Traceback" not in missing.output()
+    too_small = NodeProcess("grid_sim", ros, "-p", "width:=2")
+    assert too_small.wait() == 2
+    assert "width" in too_small.output() and "Traceback" not in too_small.output()

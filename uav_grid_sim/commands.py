@@ -1,0 +1,79 @@
+"""How one discrete action travels in a ``geometry_msgs/Twist`` on ``cmd_vel``, and the simulated clock.
+
+Plain numbers only (no ROS import), so the simulator, the controller and the tests share one decoder.
+
+A message is exactly one action, all other components zero:
+  rotate left   angular.z = +pi/4 (one 45-degree turn counter-clockwise)
+  rotate right  angular.z = -pi/4
+  forward       linear.x  = speed * cell_size, speed 1, 2 or 3 cells (metres per step); it also sets the speed
+Anything else (NaN or infinite values, a turn and a move at once, another angle or speed, nothing at
+all) is refused with a ``CommandError`` naming the value.
+"""
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+from uav_grid_sim.motion import SPEEDS, Action
+
+TURN = math.pi / 4
+TOLERANCE = 1e-6
+# Simulated time: step k is stamped k * STEP_PERIOD_NS, whatever the wall-clock rate of stepping,
+# so a reading's stamp also names its step.
+STEP_PERIOD_NS = 100_000_000
+
+
+class CommandError(ValueError):
+    """A cmd_vel that is not exactly one valid action."""
+
+
+@dataclass(frozen=True)
+class Command:
+    action: Action
+    speed: Optional[int] = None     # only for FORWARD
+
+
+def decode_twist(linear: tuple, angular: tuple, cell_size: float) -> Command:
+    """``linear`` and ``angular`` are the (x, y, z) of a Twist."""
+    components = {"linear.x": linear[0], "linear.y": linear[1], "linear.z": linear[2],
+                  "angular.x": angular[0], "angular.y": angular[1], "angular.z": angular[2]}
+    for name, value in components.items():
+        if not math.isfinite(value):
+            raise CommandError(f"cmd_vel {name}={value} is not a finite number")
+    for name in ("linear.y", "linear.z", "angular.x", "angular.y"):
+        if components[name] != 0.0:
+            raise CommandError(f"cmd_vel {name}={components[name]} must be 0; only linear.x (forward) and "
+                               f"angular.z (turn) carry an action")
+    move, turn = linear[0], angular[2]
+    if move and turn:
+        raise CommandError(f"cmd_vel holds a turn (angular.z={turn}) and a move (linear.x={move}); "
+                           f"send one action per message")
+    if turn:
+        if abs(abs(turn) - TURN) > TOLERANCE:
+            raise CommandError(f"cmd_vel angular.z={turn} is not +-{TURN:.6f} (one 45-degree turn)")
+        return Command(Action.ROTATE_LEFT if turn > 0 else Action.ROTATE_RIGHT)
+    if move:
+        cells = move / cell_size
+        speed = round(cells)
+        if speed not in SPEEDS or abs(cells - speed) > TOLERANCE:
+            raise CommandError(f"cmd_vel linear.x={move} is not 1, 2 or 3 cells of {cell_size} m "
+                               f"(expected one of {[s * cell_size for s in SPEEDS]})")
+        return Command(Action.FORWARD, speed)
+    raise CommandError("cmd_vel is all zero: no action; send a turn (angular.z) or a forward move (linear.x)")
+
+
+def encode_twist(command: Command, cell_size: float) -> tuple:
+    """(linear, angular) (x, y, z) triples for a command; the inverse of ``decode_twist``."""
+    if command.action == Action.FORWARD:
+        return (command.speed * cell_size, 0.0, 0.0), (0.0, 0.0, 0.0)
+    turn = TURN if command.action == Action.ROTATE_LEFT else -TURN
+    return (0.0, 0.0, 0.0), (0.0, 0.0, turn)
+
+
+def step_stamp(step: int) -> tuple:
+    """(sec, nanosec) of a step on the simulated clock."""
+    return divmod(step * STEP_PERIOD_NS, 1_000_000_000)
+
+
+def stamp_step(sec: int, nanosec: int) -> int:
+    return (sec * 1_000_000_000 + nanosec) // STEP_PERIOD_NS

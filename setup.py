@@ -9,6 +9,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", ["config/stack.yaml"]),
+        (f"share/{PACKAGE}/launch", ["launch/learning.launch.py"]),
     ],
     python_requires=">=3.10",
     install_requires=["setuptools"],
@@ -20,6 +22,9 @@ setup(
         "console_scripts": [
             "experiment = collision_learner.experiment:main",
             "grid_sim = uav_grid_sim.sim_node:main",
+            "learner = collision_learner.learner_node:main",
+            "random_walk = collision_learner.random_walk_node:main",
+            "stack = collision_learner.stack:main",
         ],
     },
 )

@@ -1,0 +1,238 @@
+"""``learner``: the self-learning core behind ROS topics.
+
+Subscribes ``range`` and ``odom`` (what the world did at each step) and ``collision``. For every reading it
+publishes ``veto`` (uav_collision_msgs/SafetyVeto, stamped with the reading's step); a forward move that
+arrived safely (odom shows the UAV advanced ``speed`` cells) labels the previous event safe, a collision
+labels it a collision and starts a training phase in a worker thread, after which the learner calls the
+simulator's ``reset``. ``learner/status`` reports phase, counts and test-set metrics. Services
+``learner/retrain`` and ``learner/save`` (std_srvs/Trigger). The speed schedule 1 -> 2 -> 3 follows the
+collisions learnt, as in the in-process loop.
+"""
+
+import math
+import sys
+import threading
+from pathlib import Path
+
+import rclpy
+import torch
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import Range
+from std_srvs.srv import Trigger
+from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
+
+from collision_learner.classifier import CollisionClassifier
+from collision_learner.events import COLLISION, SAFE, ReadingWindow, all_events, true_labels
+from collision_learner.experiment import save_memory
+from collision_learner.memory import EventMemory
+from collision_learner.metrics import Metrics
+from collision_learner.model import ModelConfig
+from collision_learner.policy import SafetyVeto as Veto
+from collision_learner.self_learning import iteration_of, speed_for_run
+from collision_learner.training import Trainer, TrainingConfig
+from uav_grid_sim.commands import stamp_step
+from uav_grid_sim.motion import Pose
+
+
+def pose_of(odom: Odometry, cell_size: float) -> Pose:
+    position, orientation = odom.pose.pose.position, odom.pose.pose.orientation
+    yaw = 2 * math.atan2(orientation.z, orientation.w)
+    return Pose(math.floor(position.x / cell_size), math.floor(position.y / cell_size),
+                round(yaw / (math.pi / 4)) % 8)
+
+
+class LearnerNode(Node):
+    def __init__(self):
+        super().__init__("learner")
+        model_defaults, training_defaults = ModelConfig(), TrainingConfig()
+
+        def parameter(name, default, description):
+            return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+
+        model = ModelConfig(
+            window_length=parameter("window_length", model_defaults.window_length, "readings per event (n)"),
+            max_range=parameter("max_range", model_defaults.max_range, "sensor range in cells"),
+            hidden_size=parameter("hidden_size", model_defaults.hidden_size, "LSTM units"),
+            threshold=parameter("threshold", model_defaults.threshold, "collision probability threshold"),
+            input_scale=parameter("input_scale", model_defaults.input_scale, "cells per network input unit"))
+        training = TrainingConfig(
+            learning_rate=parameter("learning_rate", training_defaults.learning_rate, "Adam learning rate"),
+            batch_size=parameter("batch_size", training_defaults.batch_size, "mini-batch size"),
+            min_epochs=parameter("min_epochs", training_defaults.min_epochs, "epochs a phase trains at least"),
+            min_steps=parameter("min_steps", training_defaults.min_steps, "...or mini-batch steps, whichever first"),
+            max_epochs=parameter("max_epochs", training_defaults.max_epochs, "epochs a phase trains at most"),
+            fit_margin=parameter("fit_margin", training_defaults.fit_margin, "margin that counts memory as fitted"),
+            balance_classes=parameter("balance_classes", training_defaults.balance_classes,
+                                      "weigh collisions by the safe/collision ratio of memory"))
+        seed = parameter("seed", 0, "seed of the weight initialisation and batch order")
+        self.cell_size = parameter("cell_size", 1.0, "metres per cell, as in grid_sim")
+        self.checkpoint_dir = Path(parameter("checkpoint_dir", "learner_checkpoint",
+                                             "folder learner/save writes model.pt and memory.npz to"))
+
+        self.classifier = CollisionClassifier(model, seed)
+        self.trainer = Trainer(self.classifier.network, training, seed)
+        self.memory = EventMemory()
+        self.veto = Veto(self.classifier, self.memory)
+        self.window = ReadingWindow(model.window_length)
+        self.test_events = all_events(model.window_length, model.max_range)
+        self.test_labels = true_labels(self.test_events)
+        self.collisions = 0
+        self.metrics = None
+        self.last_report = None
+        self._lock = threading.Lock()          # memory, window and model against the training thread
+        self._training = self._after_collision = False
+        self._worker = None
+        self._trained = self.create_guard_condition(self._on_trained)
+        self._last = None                      # (step, pose, event or None) of the latest reading
+        self._readings, self._odoms = {}, {}   # step -> Range / Odometry until both of a step are in
+
+        self.veto_publisher = self.create_publisher(SafetyVeto, "veto", 10)
+        self.status_publisher = self.create_publisher(LearnerStatus, "learner/status", 10)
+        self.create_subscription(Odometry, "odom", self._on_odom, 10)
+        self.create_subscription(Range, "range", self._on_range, 10)
+        self.create_subscription(CollisionEvent, "collision", self._on_collision, 10)
+        self.create_service(Trigger, "learner/retrain", self._on_retrain)
+        self.create_service(Trigger, "learner/save", self._on_save)
+        self.reset_client = self.create_client(Trigger, "reset")
+        self.create_timer(0.5, self.publish_status)
+        self.publish_status()
+
+    @property
+    def speed(self) -> int:
+        return speed_for_run(self.collisions)
+
+    def _on_odom(self, odom: Odometry) -> None:
+        self._odoms[stamp_step(odom.header.stamp.sec, odom.header.stamp.nanosec)] = odom
+        self._answer_ready_readings()
+
+    def _on_range(self, reading: Range) -> None:
+        self._readings[stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec)] = reading
+        self._answer_ready_readings()
+
+    def _answer_ready_readings(self) -> None:
+        """A step is handled once both its reading and its odometry are in, in step order."""
+        for step in sorted(s for s in self._readings if s in self._odoms):
+            self._on_step(step, self._readings.pop(step), self._odoms.pop(step))
+        if self._last is not None:          # a half of a step whose other half was lost is never used
+            for pending in (self._readings, self._odoms):
+                for step in [s for s in pending if s <= self._last[0]]:
+                    del pending[step]
+
+    def _on_step(self, step: int, reading: Range, odom: Odometry) -> None:
+        pose = pose_of(odom, self.cell_size)
+        with self._lock:
+            follows = self._last is not None and step == self._last[0] + 1
+            if follows and self._last[2] is not None and pose == self._last[1].advanced(self.speed):
+                self.memory.store(self._last[2], SAFE)      # the forward move from the last event arrived
+            if not follows:
+                self.window.clear()                         # a reset or a gap: never glue readings across it
+            self.window.push(round(reading.range / self.cell_size))
+            event = self.window.event(self.speed) if self.window.full and not self._training else None
+            decision = self.veto.decide(event) if event is not None else None
+            self._last = (step, pose, event)
+        answer = SafetyVeto(stamp=reading.header.stamp, step=step, veto=True,
+                            collision_probability=float("nan"), known=False)
+        if decision is not None:       # no answer yet (window filling, training) forbids forward: fail-safe
+            answer.veto, answer.known = decision.veto, decision.known
+            answer.collision_probability = decision.probability
+        self.veto_publisher.publish(answer)
+
+    def _on_collision(self, collision: CollisionEvent) -> None:
+        with self._lock:
+            if self._training or self._last is None or self._last[2] is None \
+                    or collision.step != self._last[0] + 1:
+                self.get_logger().warning(f"collision at step {collision.step} does not follow a known event; not learnt")
+                return
+            self.memory.store(self._last[2], COLLISION)
+            self._last = None
+        self.get_logger().info(f"collision {self.collisions + 1} at speed {collision.speed}: training")
+        self._start_training(after_collision=True)
+
+    def _start_training(self, after_collision: bool) -> None:
+        """Train in a worker thread; the executor thread keeps answering readings and publishing status."""
+        self._training, self._after_collision = True, after_collision
+        self.publish_status()
+        self._worker = threading.Thread(target=self._train, daemon=True)
+        self._worker.start()
+
+    def _train(self) -> None:
+        with self._lock:
+            events, labels = self.memory.arrays()
+        report = self.trainer.train(events, labels)
+        metrics = Metrics.of(self.classifier.predict(self.test_events), self.test_labels)
+        with self._lock:
+            self.last_report, self.metrics = report, metrics
+            self.veto.model_changed()
+        self._trained.trigger()          # back on the executor thread: _on_trained
+
+    def _on_trained(self) -> None:
+        if self._after_collision:
+            self.collisions += 1
+        self._training = False
+        self.publish_status()
+        if self._after_collision:
+            self.reset_client.call_async(Trigger.Request())
+
+    def _on_retrain(self, request, response):
+        if self._training or not len(self.memory):
+            response.success = False
+            response.message = "already training" if self._training else "memory is empty: nothing to train on"
+            return response
+        self._start_training(after_collision=False)
+        response.success = True
+        response.message = f"training on {len(self.memory)} events; learner/status reports the result"
+        return response
+
+    def wait_for_training(self) -> None:
+        if self._worker is not None:
+            self._worker.join()
+
+    def _on_save(self, request, response):
+        with self._lock:
+            self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+            self.classifier.save(self.checkpoint_dir / "model.pt")
+            save_memory(self.memory, self.checkpoint_dir / "memory.npz")
+        response.success, response.message = True, f"saved model.pt and memory.npz in {self.checkpoint_dir}"
+        return response
+
+    def publish_status(self) -> None:
+        with self._lock:
+            status = LearnerStatus(
+                phase=LearnerStatus.PHASE_TRAINING if self._training else LearnerStatus.PHASE_GATHERING,
+                iteration=iteration_of(self.collisions) if self.collisions else 0, collisions=self.collisions,
+                speed=self.speed, safe_events=self.memory.safe_count, collision_events=self.memory.collision_count,
+                last_loss=self.last_report.loss if self.last_report else float("nan"),
+                last_training_seconds=self.last_report.seconds if self.last_report else float("nan"))
+            if self.metrics:
+                status.precision, status.recall = self.metrics.precision, self.metrics.recall
+                status.accuracy, status.misclassified = self.metrics.accuracy, self.metrics.misclassified
+        status.stamp = self.get_clock().now().to_msg()
+        self.status_publisher.publish(status)
+
+
+def main(args=None) -> int:
+    torch.set_num_threads(1)   # idle OpenMP workers spin; they would steal the cores the other nodes need
+    rclpy.init(args=args)
+    try:
+        node = LearnerNode()
+    except (ValueError, ParameterException) as error:
+        print(f"learner: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)     # single-threaded: rclpy's multi-threaded executor answered readings 40x slower
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.wait_for_training()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

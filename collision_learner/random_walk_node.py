@@ -1,0 +1,150 @@
+"""``random_walk``: the controller. Turns a full round at the start of every run to fill the learner's
+window, then picks uniformly among the actions the learner's veto for the current reading allows.
+
+It never moves forward without a veto answer for the current reading: an answer for another step is
+stale, and one that does not come within ``veto_timeout`` seconds counts as a veto. Forward moves use
+the speed schedule 1 -> 2 -> 3, one run per collision, like the learner. It starts the first run itself
+(``reset``) once the learner is listening; after a collision it waits, publishing nothing, until the
+learner has trained and reset the world.
+"""
+
+import re
+import sys
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import Twist
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import Range
+from std_srvs.srv import Trigger
+from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
+
+from collision_learner.policy import choose_action
+from collision_learner.self_learning import speed_for_run
+from uav_grid_sim.commands import Command, encode_twist, stamp_step
+from uav_grid_sim.motion import HEADING_COUNT, Action
+
+
+class RandomWalkNode(Node):
+    def __init__(self):
+        super().__init__("random_walk")
+        seed = self.declare_parameter("seed", 0, ParameterDescriptor(description="seed of the walk")).value
+        self.cell_size = self.declare_parameter("cell_size", 1.0, ParameterDescriptor(
+            description="metres per cell, as in grid_sim")).value
+        self.veto_timeout = self.declare_parameter("veto_timeout", 1.0, ParameterDescriptor(
+            description="seconds to wait for the veto of a reading before treating it as a veto")).value
+        self.rng = np.random.default_rng(seed)
+        self.collisions = 0
+        self.run_start_step = None      # readings before this step belong to an earlier run
+        self.turns_left = 0
+        self.current_step = None
+        self.latest_step = None         # of any reading, even one that arrived before its run began
+        self.acted_step = None
+        self.learner_seen = False
+        self.vetoes = {}
+        self.commands = self.create_publisher(Twist, "cmd_vel", 10)
+        self.create_subscription(Range, "range", self._on_range, 10)
+        self.create_subscription(SafetyVeto, "veto", self._on_veto, 10)
+        self.create_subscription(CollisionEvent, "collision", self._on_collision, 10)
+        self.create_subscription(LearnerStatus, "learner/status", self._on_status, 10)
+        self.reset_client = self.create_client(Trigger, "reset")
+        self._start_timer = self.create_timer(0.1, self._start_when_learner_listens)
+        self._timeout_timer = None
+
+    def _on_status(self, status: LearnerStatus) -> None:
+        self.learner_seen = True
+
+    def _start_when_learner_listens(self) -> None:
+        if not (self.learner_seen and self.reset_client.service_is_ready() and self.count_subscribers("range") >= 2
+                and self.count_subscribers("odom") >= 1):
+            return
+        self._start_timer.cancel()
+        self.reset_client.call_async(Trigger.Request()).add_done_callback(self._on_first_reset)
+
+    def _on_first_reset(self, future) -> None:
+        match = re.search(r"at step (\d+)", future.result().message)
+        self._begin_run(int(match.group(1)))
+        if self.latest_step is not None and self.latest_step >= self.run_start_step:
+            self.current_step = self.latest_step     # the reset's reading came before the reply
+        self._decide()
+
+    def _begin_run(self, first_step: int) -> None:
+        self.run_start_step, self.turns_left = first_step, HEADING_COUNT
+        self.vetoes = {step: veto for step, veto in self.vetoes.items() if step >= first_step}
+
+    def _on_range(self, reading: Range) -> None:
+        step = stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec)
+        self.latest_step = step
+        if self.run_start_step is not None and step >= self.run_start_step:
+            self.current_step = step
+            self._decide()
+
+    def _on_veto(self, veto: SafetyVeto) -> None:
+        self.vetoes[veto.step] = veto
+        self._decide()
+
+    def _on_collision(self, collision: CollisionEvent) -> None:
+        self.collisions += 1
+        self._begin_run(collision.step + 1)   # the learner's reset after training starts the next run
+        self.current_step = None
+
+    def _decide(self) -> None:
+        """Act on the current reading once the learner has answered it (in lockstep, the turn waits too,
+        so the learner's window holds every reading of the turn)."""
+        step = self.current_step
+        if step is None or step == self.acted_step:
+            return
+        veto = self.vetoes.pop(step, None)
+        if veto is None:
+            if self._timeout_timer is None:
+                self._timeout_timer = self.create_timer(self.veto_timeout, self._on_veto_timeout)
+            return
+        self._act(veto.veto, step)
+
+    def _on_veto_timeout(self) -> None:
+        self._cancel_timeout()
+        if self.current_step is not None and self.current_step != self.acted_step:
+            self.get_logger().warning(f"no veto for the reading of step {self.current_step}: not moving forward")
+            self._act(True, self.current_step)
+
+    def _act(self, vetoed: bool, step: int) -> None:
+        if self.turns_left:
+            self.turns_left -= 1
+            self._send(Command(Action.ROTATE_LEFT), step)
+            return
+        action = choose_action(vetoed, self.rng)
+        speed = speed_for_run(self.collisions)
+        self._send(Command(action, speed if action == Action.FORWARD else None), step)
+
+    def _send(self, command: Command, step: int) -> None:
+        self._cancel_timeout()
+        self.acted_step = step
+        twist = Twist()
+        (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y, twist.angular.z) = \
+            encode_twist(command, self.cell_size)
+        self.commands.publish(twist)
+
+    def _cancel_timeout(self) -> None:
+        if self._timeout_timer is not None:
+            self._timeout_timer.cancel()
+            self.destroy_timer(self._timeout_timer)
+            self._timeout_timer = None
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = RandomWalkNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

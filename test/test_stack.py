@@ -1,0 +1,82 @@
+"""The whole stack over real DDS: lockstep equivalence with the in-process loop, and the fail-safe controller."""
+
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from geometry_msgs.msg import Twist  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from sensor_msgs.msg import Range  # noqa: E402
+from uav_collision_msgs.msg import LearnerStatus, SafetyVeto  # noqa: E402
+
+from collision_learner.classifier import load_classifier  # noqa: E402
+from collision_learner.experiment import load_memory  # noqa: E402
+from collision_learner.self_learning import SelfLearner  # noqa: E402
+from ros_processes import EXECUTABLES, NodeProcess, ros_environment  # noqa: E402
+from uav_grid_sim.commands import stamp_step  # noqa: E402
+from uav_grid_sim.grid import generate_map  # noqa: E402
+from uav_grid_sim.world import World  # noqa: E402
+
+
+def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path):
+    environment = ros_environment(tmp_path / "log")
+    checkpoint = tmp_path / "checkpoint"
+    run = subprocess.run([str(EXECUTABLES / "stack"), "--iterations", "3", "--checkpoint-dir", str(checkpoint)],
+                         env=environment, capture_output=True, text=True, timeout=240)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "iteration   3  collisions    9" in run.stdout
+
+    import torch
+    torch.set_num_threads(1)
+    learner = SelfLearner(World(generate_map(seed=0)), seed=0)
+    records = [learner.learn_next_collision() for _ in range(9)]
+    memory = load_memory(checkpoint / "memory.npz")
+    events, labels = memory.arrays()
+    expected_events, expected_labels = learner.memory.arrays()
+    assert np.array_equal(events, expected_events) and np.array_equal(labels, expected_labels)
+    classifier = load_classifier(checkpoint / "model.pt")
+    assert np.allclose(classifier.predict_proba(learner.test_events),
+                       learner.classifier.predict_proba(learner.test_events), atol=1e-6)
+    last = next(line for line in run.stdout.splitlines() if "collisions    9" in line)
+    assert f"misclassified {records[-1].metrics['misclassified']} " in last
+    assert f"{records[-1].safe_events} safe / {records[-1].collision_events} collision" in last
+
+
+def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path):
+    environment = ros_environment(tmp_path / "log")
+    os.environ.update({k: environment[k] for k in ("ROS_DOMAIN_ID", "ROS_LOG_DIR", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    rclpy.init()
+    node = rclpy.create_node("fake_learner")
+    commands, readings = [], []
+    node.create_subscription(Twist, "cmd_vel", commands.append, 10)
+    vetoes = node.create_publisher(SafetyVeto, "veto", 10)
+    status = node.create_publisher(LearnerStatus, "learner/status", 10)
+
+    def answer_the_previous_step(reading):
+        readings.append(reading)
+        step = stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec)
+        if step % 2:       # odd steps: a stale answer (for the step before, and allowing forward); even: none
+            vetoes.publish(SafetyVeto(step=step - 1, veto=False, known=True))
+
+    node.create_subscription(Range, "range", answer_the_previous_step, 10)
+    node.create_subscription(Odometry, "odom", lambda odom: None, 10)      # the controller waits for a learner
+    sim = NodeProcess("grid_sim", environment)
+    walker = NodeProcess("random_walk", environment, "-p", "veto_timeout:=0.05")
+    try:
+        deadline = time.monotonic() + 30
+        while len(commands) < 20 and time.monotonic() < deadline:
+            status.publish(LearnerStatus())
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert len(commands) >= 20, walker.output()
+        assert all(c.linear.x == 0.0 and abs(c.angular.z) > 0 for c in commands)
+        assert "no veto for the reading of step" in walker.output()
+    finally:
+        walker.stop()
+        sim.stop()
+        node.destroy_node()
+        rclpy.shutdown()

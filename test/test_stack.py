@@ -1,5 +1,6 @@
 """The whole stack over real DDS: lockstep equivalence with the in-process loop, and the fail-safe controller."""
 
+import math
 import os
 import subprocess
 import sys
@@ -12,14 +13,15 @@ rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
-from uav_collision_msgs.msg import LearnerStatus, SafetyVeto  # noqa: E402
+from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # noqa: E402
 
 from collision_learner.classifier import load_classifier  # noqa: E402
 from collision_learner.experiment import load_memory  # noqa: E402
 from collision_learner.self_learning import SelfLearner  # noqa: E402
 from ros_processes import EXECUTABLES, NodeProcess, ros_environment  # noqa: E402
-from uav_grid_sim.commands import stamp_step  # noqa: E402
+from uav_grid_sim.commands import stamp_step, step_stamp  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
+from uav_grid_sim.motion import SPEEDS  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
 
@@ -78,5 +80,59 @@ def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path):
     finally:
         walker.stop()
         sim.stop()
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path):
+    environment = ros_environment(tmp_path / "log")
+    os.environ.update({k: environment[k] for k in ("ROS_DOMAIN_ID", "ROS_LOG_DIR", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    rclpy.init()
+    node = rclpy.create_node("fake_sim")
+    ranges = node.create_publisher(Range, "range", 10)
+    odoms = node.create_publisher(Odometry, "odom", 10)
+    collisions = node.create_publisher(CollisionEvent, "collision", 10)
+    answers, statuses = {}, []
+    node.create_subscription(SafetyVeto, "veto", lambda v: answers.__setitem__(v.step, v), 10)
+    node.create_subscription(LearnerStatus, "learner/status", statuses.append, 10)
+    learner = NodeProcess("learner", environment)
+
+    def spin_until(condition, timeout=20.0):
+        deadline = time.monotonic() + timeout
+        while not condition() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.02)
+        return condition()
+
+    def publish_step(step, reading, heading):
+        sec, nanosec = step_stamp(step)
+        message = Range(range=float(reading))
+        message.header.stamp.sec, message.header.stamp.nanosec = sec, nanosec
+        odom = Odometry()
+        odom.header.stamp = message.header.stamp
+        odom.pose.pose.position.x = odom.pose.pose.position.y = 12.5
+        odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = math.sin(heading * math.pi / 8), math.cos(heading * math.pi / 8)
+        ranges.publish(message)
+        odoms.publish(odom)
+        assert spin_until(lambda: step in answers), learner.output()
+        return answers[step]
+
+    try:
+        assert spin_until(lambda: statuses and node.count_subscribers("range") >= 1), learner.output()
+        turn = [publish_step(step, reading, step % 8) for step, reading in enumerate([9, 6, 4, 1], start=1)]
+        assert [a.veto for a in turn] == [True, True, False, False]     # filling window: fail-safe veto
+        assert not turn[-1].known and math.isnan(turn[-1].collision_probability)
+        for learnt, speed in enumerate(SPEEDS, start=1):      # one collision at each speed brings speed 1 back
+            first = 10 * learnt
+            if learnt > 1:
+                for step, reading in enumerate([9, 6, 4, speed], start=first):
+                    publish_step(step, reading, step % 8)
+            collisions.publish(CollisionEvent(step=first + 4 if learnt > 1 else 5, x=12, y=12, speed=speed))
+            assert spin_until(lambda: statuses[-1].collisions == learnt
+                              and statuses[-1].phase == LearnerStatus.PHASE_GATHERING), learner.output()
+        assert statuses[-1].collision_events == 3 and statuses[-1].safe_events == 0
+        again = [publish_step(step, reading, step % 8) for step, reading in enumerate([9, 6, 4, 1], start=50)]
+        assert again[-1].known and again[-1].veto and again[-1].collision_probability >= 0.5
+    finally:
+        learner.stop()
         node.destroy_node()
         rclpy.shutdown()

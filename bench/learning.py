@@ -10,7 +10,6 @@ Run: .venv/bin/python bench/learning.py [--seeds 10] [--iterations 50]; writes b
 """
 
 import argparse
-import json
 import os
 import statistics
 import subprocess

@@ -14,12 +14,9 @@ import sys
 import threading
 from pathlib import Path
 
-import rclpy
 import torch
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import Range
 from std_srvs.srv import Trigger
@@ -36,6 +33,7 @@ from collision_learner.self_learning import iteration_of, speed_for_run
 from collision_learner.training import Trainer, TrainingConfig
 from uav_grid_sim.commands import stamp_step
 from uav_grid_sim.motion import Pose
+from uav_grid_sim.node_main import run_node
 
 
 def pose_of(odom: Odometry, cell_size: float) -> Pose:
@@ -187,9 +185,10 @@ class LearnerNode(Node):
         response.message = f"training on {len(self.memory)} events; learner/status reports the result"
         return response
 
-    def wait_for_training(self) -> None:
+    def destroy_node(self) -> None:
         if self._worker is not None:
-            self._worker.join()
+            self._worker.join()          # a phase in flight finishes; its thread must not outlive rclpy
+        super().destroy_node()
 
     def _on_save(self, request, response):
         with self._lock:
@@ -216,22 +215,7 @@ class LearnerNode(Node):
 
 def main(args=None) -> int:
     torch.set_num_threads(1)   # idle OpenMP workers spin; they would steal the cores the other nodes need
-    rclpy.init(args=args)
-    try:
-        node = LearnerNode()
-    except (ValueError, ParameterException) as error:
-        print(f"learner: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)     # single-threaded: rclpy's multi-threaded executor answered readings 40x slower
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.wait_for_training()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node("learner", LearnerNode, args)
 
 
 if __name__ == "__main__":

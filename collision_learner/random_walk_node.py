@@ -12,10 +12,8 @@ import re
 import sys
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Twist
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import Range
 from std_srvs.srv import Trigger
@@ -25,6 +23,7 @@ from collision_learner.policy import choose_action
 from collision_learner.self_learning import speed_for_run
 from uav_grid_sim.commands import Command, encode_twist, stamp_step
 from uav_grid_sim.motion import HEADING_COUNT, Action
+from uav_grid_sim.node_main import run_node
 
 
 class RandomWalkNode(Node):
@@ -134,16 +133,7 @@ class RandomWalkNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = RandomWalkNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node("random_walk", RandomWalkNode, args)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import LearnerStatus
 
-from collision_learner.report import PAPER_TABLE_I
+from collision_learner.report import table_one, table_one_markdown
 from uav_grid_sim.motion import SPEEDS
 
 PACKAGE = "uav_collision_learning"
@@ -75,8 +75,7 @@ def main(argv=None) -> int:
     save_client = node.create_client(Trigger, "learner/save")
     processes = start_nodes(params_file, arguments.checkpoint_dir)
     target = arguments.iterations * len(SPEEDS)
-    started, shown = time.monotonic(), 0
-    best = {"accuracy": (0.0, 0), "precision": (0.0, 0), "recall": (0.0, 0)}
+    started, records = time.monotonic(), []
     try:
         while True:
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -86,16 +85,15 @@ def main(argv=None) -> int:
             if not statuses:
                 continue
             status = statuses[-1]
-            if status.collisions > shown and status.phase == LearnerStatus.PHASE_GATHERING:
-                shown = status.collisions
-                for metric in best:
-                    if getattr(status, metric) > best[metric][0]:
-                        best[metric] = (getattr(status, metric), status.iteration)
+            if status.collisions > len(records) and status.phase == LearnerStatus.PHASE_GATHERING:
+                records.append({"iteration": status.iteration, "metrics": {
+                    "precision": status.precision, "recall": status.recall, "accuracy": status.accuracy,
+                    "misclassified": status.misclassified}})
                 print(f"iteration {status.iteration:3d}  collisions {status.collisions:4d}  memory "
                       f"{status.safe_events} safe / {status.collision_events} collision  accuracy "
                       f"{100 * status.accuracy:.2f}%  misclassified {status.misclassified}  "
                       f"({time.monotonic() - started:.0f} s)", flush=True)
-            if shown >= target:
+            if len(records) >= target:
                 break
         if save_client.wait_for_service(timeout_sec=5):
             future = save_client.call_async(Trigger.Request())
@@ -108,10 +106,13 @@ def main(argv=None) -> int:
         stop_nodes(processes)
         node.destroy_node()
         rclpy.try_shutdown()
-    print("\nbest within the run (iteration first reached), next to the paper's best trial:")
-    for metric, (value, iteration) in best.items():
-        paper_value, paper_iteration = max(PAPER_TABLE_I[metric])
-        print(f"  {metric:9s} {100 * value:6.2f}% ({iteration})   paper {100 * paper_value:6.2f}% ({paper_iteration})")
+    if records:
+        final = records[-1]["metrics"]
+        print(f"\nafter iteration {records[-1]['iteration']}: precision {100 * final['precision']:.2f}%, recall "
+              f"{100 * final['recall']:.2f}%, accuracy {100 * final['accuracy']:.2f}%, "
+              f"{final['misclassified']} events of the all-events test set misclassified\n")
+        iterations = min(arguments.iterations, 50)
+        print(table_one_markdown(table_one([{"collisions": records}], iterations), iterations))
     return 0
 
 

@@ -11,12 +11,9 @@ simulated stamp k * 0.1 s.
 import math
 import sys
 
-import rclpy
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Range
@@ -24,9 +21,10 @@ from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import CollisionEvent
 
 from uav_grid_sim.commands import CommandError, decode_twist, step_stamp
-from uav_grid_sim.grid import MapError, generate_map, load_map
+from uav_grid_sim.grid import generate_map, load_map
 from uav_grid_sim.motion import SPEEDS, Action
 from uav_grid_sim.world import World
+from uav_grid_sim.node_main import run_node
 
 RANGE_FRAME, MAP_FRAME, BODY_FRAME = "range_sensor", "map", "base_link"
 
@@ -164,21 +162,7 @@ class GridSimNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = GridSimNode()
-    except (MapError, ValueError, ParameterException) as error:
-        print(f"grid_sim: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node("grid_sim", GridSimNode, args)
 
 
 if __name__ == "__main__":

@@ -32,7 +32,7 @@ from collision_learner.policy import SafetyVeto as Veto
 from collision_learner.self_learning import iteration_of, speed_for_run
 from collision_learner.training import Trainer, TrainingConfig
 from uav_grid_sim.commands import stamp_step
-from uav_grid_sim.motion import Pose
+from uav_grid_sim.motion import HEADING_COUNT, Pose
 from uav_grid_sim.node_main import run_node
 
 
@@ -40,7 +40,7 @@ def pose_of(odom: Odometry, cell_size: float) -> Pose:
     position, orientation = odom.pose.pose.position, odom.pose.pose.orientation
     yaw = 2 * math.atan2(orientation.z, orientation.w)
     return Pose(math.floor(position.x / cell_size), math.floor(position.y / cell_size),
-                round(yaw / (math.pi / 4)) % 8)
+                round(yaw / (math.pi / 4)) % HEADING_COUNT)
 
 
 class LearnerNode(Node):

@@ -70,29 +70,30 @@ def main(argv=None) -> int:
         parser.error(f"argument --params-file: no such file {params_file!r}")
     rclpy.init()
     node = rclpy.create_node("stack_monitor")
-    statuses = []
-    node.create_subscription(LearnerStatus, "learner/status", statuses.append, 10)
+    started, records = time.monotonic(), []
+
+    def on_status(status: LearnerStatus) -> None:
+        """Each training phase ends with a gathering status for its collision count: one record each."""
+        if status.collisions <= len(records) or status.phase != LearnerStatus.PHASE_GATHERING:
+            return
+        records.append({"iteration": status.iteration, "metrics": {
+            "precision": status.precision, "recall": status.recall, "accuracy": status.accuracy,
+            "misclassified": status.misclassified}})
+        print(f"iteration {status.iteration:3d}  collisions {status.collisions:4d}  memory "
+              f"{status.safe_events} safe / {status.collision_events} collision  accuracy "
+              f"{100 * status.accuracy:.2f}%  misclassified {status.misclassified}  "
+              f"({time.monotonic() - started:.0f} s)", flush=True)
+
+    node.create_subscription(LearnerStatus, "learner/status", on_status, 10)
     save_client = node.create_client(Trigger, "learner/save")
     processes = start_nodes(params_file, arguments.checkpoint_dir)
     target = arguments.iterations * len(SPEEDS)
-    started, records = time.monotonic(), []
     try:
         while True:
             rclpy.spin_once(node, timeout_sec=0.1)
             if any(p.poll() is not None for p in processes):
                 print("stack: a node exited; stopping", file=sys.stderr)
                 return 1
-            if not statuses:
-                continue
-            status = statuses[-1]
-            if status.collisions > len(records) and status.phase == LearnerStatus.PHASE_GATHERING:
-                records.append({"iteration": status.iteration, "metrics": {
-                    "precision": status.precision, "recall": status.recall, "accuracy": status.accuracy,
-                    "misclassified": status.misclassified}})
-                print(f"iteration {status.iteration:3d}  collisions {status.collisions:4d}  memory "
-                      f"{status.safe_events} safe / {status.collision_events} collision  accuracy "
-                      f"{100 * status.accuracy:.2f}%  misclassified {status.misclassified}  "
-                      f"({time.monotonic() - started:.0f} s)", flush=True)
             if len(records) >= target:
                 break
         if save_client.wait_for_service(timeout_sec=5):

@@ -65,20 +65,26 @@ class Trainer:
         self._generator = torch.Generator().manual_seed(seed)
         self._initial_state = {k: v.clone() for k, v in network.state_dict().items()}
         self._optimizer = self._new_optimizer()
-        self._loss = nn.BCEWithLogitsLoss()
 
     def _new_optimizer(self) -> torch.optim.Adam:
         # fused: one kernel for all parameters, ~20 % faster a step on a model this small
         return torch.optim.Adam(self.network.parameters(), lr=self.config.learning_rate, fused=True)
 
-    def _fit(self, inputs: torch.Tensor, targets: torch.Tensor) -> tuple[float, bool]:
+    def _loss_for(self, targets: torch.Tensor) -> nn.BCEWithLogitsLoss:
+        """Binary cross-entropy; with balance_classes, collisions weigh safe/collision times more in this memory."""
+        if not self.config.balance_classes:
+            return nn.BCEWithLogitsLoss()
+        collisions = float(targets.sum())
+        return nn.BCEWithLogitsLoss(pos_weight=torch.tensor((len(targets) - collisions) / max(collisions, 1.0)))
+
+    def _fit(self, inputs: torch.Tensor, targets: torch.Tensor, loss_function) -> tuple[float, bool]:
         """(mean loss over memory, whether every event is fitted with the margin)."""
         with torch.no_grad():
             logits = self.network(inputs)
             probabilities = torch.sigmoid(logits)
         margin = self.config.fit_margin
         fitted = torch.where(targets > 0.5, probabilities >= 0.5 + margin, probabilities <= 0.5 - margin)
-        return float(self._loss(logits, targets)), bool(torch.all(fitted))
+        return float(loss_function(logits, targets)), bool(torch.all(fitted))
 
     def train(self, events: np.ndarray, labels: np.ndarray) -> TrainingReport:
         started = time.perf_counter()
@@ -87,21 +93,18 @@ class Trainer:
             self._optimizer = self._new_optimizer()
         inputs = scale_events(events, self.network.config)
         targets = torch.as_tensor(labels, dtype=torch.float32)
-        if self.config.balance_classes:
-            collisions = float(targets.sum())
-            collision_weight = (len(targets) - collisions) / max(collisions, 1.0)
-            self._loss = nn.BCEWithLogitsLoss(pos_weight=torch.tensor(collision_weight))
+        loss_function = self._loss_for(targets)
         epochs, steps, fitted, loss = 0, 0, False, float("nan")
         self.network.train()
         while epochs < self.config.max_epochs:
             for batch in torch.randperm(len(inputs), generator=self._generator).split(self.config.batch_size):
                 self._optimizer.zero_grad()
-                self._loss(self.network(inputs[batch]), targets[batch]).backward()
+                loss_function(self.network(inputs[batch]), targets[batch]).backward()
                 self._optimizer.step()
                 steps += 1
             epochs += 1
             if epochs >= self.config.min_epochs or (self.config.min_steps and steps >= self.config.min_steps):
-                loss, fitted = self._fit(inputs, targets)
+                loss, fitted = self._fit(inputs, targets, loss_function)
                 if fitted:
                     break
         self.network.eval()

@@ -1,14 +1,20 @@
 """Benchmark of the ROS stack (issue: ROS 2 stack), side by side with the in-process loop.
 
-- wall time of a 50-iteration learning run (seed 0): in-process ``SelfLearner`` vs ``stack`` in lockstep;
-- reading-to-veto latency over loopback DDS, p50 and p99, timed by this process (it hears both topics);
-- lockstep steps per second while walking (steps / (wall time - training time)).
+- wall time of a 50-iteration learning run (seed 0): in-process ``SelfLearner`` vs the ``stack`` command in
+  lockstep, alternated --repeats times because this 2-core machine is noisy; medians and their ratio. The
+  stack is timed from its launch to its exit (node start-up and shut-down included); its probe hears only
+  ``collision`` and ``learner/status``, a few hundred messages, so it does not slow the walk;
+- lockstep steps per second while walking, from that run: the steps between the first and the last
+  collision heard, over the time between them less the training phases (training -> gathering status);
+- reading-to-veto latency, p50 and p99, in a separate run of --latency-iterations: its probe hears every
+  ``range`` and ``veto``, which adds a subscriber to both.
 
 Run: scripts/ros-env .venv/bin/python bench/ros_stack.py [--iterations 50]; writes bench/out/ros_stack.json.
 """
 
 import argparse
 import os
+import statistics
 import subprocess
 import tempfile
 import time
@@ -18,7 +24,7 @@ import numpy as np
 import rclpy
 import torch
 from sensor_msgs.msg import Range
-from uav_collision_msgs.msg import LearnerStatus, SafetyVeto
+from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
 from collision_learner.experiment import write_json
 from collision_learner.self_learning import SelfLearner
@@ -37,48 +43,87 @@ def in_process_seconds(iterations: int) -> float:
     return time.perf_counter() - started
 
 
-def stack_figures(iterations: int) -> dict:
-    os.environ.setdefault("ROS_DOMAIN_ID", "87")
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    rclpy.init()
-    node = rclpy.create_node("bench_probe")
-    reading_times, veto_times, training = {}, {}, {}
-    node.create_subscription(Range, "range", lambda m: reading_times.setdefault(
-        stamp_step(m.header.stamp.sec, m.header.stamp.nanosec), time.perf_counter()), 10)
-    node.create_subscription(SafetyVeto, "veto", lambda m: veto_times.setdefault(m.step, time.perf_counter()), 10)
-    node.create_subscription(LearnerStatus, "learner/status", lambda s: training.__setitem__(
-        s.collisions, s.last_training_seconds), 10)
+def run_stack(node, iterations: int) -> float:
+    """Runs the stack command to its exit while ``node`` spins; returns the wall time."""
     with tempfile.TemporaryDirectory() as checkpoint:
         started = time.perf_counter()
         stack = subprocess.Popen(["stack", "--iterations", str(iterations), "--checkpoint-dir", checkpoint],
                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         while stack.poll() is None:
             rclpy.spin_once(node, timeout_sec=0.01)
-        wall = time.perf_counter() - started
+        if stack.returncode:
+            raise SystemExit(f"stack exited with code {stack.returncode}")
+        return time.perf_counter() - started
+
+
+def timed_stack_run(iterations: int) -> dict:
+    node = rclpy.create_node("bench_wall_probe")
+    collisions, phases, training = [], [], {}    # (step, time); [start, end] of each training phase
+
+    def on_status(status: LearnerStatus) -> None:
+        now = time.perf_counter()
+        if status.phase == LearnerStatus.PHASE_TRAINING and (not phases or len(phases[-1]) == 2):
+            phases.append([now])
+        elif status.phase == LearnerStatus.PHASE_GATHERING and phases and len(phases[-1]) == 1:
+            phases[-1].append(now)
+            training[status.collisions] = status.last_training_seconds
+
+    node.create_subscription(CollisionEvent, "collision", lambda c: collisions.append((c.step, time.perf_counter())), 50)
+    node.create_subscription(LearnerStatus, "learner/status", on_status, 50)
+    wall = run_stack(node, iterations)
     node.destroy_node()
-    rclpy.shutdown()
+    (first_step, first), (last_step, last) = collisions[0], collisions[-1]
+    training_time = sum(end - start for start, end in (p for p in phases if len(p) == 2) if first <= start < last)
+    return {"seconds": wall, "steps": last_step, "training_seconds": sum(training.values()),
+            "steps_per_second_walking": (last_step - first_step) / (last - first - training_time)}
+
+
+def latency_run(iterations: int) -> dict:
+    node = rclpy.create_node("bench_latency_probe")
+    reading_times, veto_times = {}, {}
+    node.create_subscription(Range, "range", lambda m: reading_times.setdefault(
+        stamp_step(m.header.stamp.sec, m.header.stamp.nanosec), time.perf_counter()), 10)
+    node.create_subscription(SafetyVeto, "veto", lambda m: veto_times.setdefault(m.step, time.perf_counter()), 10)
+    run_stack(node, iterations)
+    node.destroy_node()
     latencies = np.array([veto_times[s] - reading_times[s] for s in veto_times if s in reading_times]) * 1e3
-    training_seconds = sum(v for v in training.values() if np.isfinite(v))
-    return {"stack_seconds": wall, "steps": len(reading_times), "training_seconds": training_seconds,
-            "latency_ms_p50": float(np.percentile(latencies, 50)), "latency_ms_p99": float(np.percentile(latencies, 99)),
-            "steps_per_second_walking": len(reading_times) / max(wall - training_seconds, 1e-9)}
+    return {"readings": len(latencies), "latency_ms_p50": float(np.percentile(latencies, 50)),
+            "latency_ms_p99": float(np.percentile(latencies, 99)), "latency_ms_max": float(latencies.max())}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--iterations", type=int, default=50)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--latency-iterations", type=int, default=20)
     options = parser.parse_args()
-    figures = {"iterations": options.iterations, "in_process_seconds": in_process_seconds(options.iterations)}
-    figures.update(stack_figures(options.iterations))
+    os.environ.setdefault("ROS_DOMAIN_ID", "87")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rclpy.init()
+    in_process, stacks = [], []
+    for _ in range(options.repeats):
+        in_process.append(in_process_seconds(options.iterations))
+        stacks.append(timed_stack_run(options.iterations))
+    latency = latency_run(options.latency_iterations)
+    rclpy.shutdown()
+    figures = {"iterations": options.iterations, "in_process_seconds": in_process,
+               "stack_runs": stacks, "latency": latency,
+               "in_process_median": statistics.median(in_process),
+               "stack_median": statistics.median(s["seconds"] for s in stacks),
+               "steps_per_second_median": statistics.median(s["steps_per_second_walking"] for s in stacks)}
     folder = Path(__file__).parent / "out"
     folder.mkdir(exist_ok=True)
     write_json(figures, folder / "ros_stack.json")
-    print(f"{options.iterations} iterations, seed 0: in-process {figures['in_process_seconds']:.1f} s, "
-          f"ROS stack {figures['stack_seconds']:.1f} s (x{figures['stack_seconds'] / figures['in_process_seconds']:.2f}, "
-          f"of which {figures['training_seconds']:.1f} s training)")
-    print(f"reading-to-veto latency: p50 {figures['latency_ms_p50']:.2f} ms, p99 {figures['latency_ms_p99']:.2f} ms "
-          f"over {figures['steps']} readings")
-    print(f"lockstep steps per second while walking: {figures['steps_per_second_walking']:.0f}")
+    ratio = figures["stack_median"] / figures["in_process_median"]
+    print(f"{options.iterations} iterations, seed 0, median of {options.repeats}: in-process "
+          f"{figures['in_process_median']:.1f} s, ROS stack {figures['stack_median']:.1f} s (x{ratio:.2f})")
+    for index, (alone, stack) in enumerate(zip(in_process, stacks), start=1):
+        print(f"  run {index}: in-process {alone:.1f} s | stack {stack['seconds']:.1f} s, {stack['steps']} steps, "
+              f"{stack['training_seconds']:.1f} s training, {stack['steps_per_second_walking']:.0f} steps/s walking")
+    print(f"lockstep steps per second while walking: {figures['steps_per_second_median']:.0f} (median)")
+    print(f"reading-to-veto latency over {latency['readings']} readings ({options.latency_iterations} iterations): "
+          f"p50 {latency['latency_ms_p50']:.2f} ms, p99 {latency['latency_ms_p99']:.2f} ms, "
+          f"max {latency['latency_ms_max']:.2f} ms")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,3 @@
-"""Self-supervised collision learning: events, the dynamic dataset, the LSTM, training and the loop (no ROS)."""
+"""Self-supervised collision learning: events, the dynamic dataset, the LSTM, training and the loop (no ROS).
 
-from collision_learner.classifier import CollisionClassifier, load_classifier
-
-__all__ = ["CollisionClassifier", "load_classifier"]
+No imports here: the controller node uses the torch-free modules and must not pay for importing torch."""

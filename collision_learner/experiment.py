@@ -1,7 +1,7 @@
 """``experiment``: independent self-learning trials, reproducing the paper's Table I and Fig. 3.
 
 Writes into ``--out``: results.json, table1.md, fig3_movements.png, metrics.png, map.png, map.txt, and
-per trial trial_<k>/model.pt (load with ``load_classifier``) and trial_<k>/memory.npz (``load_memory``).
+per trial trial_<k>/model.pt (load with ``classifier.load_classifier``) and trial_<k>/memory.npz (``memory.load_memory``).
 results.json is rewritten after every finished trial, so a crash loses at most the trials still running.
 """
 
@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from collision_learner.memory import EventMemory
+from collision_learner.memory import EventMemory, save_memory
 from collision_learner.model import ModelConfig
 from collision_learner.plots import plot_map, plot_metrics, plot_movements
 from collision_learner.report import first_perfect_iteration, table_one, table_one_markdown
@@ -57,17 +57,6 @@ class TrialSpec:
     eval_steps: int
     max_moves_per_collision: int
     out: str
-
-
-def save_memory(memory: EventMemory, path) -> None:
-    events, labels = memory.arrays()
-    np.savez(path, events=events, labels=labels)
-
-
-def load_memory(path) -> EventMemory:
-    """The memory (dynamic dataset) saved as trial_<k>/memory.npz."""
-    with np.load(path) as saved:
-        return EventMemory.from_arrays(saved["events"], saved["labels"])
 
 
 def run_trial(spec: TrialSpec, progress=None) -> dict:

@@ -24,12 +24,11 @@ from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
 from collision_learner.classifier import CollisionClassifier
 from collision_learner.events import COLLISION, SAFE, ReadingWindow, all_events, true_labels
-from collision_learner.experiment import save_memory
-from collision_learner.memory import EventMemory
+from collision_learner.memory import EventMemory, save_memory
 from collision_learner.metrics import Metrics
 from collision_learner.model import ModelConfig
 from collision_learner.policy import SafetyVeto as Veto
-from collision_learner.self_learning import iteration_of, speed_for_run
+from collision_learner.schedule import iteration_of, speed_for_run
 from collision_learner.training import Trainer, TrainingConfig
 from uav_grid_sim.commands import stamp_step
 from uav_grid_sim.motion import HEADING_COUNT, Pose
@@ -84,7 +83,6 @@ class LearnerNode(Node):
         self._lock = threading.Lock()          # memory, window and model against the training thread
         self._training = self._after_collision = False
         self._worker = None
-        self._trained = self.create_guard_condition(self._on_trained)
         self._last = None                      # (step, pose, event or None) of the latest reading
         self._readings, self._odoms = {}, {}   # step -> Range / Odometry until both of a step are in
 
@@ -158,6 +156,8 @@ class LearnerNode(Node):
         self._worker.start()
 
     def _train(self) -> None:
+        """The worker thread. It ends the phase itself: the events executor has no guard conditions to hand
+        the end back to the executor thread, and publishing and calling a service are thread-safe."""
         with self._lock:
             events, labels = self.memory.arrays()
         report = self.trainer.train(events, labels)
@@ -165,12 +165,9 @@ class LearnerNode(Node):
         with self._lock:
             self.last_report, self.metrics = report, metrics
             self.veto.model_changed()
-        self._trained.trigger()          # back on the executor thread: _on_trained
-
-    def _on_trained(self) -> None:
-        if self._after_collision:
-            self.collisions += 1
-        self._training = False
+            if self._after_collision:
+                self.collisions += 1
+            self._training = False
         self.publish_status()
         if self._after_collision:
             self.reset_client.call_async(Trigger.Request())

@@ -51,3 +51,14 @@ class EventMemory:
         for event, label in zip(np.asarray(events).tolist(), np.asarray(labels).tolist()):
             memory.store(tuple(event), label)
         return memory
+
+
+def save_memory(memory: EventMemory, path) -> None:
+    events, labels = memory.arrays()
+    np.savez(path, events=events, labels=labels)
+
+
+def load_memory(path) -> EventMemory:
+    """A memory saved by ``save_memory`` (trial_<k>/memory.npz, the learner's checkpoint)."""
+    with np.load(path) as saved:
+        return EventMemory.from_arrays(saved["events"], saved["labels"])

@@ -5,14 +5,19 @@ action among those the answer allows. The in-process loop, the ROS nodes and the
 use these two pieces, so they decide identically.
 """
 
+from __future__ import annotations
+
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from collision_learner.classifier import CollisionClassifier
 from collision_learner.events import Event
 from collision_learner.memory import EventMemory
 from uav_grid_sim.motion import ROTATIONS, Action
+
+if TYPE_CHECKING:   # the controller node imports this module and needs no torch
+    from collision_learner.classifier import CollisionClassifier
 
 ALL_ACTIONS = (*ROTATIONS, Action.FORWARD)
 

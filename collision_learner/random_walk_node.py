@@ -20,7 +20,7 @@ from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
 from collision_learner.policy import choose_action
-from collision_learner.self_learning import speed_for_run
+from collision_learner.schedule import speed_for_run
 from uav_grid_sim.commands import Command, encode_twist, stamp_step
 from uav_grid_sim.motion import HEADING_COUNT, Action
 from uav_grid_sim.node_main import run_node
@@ -50,7 +50,7 @@ class RandomWalkNode(Node):
         self.create_subscription(LearnerStatus, "learner/status", self._on_status, 10)
         self.reset_client = self.create_client(Trigger, "reset")
         self._start_timer = self.create_timer(0.1, self._start_when_learner_listens)
-        self._timeout_timer = None
+        self._timeout_timer = self.create_timer(self.veto_timeout, self._on_veto_timeout, autostart=False)
 
     def _on_status(self, status: LearnerStatus) -> None:
         self.learner_seen = True
@@ -97,13 +97,13 @@ class RandomWalkNode(Node):
             return
         veto = self.vetoes.pop(step, None)
         if veto is None:
-            if self._timeout_timer is None:
-                self._timeout_timer = self.create_timer(self.veto_timeout, self._on_veto_timeout)
+            if self._timeout_timer.is_canceled():      # armed while a reading waits for its veto
+                self._timeout_timer.reset()
             return
         self._act(veto.veto, step)
 
     def _on_veto_timeout(self) -> None:
-        self._cancel_timeout()
+        self._timeout_timer.cancel()
         if self.current_step is not None and self.current_step != self.acted_step:
             self.get_logger().warning(f"no veto for the reading of step {self.current_step}: not moving forward")
             self._act(True, self.current_step)
@@ -118,18 +118,12 @@ class RandomWalkNode(Node):
         self._send(Command(action, speed if action == Action.FORWARD else None), step)
 
     def _send(self, command: Command, step: int) -> None:
-        self._cancel_timeout()
+        self._timeout_timer.cancel()
         self.acted_step = step
         twist = Twist()
         (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y, twist.angular.z) = \
             encode_twist(command, self.cell_size)
         self.commands.publish(twist)
-
-    def _cancel_timeout(self) -> None:
-        if self._timeout_timer is not None:
-            self._timeout_timer.cancel()
-            self.destroy_timer(self._timeout_timer)
-            self._timeout_timer = None
 
 
 def main(args=None) -> int:

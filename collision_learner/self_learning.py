@@ -17,31 +17,12 @@ from collision_learner.memory import EventMemory
 from collision_learner.metrics import Metrics
 from collision_learner.model import ModelConfig
 from collision_learner.policy import SafetyVeto, choose_action
+from collision_learner.schedule import iteration_of, speed_for_run, start_run
 from collision_learner.training import Trainer, TrainingConfig
-from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Action
+from uav_grid_sim.motion import Action
 from uav_grid_sim.world import World
 
 DEFAULT_MAX_MOVES_PER_COLLISION = 500_000
-
-
-def speed_for_run(collisions_so_far: int) -> int:
-    """The speed schedule: 1 for the first run, then the next speed after every collision."""
-    return SPEEDS[collisions_so_far % len(SPEEDS)]
-
-
-def iteration_of(collision_number: int) -> int:
-    """One iteration is one collision learnt at each speed; collision numbers start at 1."""
-    return (collision_number - 1) // len(SPEEDS) + 1
-
-
-def start_run(world: World, window: ReadingWindow, speed: int) -> int:
-    """Reset to the start and turn one full round so the window holds real readings; returns the moves made."""
-    world.reset()
-    world.set_speed(speed)
-    window.clear()
-    for _ in range(HEADING_COUNT):
-        window.push(world.step(Action.ROTATE_LEFT).reading)
-    return HEADING_COUNT
 
 
 @dataclass(frozen=True)

@@ -47,14 +47,17 @@ def start_nodes(params_file: str, checkpoint_dir: str) -> list:
 
 
 def stop_nodes(processes: list) -> None:
-    for process in processes:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-    for process in processes:
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
+    """The controller first, so no step is in flight while the learner and the simulator shut down."""
+    *others, controller = processes
+    for group in ([controller], others):
+        for process in group:
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+        for process in group:
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
 
 
 def main(argv=None) -> int:

@@ -10,6 +10,7 @@ phase, 14.5 with 40. The step budget of 160 only shortens phases once memory out
 the median stayed 14.5 (one seed moved from 37 to 43) and the 3 x 50 run fell from 79 s to 53 s.
 """
 
+import math
 import time
 from dataclasses import asdict, dataclass
 
@@ -58,6 +59,38 @@ class TrainingReport:
     fitted: bool      # the stopping rule's fit criterion was met (else max_epochs ran out)
 
 
+class Adam:
+    """Adam (Kingma and Ba, 2015; torch.optim's defaults) over a list of tensors.
+
+    Not torch.optim.Adam: building any torch.optim optimiser imports torch._dynamo, ~3 s of every
+    learner start. The foreach updates keep a step as cheap as torch's fused Adam on this small model."""
+
+    def __init__(self, parameters, learning_rate: float, betas=(0.9, 0.999), eps: float = 1e-8):
+        self.parameters = list(parameters)
+        self.learning_rate, self.betas, self.eps = learning_rate, betas, eps
+        self.steps = 0
+        self.first_moments = [torch.zeros_like(p) for p in self.parameters]
+        self.second_moments = [torch.zeros_like(p) for p in self.parameters]
+
+    def zero_grad(self) -> None:
+        for parameter in self.parameters:
+            parameter.grad = None
+
+    @torch.no_grad()
+    def step(self) -> None:
+        self.steps += 1
+        beta1, beta2 = self.betas
+        gradients = [p.grad for p in self.parameters]
+        torch._foreach_lerp_(self.first_moments, gradients, 1 - beta1)
+        torch._foreach_mul_(self.second_moments, beta2)
+        torch._foreach_addcmul_(self.second_moments, gradients, gradients, 1 - beta2)
+        denominators = torch._foreach_sqrt(self.second_moments)
+        torch._foreach_div_(denominators, math.sqrt(1 - beta2 ** self.steps))
+        torch._foreach_add_(denominators, self.eps)
+        torch._foreach_addcdiv_(self.parameters, self.first_moments, denominators,
+                                -self.learning_rate / (1 - beta1 ** self.steps))
+
+
 class Trainer:
     def __init__(self, network: CollisionLSTM, config: TrainingConfig, seed: int):
         self.network = network
@@ -66,9 +99,8 @@ class Trainer:
         self._initial_state = {k: v.clone() for k, v in network.state_dict().items()}
         self._optimizer = self._new_optimizer()
 
-    def _new_optimizer(self) -> torch.optim.Adam:
-        # fused: one kernel for all parameters, ~20 % faster a step on a model this small
-        return torch.optim.Adam(self.network.parameters(), lr=self.config.learning_rate, fused=True)
+    def _new_optimizer(self) -> Adam:
+        return Adam(self.network.parameters(), self.config.learning_rate)
 
     def _loss_for(self, targets: torch.Tensor) -> nn.BCEWithLogitsLoss:
         """Binary cross-entropy; with balance_classes, collisions weigh safe/collision times more in this memory."""

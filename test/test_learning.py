@@ -5,10 +5,11 @@ import pytest
 
 from collision_learner.classifier import load_classifier
 from collision_learner.events import COLLISION
-from collision_learner.experiment import load_memory, main
-from collision_learner.memory import EventMemory
+from collision_learner.experiment import main
+from collision_learner.memory import EventMemory, load_memory
 from collision_learner.policy import ALL_ACTIONS, SafetyVeto, choose_action
-from collision_learner.self_learning import SelfLearner, evaluation_walk, iteration_of, speed_for_run
+from collision_learner.schedule import iteration_of, speed_for_run
+from collision_learner.self_learning import SelfLearner, evaluation_walk
 from collision_learner.training import Trainer, TrainingConfig
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.motion import ROTATIONS

@@ -15,7 +15,7 @@ from sensor_msgs.msg import Range  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # noqa: E402
 
 from collision_learner.classifier import load_classifier  # noqa: E402
-from collision_learner.experiment import load_memory  # noqa: E402
+from collision_learner.memory import load_memory  # noqa: E402
 from collision_learner.self_learning import SelfLearner  # noqa: E402
 from ros_processes import EXECUTABLES, NodeProcess, ros_environment  # noqa: E402
 from uav_grid_sim.commands import stamp_step, step_stamp  # noqa: E402

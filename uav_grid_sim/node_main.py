@@ -5,12 +5,17 @@ import sys
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+
+WAIT_SLICE_SECONDS = 1.0
 
 
 def run_node(name: str, make_node, args=None) -> int:
     """Spin the node ``make_node()`` builds; a bad parameter or map is one line on stderr and exit code 2.
 
-    Single-threaded on purpose: rclpy's multi-threaded executor answered readings 40x slower."""
+    rclpy's C++ events executor: the lockstep stack walks 2.5x faster than with the single-threaded executor
+    (1,099 against 440 steps/s, bench/ros_stack.py), and the multi-threaded one was slower still. Its ``spin()``
+    and an unbounded ``spin_once()`` never ran a timer here (rclpy 7.1.6), so it spins in bounded slices."""
     rclpy.init(args=args)
     try:
         node = make_node()
@@ -18,8 +23,11 @@ def run_node(name: str, make_node, args=None) -> int:
         print(f"{name}: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    executor = EventsExecutor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=WAIT_SLICE_SECONDS)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

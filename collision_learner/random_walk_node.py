@@ -21,7 +21,7 @@ from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
 from collision_learner.policy import choose_action
 from collision_learner.schedule import speed_for_run
-from uav_grid_sim.commands import Command, encode_twist, stamp_step
+from uav_grid_sim.commands import Command, fill_twist, stamp_step
 from uav_grid_sim.motion import HEADING_COUNT, Action
 from uav_grid_sim.node_main import run_node
 
@@ -120,10 +120,7 @@ class RandomWalkNode(Node):
     def _send(self, command: Command, step: int) -> None:
         self._timeout_timer.cancel()
         self.acted_step = step
-        twist = Twist()
-        (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y, twist.angular.z) = \
-            encode_twist(command, self.cell_size)
-        self.commands.publish(twist)
+        self.commands.publish(fill_twist(Twist(), command, self.cell_size))
 
 
 def main(args=None) -> int:

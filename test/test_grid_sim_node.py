@@ -15,7 +15,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent  # noqa: E402
 
 from ros_processes import EXECUTABLES, NodeProcess, ros_environment  # noqa: E402
-from uav_grid_sim.commands import Command, encode_twist, stamp_step  # noqa: E402
+from uav_grid_sim.commands import Command, fill_twist, stamp_step  # noqa: E402
 from uav_grid_sim.grid import parse_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
@@ -51,10 +51,7 @@ class Probe:
         return condition()
 
     def send(self, command=None, **fields):
-        twist = Twist()
-        if command is not None:
-            (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y,
-                                                               twist.angular.z) = encode_twist(command, 1.0)
+        twist = fill_twist(Twist(), command, 1.0) if command is not None else Twist()
         for path, value in fields.items():
             group, axis = path.split("_")
             setattr(getattr(twist, group), axis, value)
@@ -162,6 +159,26 @@ def test_a_bad_cmd_vel_is_rejected_and_the_world_does_not_step(sim, fields, logg
     assert stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec) == \
         stamp_step(before.header.stamp.sec, before.header.stamp.nanosec) + 1
     assert reading.range == pytest.approx(4) and yaw(odom) == pytest.approx(math.pi / 4)
+
+
+def test_at_a_fixed_step_rate_only_the_latest_command_of_a_tick_is_applied(ros, tmp_path):
+    map_file = tmp_path / "map.txt"
+    map_file.write_text(MAP)
+    process = NodeProcess("grid_sim", ros, "-p", f"map_file:={map_file}", "-p", "step_rate:=2.0")
+    probe = Probe()
+    try:
+        assert probe.spin_until(lambda: probe.reset_client.service_is_ready(), timeout=15), process.output()
+        probe.reset()
+        assert probe.spin_until(lambda: probe.odoms)
+        seen = len(probe.odoms)
+        for command in (LEFT, LEFT, LEFT, RIGHT):    # one burst, well inside one 0.5 s tick
+            probe.send(command)
+        assert probe.spin_until(lambda: len(probe.odoms) > seen, timeout=3)
+        assert not probe.spin_until(lambda: len(probe.odoms) > seen + 1, timeout=1.2)   # no command, no step
+        assert yaw(probe.odoms[-1]) == pytest.approx(7 * math.pi / 4)   # RIGHT, the latest, from facing east
+    finally:
+        probe.node.destroy_node()
+        assert process.stop() == 0, process.output()
 
 
 def test_map_is_a_latched_occupancy_grid(sim):

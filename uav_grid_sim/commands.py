@@ -70,6 +70,13 @@ def encode_twist(command: Command, cell_size: float) -> tuple:
     return (0.0, 0.0, 0.0), (0.0, 0.0, turn)
 
 
+def fill_twist(twist, command: Command, cell_size: float):
+    """Writes the command into a geometry_msgs/Twist (anything with linear and angular x, y, z); returns it."""
+    (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y, twist.angular.z) = \
+        encode_twist(command, cell_size)
+    return twist
+
+
 def step_stamp(step: int) -> tuple:
     """(sec, nanosec) of a step on the simulated clock."""
     return divmod(step * STEP_PERIOD_NS, 1_000_000_000)

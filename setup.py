@@ -14,6 +14,8 @@ setup(
     ],
     python_requires=">=3.10",
     install_requires=["setuptools"],
+    # bench/peers.py: the deep-RL peers; `.venv/bin/pip install -e '.[peers]'` (torch stays the pinned CPU build)
+    extras_require={"peers": ["stable-baselines3==2.9.2"]},
     zip_safe=True,
     maintainer="uav_collision_learning maintainers",
     description="Self-supervised collision learning for a simulated UAV (ROS 2 Jazzy, Python)",
@@ -24,6 +26,7 @@ setup(
             "grid_sim = uav_grid_sim.sim_node:main",
             "learner = collision_learner.learner_node:main",
             "random_walk = collision_learner.random_walk_node:main",
+            "rerun_viz = collision_learner.rerun_viz_node:main",
             "stack = collision_learner.stack:main",
         ],
     },

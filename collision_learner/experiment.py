@@ -57,6 +57,7 @@ class TrialSpec:
     eval_steps: int
     max_moves_per_collision: int
     out: str
+    rerun: dict = None        # open_recording()'s sink for this trial's live view; None: no view
 
 
 def run_trial(spec: TrialSpec, progress=None) -> dict:
@@ -66,14 +67,22 @@ def run_trial(spec: TrialSpec, progress=None) -> dict:
     grid = spec.map.build(spec.map_seed)
     learner = SelfLearner(World(grid, spec.model.max_range), spec.model, spec.training, spec.seed,
                           spec.max_moves_per_collision)
+    if spec.rerun is not None:
+        from collision_learner.rerun_view import RunView, open_recording   # rerun only when a view is asked for
+        learner.view = RunView(open_recording(**spec.rerun))
+        learner.view.map(grid.blocked, grid.start)
     records = []
-    while learner.collisions < spec.iterations * len(SPEEDS):
-        record = learner.learn_next_collision()
-        if record is None:
-            break
-        records.append(record.to_dict())
-        if progress is not None:
-            progress.put(1)
+    try:
+        while learner.collisions < spec.iterations * len(SPEEDS):
+            record = learner.learn_next_collision()
+            if record is None:
+                break
+            records.append(record.to_dict())
+            if progress is not None:
+                progress.put(1)
+    finally:
+        if learner.view is not None:
+            learner.view.close()
     folder = Path(spec.out) / f"trial_{spec.trial}"
     folder.mkdir(parents=True, exist_ok=True)
     learner.classifier.save(folder / "model.pt")
@@ -169,7 +178,23 @@ def build_parser() -> argparse.ArgumentParser:
                      help="weigh collision events by the safe/collision ratio of memory in the loss")
     net.add_argument("--cold-start", action="store_true",
                      help="re-initialise the network before every training phase instead of continuing from the last")
+    view = parser.add_argument_group("live view in Rerun (trial 1)").add_mutually_exclusive_group()
+    view.add_argument("--rerun-save", metavar="PATH", help="save the recording to an .rrd file (open: rerun PATH)")
+    view.add_argument("--rerun-spawn", action="store_true", help="spawn a Rerun viewer and stream to it")
+    view.add_argument("--rerun-connect", metavar="URL", help="stream to a running viewer, e.g. "
+                      "rerun+http://127.0.0.1:9876/proxy")
+    view.add_argument("--rerun-serve", action="store_true",
+                      help="serve the recording on loopback over gRPC and print its URL (for rerun or a browser)")
     return parser
+
+
+def rerun_sink(arguments):
+    """The sink options for open_recording(), or None when no live view was asked for."""
+    if arguments.rerun_save:
+        return {"save": arguments.rerun_save}
+    if arguments.rerun_spawn or arguments.rerun_serve:
+        return {"spawn": arguments.rerun_spawn, "serve": arguments.rerun_serve}
+    return {"connect": arguments.rerun_connect} if arguments.rerun_connect else None
 
 
 def specs_from_arguments(arguments) -> list:
@@ -188,7 +213,7 @@ def specs_from_arguments(arguments) -> list:
                       map_seed=arguments.seed + k if arguments.map_per_trial else arguments.seed,
                       map=map_spec, model=model, training=training, iterations=arguments.iterations,
                       eval_steps=arguments.eval_steps, max_moves_per_collision=arguments.max_moves_per_collision,
-                      out=arguments.out)
+                      out=arguments.out, rerun=rerun_sink(arguments) if k == 0 else None)
             for k in range(arguments.trials)]
 
 

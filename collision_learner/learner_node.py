@@ -9,7 +9,6 @@ simulator's ``reset``. ``learner/status`` reports phase, counts and test-set met
 collisions learnt, as in the in-process loop.
 """
 
-import math
 import sys
 import threading
 from pathlib import Path
@@ -30,16 +29,9 @@ from collision_learner.model import ModelConfig
 from collision_learner.policy import SafetyVeto as Veto
 from collision_learner.schedule import iteration_of, speed_for_run
 from collision_learner.training import Trainer, TrainingConfig
-from uav_grid_sim.commands import stamp_step
-from uav_grid_sim.motion import HEADING_COUNT, Pose
+from uav_grid_sim.commands import StepHalves, pose_of, stamp_step
+from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.node_main import run_node
-
-
-def pose_of(odom: Odometry, cell_size: float) -> Pose:
-    position, orientation = odom.pose.pose.position, odom.pose.pose.orientation
-    yaw = 2 * math.atan2(orientation.z, orientation.w)
-    return Pose(math.floor(position.x / cell_size), math.floor(position.y / cell_size),
-                round(yaw / (math.pi / 4)) % HEADING_COUNT)
 
 
 class LearnerNode(Node):
@@ -66,6 +58,8 @@ class LearnerNode(Node):
             balance_classes=parameter("balance_classes", training_defaults.balance_classes,
                                       "weigh collisions by the safe/collision ratio of memory"))
         seed = parameter("seed", 0, "seed of the weight initialisation and batch order")
+        self.iterations = parameter("iterations", 0, (
+            "after this many iterations the learner stops resetting the world, so the run ends there (0: never)"))
         self.cell_size = parameter("cell_size", 1.0, "metres per cell, as in grid_sim")
         self.checkpoint_dir = Path(parameter("checkpoint_dir", "learner_checkpoint",
                                              "folder learner/save writes model.pt and memory.npz to"))
@@ -84,7 +78,7 @@ class LearnerNode(Node):
         self._training = self._after_collision = False
         self._worker = None
         self._last = None                      # (step, pose, event or None) of the latest reading
-        self._readings, self._odoms = {}, {}   # step -> Range / Odometry until both of a step are in
+        self._halves = StepHalves()
 
         self.veto_publisher = self.create_publisher(SafetyVeto, "veto", 10)
         self.status_publisher = self.create_publisher(LearnerStatus, "learner/status", 10)
@@ -102,21 +96,13 @@ class LearnerNode(Node):
         return speed_for_run(self.collisions)
 
     def _on_odom(self, odom: Odometry) -> None:
-        self._odoms[stamp_step(odom.header.stamp.sec, odom.header.stamp.nanosec)] = odom
-        self._answer_ready_readings()
+        for step in self._halves.add(stamp_step(odom.header.stamp.sec, odom.header.stamp.nanosec), odometry=odom):
+            self._on_step(*step)
 
     def _on_range(self, reading: Range) -> None:
-        self._readings[stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec)] = reading
-        self._answer_ready_readings()
-
-    def _answer_ready_readings(self) -> None:
-        """A step is handled once both its reading and its odometry are in, in step order."""
-        for step in sorted(s for s in self._readings if s in self._odoms):
-            self._on_step(step, self._readings.pop(step), self._odoms.pop(step))
-        if self._last is not None:          # a half of a step whose other half was lost is never used
-            for pending in (self._readings, self._odoms):
-                for step in [s for s in pending if s <= self._last[0]]:
-                    del pending[step]
+        for step in self._halves.add(stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec),
+                                     reading=reading):
+            self._on_step(*step)
 
     def _on_step(self, step: int, reading: Range, odom: Odometry) -> None:
         pose = pose_of(odom, self.cell_size)
@@ -169,7 +155,7 @@ class LearnerNode(Node):
                 self.collisions += 1
             self._training = False
         self.publish_status()
-        if self._after_collision:
+        if self._after_collision and not (self.iterations and self.collisions >= self.iterations * len(SPEEDS)):
             self.reset_client.call_async(Trigger.Request())
 
     def _on_retrain(self, request, response):

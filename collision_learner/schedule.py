@@ -17,11 +17,16 @@ def iteration_of(collision_number: int) -> int:
     return (collision_number - 1) // len(SPEEDS) + 1
 
 
-def start_run(world: World, window: ReadingWindow, speed: int) -> int:
-    """Reset to the start and turn one full round so the window holds real readings; returns the moves made."""
+def start_run(world: World, window: ReadingWindow, speed: int, on_step=None) -> int:
+    """Reset to the start and turn one full round so the window holds real readings; returns the moves made.
+
+    ``on_step(k, result)`` sees the turn's steps, k = 1 .. 8."""
     world.reset()
     world.set_speed(speed)
     window.clear()
-    for _ in range(HEADING_COUNT):
-        window.push(world.step(Action.ROTATE_LEFT).reading)
+    for k in range(1, HEADING_COUNT + 1):
+        result = world.step(Action.ROTATE_LEFT)
+        window.push(result.reading)
+        if on_step is not None:
+            on_step(k, result)
     return HEADING_COUNT

@@ -61,6 +61,7 @@ class SelfLearner:
         self.test_labels = true_labels(self.test_events)
         self.moves = 0
         self.collisions = 0
+        self.view = None     # a rerun_view.RunView, or anything with its methods, to watch the run
 
     def evaluate(self) -> Metrics:
         return Metrics.of(self.classifier.predict(self.test_events), self.test_labels)
@@ -68,16 +69,25 @@ class SelfLearner:
     def learn_next_collision(self) -> Optional[CollisionRecord]:
         """Walk until a collision, learn it; None if none came within max_moves_per_collision moves."""
         speed = speed_for_run(self.collisions)
-        run_moves = start_run(self.world, self.window, speed)
+        view, first_step = self.view, self.moves
+        if view is not None:
+            view.reset(first_step)
+        run_moves = start_run(self.world, self.window, speed,
+                              (lambda k, r: view.step(first_step + k, r.pose, r.reading)) if view else None)
         while run_moves < self.max_moves_per_collision:
             event = self.window.event(speed)
-            action = choose_action(self.veto.decide(event).veto, self.rng)
+            decision = self.veto.decide(event)
+            action = choose_action(decision.veto, self.rng)
             result = self.world.step(action)
             run_moves += 1
+            if view is not None and not result.collided:
+                view.step(first_step + run_moves, result.pose, result.reading, decision.probability)
             if action == Action.FORWARD and (result.collided or event not in self.memory):
                 self.memory.store(event, COLLISION if result.collided else SAFE)
             if result.collided:
                 self.moves += run_moves
+                if view is not None:
+                    view.collision(self.moves, result.pose, speed, event)
                 return self._learn(event, result.pose, speed)
             self.window.push(result.reading)
         self.moves += run_moves
@@ -85,13 +95,20 @@ class SelfLearner:
 
     def _learn(self, event, pose, speed) -> CollisionRecord:
         self.collisions += 1
+        if self.view is not None:
+            self.view.training(self.moves, started=True)
         report = self.trainer.train(*self.memory.arrays())
         self.veto.model_changed()
-        return CollisionRecord(
+        record = CollisionRecord(
             collision=self.collisions, iteration=iteration_of(self.collisions), speed=speed, moves=self.moves,
             event=event, pose=(pose.x, pose.y, pose.heading), safe_events=self.memory.safe_count,
             collision_events=self.memory.collision_count, training=asdict(report),
             metrics=self.evaluate().summary())
+        if self.view is not None:
+            self.view.training(self.moves, started=False, summary=f"{report.epochs} epochs, loss {report.loss:.4f}")
+            self.view.learnt(record.iteration, self.moves, record.metrics, report.loss, report.seconds,
+                             record.safe_events, record.collision_events, self.moves)
+        return record
 
 
 @dataclass(frozen=True)

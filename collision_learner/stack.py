@@ -1,4 +1,5 @@
-"""``stack``: grid_sim, learner and random_walk as three processes, until N iterations or Ctrl-C.
+"""``stack``: grid_sim, learner and random_walk as three processes (and rerun_viz, the live view), until N
+iterations or Ctrl-C.
 
 Prints the progress from ``learner/status``; at the end asks the learner to save its checkpoint (model
 and memory) and prints the best metrics next to the paper's Table I.
@@ -20,7 +21,7 @@ from collision_learner.report import table_one, table_one_markdown
 from uav_grid_sim.motion import SPEEDS
 
 PACKAGE = "uav_collision_learning"
-NODES = ("grid_sim", "learner", "random_walk")
+LISTEN_TIMEOUT_SECONDS = 60
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,24 +33,46 @@ def build_parser() -> argparse.ArgumentParser:
                         help="ROS parameters file for the three nodes (default: the package's config/stack.yaml)")
     parser.add_argument("--checkpoint-dir", default="learner_checkpoint",
                         help="where the learner saves model.pt and memory.npz at the end")
+    view = parser.add_argument_group("live view in Rerun (a fourth node, rerun_viz)").add_mutually_exclusive_group()
+    view.add_argument("--rerun-save", metavar="PATH", default="rerun_run.rrd",
+                      help="record the run to this .rrd file; open it with: rerun PATH")
+    view.add_argument("--rerun-spawn", action="store_true", help="spawn a Rerun viewer instead")
+    view.add_argument("--rerun-connect", metavar="URL", help="stream to a running viewer instead")
+    view.add_argument("--rerun-serve", action="store_true", help="serve on loopback instead (the URL is printed)")
+    view.add_argument("--no-rerun", action="store_true", help="no live view")
     return parser
 
 
-def start_nodes(params_file: str, checkpoint_dir: str) -> list:
-    executables = Path(get_package_prefix(PACKAGE)) / "lib" / PACKAGE
-    processes = []
-    for name in NODES:
-        arguments = ["--ros-args", "--params-file", params_file]
-        if name == "learner":
-            arguments += ["-p", f"checkpoint_dir:={checkpoint_dir}"]
-        processes.append(subprocess.Popen([str(executables / name), *arguments]))
-    return processes
+def viz_parameters(arguments) -> list:
+    """rerun_viz's -p options for the chosen sink, or None for no view."""
+    if arguments.no_rerun:
+        return None
+    if arguments.rerun_spawn:
+        return ["-p", "spawn:=true"]
+    if arguments.rerun_connect:
+        return ["-p", f"connect:={arguments.rerun_connect}"]
+    if arguments.rerun_serve:
+        return ["-p", "serve:=true"]
+    return ["-p", f"save:={Path(arguments.rerun_save).resolve()}"]
 
 
-def stop_nodes(processes: list) -> None:
-    """The controller first, so no step is in flight while the learner and the simulator shut down."""
-    *others, controller = processes
-    for group in ([controller], others):
+def start_node(name: str, params_file: str, *parameters: str) -> subprocess.Popen:
+    executable = Path(get_package_prefix(PACKAGE)) / "lib" / PACKAGE / name
+    return subprocess.Popen([str(executable), "--ros-args", "--params-file", params_file, *parameters])
+
+
+def start_world(params_file: str, checkpoint_dir: str, iterations: int, viz: list) -> list:
+    """[controller (started later), simulator and learner, viewer]: the groups in the order they stop."""
+    watchers = [start_node("rerun_viz", params_file, *viz)] if viz is not None else []
+    return [[], [start_node("grid_sim", params_file),
+                 start_node("learner", params_file, "-p", f"checkpoint_dir:={checkpoint_dir}",
+                            "-p", f"iterations:={iterations}")], watchers]
+
+
+def stop_nodes(groups: list) -> None:
+    """Group by group: the controller first, so no step is in flight while the others shut down, and the
+    viewer last, so it sees everything."""
+    for group in groups:
         for process in group:
             if process.poll() is None:
                 process.send_signal(signal.SIGINT)
@@ -89,9 +112,21 @@ def main(argv=None) -> int:
 
     node.create_subscription(LearnerStatus, "learner/status", on_status, 10)
     save_client = node.create_client(Trigger, "learner/save")
-    processes = start_nodes(params_file, arguments.checkpoint_dir)
+    groups = start_world(params_file, arguments.checkpoint_dir, arguments.iterations, viz_parameters(arguments))
+    processes = [process for group in groups for process in group]
     target = arguments.iterations * len(SPEEDS)
     try:
+        # The controller starts once the learner and the viewer listen: a viewer discovered late (DDS
+        # discovery takes 2-3 s here) would miss the first steps.
+        deadline = time.monotonic() + LISTEN_TIMEOUT_SECONDS
+        while node.count_subscribers("range") < len(processes) - 1:
+            rclpy.spin_once(node, timeout_sec=0.05)
+            if any(p.poll() is not None for p in processes) or time.monotonic() > deadline:
+                print(f"stack: the learner and viewer did not come up within {LISTEN_TIMEOUT_SECONDS} s; stopping",
+                      file=sys.stderr)
+                return 1
+        groups[0].append(start_node("random_walk", params_file))
+        processes.append(groups[0][0])
         while True:
             rclpy.spin_once(node, timeout_sec=0.1)
             if any(p.poll() is not None for p in processes):
@@ -107,7 +142,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("\nstack: interrupted", file=sys.stderr)
     finally:
-        stop_nodes(processes)
+        stop_nodes(groups)
         node.destroy_node()
         rclpy.try_shutdown()
     if records:
@@ -117,6 +152,9 @@ def main(argv=None) -> int:
               f"{final['misclassified']} events of the all-events test set misclassified\n")
         iterations = min(arguments.iterations, 50)
         print(table_one_markdown(table_one([{"collisions": records}], iterations), iterations))
+    if viz_parameters(arguments) is not None and not (arguments.rerun_spawn or arguments.rerun_connect
+                                                      or arguments.rerun_serve):
+        print(f"\nthe run in Rerun: {arguments.rerun_save} (open it with: scripts/ros-env rerun {arguments.rerun_save})")
     return 0
 
 

@@ -21,3 +21,6 @@ random_walk:
     seed: 0
     cell_size: 1.0
     veto_timeout: 1.0
+rerun_viz:
+  ros__parameters:
+    cell_size: 1.0

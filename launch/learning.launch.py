@@ -1,4 +1,5 @@
-"""The three nodes of the stack with one parameters file (for a full ROS 2 install: ros2 launch)."""
+"""The nodes of the stack with one parameters file (for a full ROS 2 install: ros2 launch); rerun_viz records
+to rerun_run.rrd in the working directory."""
 
 import os
 
@@ -14,7 +15,7 @@ def generate_launch_description():
     parameters = LaunchConfiguration("params_file")
     return LaunchDescription([
         DeclareLaunchArgument("params_file", default_value=default_parameters,
-                              description="parameters of grid_sim, learner and random_walk"),
+                              description="parameters of grid_sim, learner, random_walk and rerun_viz"),
         *[Node(package="uav_collision_learning", executable=name, name=name, parameters=[parameters], output="screen")
-          for name in ("grid_sim", "learner", "random_walk")],
+          for name in ("grid_sim", "learner", "rerun_viz", "random_walk")],
     ])

@@ -18,6 +18,7 @@ from collision_learner.classifier import load_classifier  # noqa: E402
 from collision_learner.memory import load_memory  # noqa: E402
 from collision_learner.self_learning import SelfLearner  # noqa: E402
 from ros_processes import EXECUTABLES, NodeProcess, ros_environment  # noqa: E402
+from test_rerun_view import rows_per_entity  # noqa: E402
 from uav_grid_sim.commands import stamp_step, step_stamp  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import SPEEDS  # noqa: E402
@@ -26,9 +27,9 @@ from uav_grid_sim.world import World  # noqa: E402
 
 def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path):
     environment = ros_environment(tmp_path / "log")
-    checkpoint = tmp_path / "checkpoint"
-    run = subprocess.run([str(EXECUTABLES / "stack"), "--iterations", "3", "--checkpoint-dir", str(checkpoint)],
-                         env=environment, capture_output=True, text=True, timeout=240)
+    checkpoint, recording = tmp_path / "checkpoint", tmp_path / "run.rrd"
+    run = subprocess.run([str(EXECUTABLES / "stack"), "--iterations", "3", "--checkpoint-dir", str(checkpoint),
+                          "--rerun-save", str(recording)], env=environment, capture_output=True, text=True, timeout=240)
     assert run.returncode == 0, run.stdout + run.stderr
     assert "iteration   3  collisions    9" in run.stdout
 
@@ -46,6 +47,13 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path)
     last = next(line for line in run.stdout.splitlines() if "collisions    9" in line)
     assert f"misclassified {records[-1].metrics['misclassified']} " in last
     assert f"{records[-1].safe_events} safe / {records[-1].collision_events} collision" in last
+
+    # rerun_viz saw every reading: each step but the 9 colliding ones, plus the reading of each of the 9
+    # resets; grid_sim's very first reading (step 0) comes before anyone listens, or just after.
+    rows = rows_per_entity(recording)
+    assert rows["world/uav"] in (records[-1].moves, records[-1].moves + 1)
+    assert rows["world/collisions"] == rows["metrics/accuracy"] == rows["memory/safe"] == 9
+    assert rows["log"] == 4 * 9
 
 
 def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path):

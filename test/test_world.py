@@ -122,3 +122,13 @@ def test_map_file_round_trips_and_unreadable_file_is_named(tmp_path):
     assert np.array_equal(loaded.blocked, grid.blocked) and loaded.start == grid.start
     with pytest.raises(MapError, match="cannot read map file .*missing.txt"):
         load_map(tmp_path / "missing.txt")
+
+
+def test_step_halves_pair_reading_and_odometry_and_drop_orphans():
+    from uav_grid_sim.commands import StepHalves
+    halves = StepHalves()
+    assert halves.add(5, reading="r5") == []
+    assert halves.add(6, odometry="o6") == []
+    assert halves.add(5, odometry="o5") == [(5, "r5", "o5")]
+    assert halves.add(7, reading="r7") == [] and halves.add(7, odometry="o7") == [(7, "r7", "o7")]
+    assert halves.add(6, reading="r6") == []       # its odometry was dropped once step 7 was complete

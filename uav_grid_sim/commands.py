@@ -1,4 +1,5 @@
-"""How one discrete action travels in a ``geometry_msgs/Twist`` on ``cmd_vel``, and the simulated clock.
+"""How one discrete action travels in a ``geometry_msgs/Twist`` on ``cmd_vel``, how a pose reads from
+``nav_msgs/Odometry``, and the simulated clock.
 
 Plain numbers only (no ROS import), so the simulator, the controller and the tests share one decoder.
 
@@ -14,7 +15,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional
 
-from uav_grid_sim.motion import SPEEDS, Action
+from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Action, Pose
 
 TURN = math.pi / 4
 TOLERANCE = 1e-6
@@ -75,6 +76,36 @@ def fill_twist(twist, command: Command, cell_size: float):
     (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y, twist.angular.z) = \
         encode_twist(command, cell_size)
     return twist
+
+
+def pose_of(odom, cell_size: float) -> Pose:
+    """The cell and heading in a nav_msgs/Odometry from grid_sim (position at the cell centre, yaw)."""
+    position, orientation = odom.pose.pose.position, odom.pose.pose.orientation
+    yaw = 2 * math.atan2(orientation.z, orientation.w)
+    return Pose(math.floor(position.x / cell_size), math.floor(position.y / cell_size),
+                round(yaw / (math.pi / 4)) % HEADING_COUNT)
+
+
+class StepHalves:
+    """A step's reading and odometry travel on two topics; ``add`` returns the steps whose halves are both
+    in, in step order, as (step, reading, odometry). Halves up to a step already handled are dropped:
+    their other half was lost, and they must not be glued to a later step."""
+
+    def __init__(self):
+        self._readings, self._odometry = {}, {}
+
+    def add(self, step: int, reading=None, odometry=None) -> list:
+        if reading is not None:
+            self._readings[step] = reading
+        if odometry is not None:
+            self._odometry[step] = odometry
+        complete = sorted(s for s in self._readings if s in self._odometry)
+        steps = [(s, self._readings.pop(s), self._odometry.pop(s)) for s in complete]
+        if steps:
+            for pending in (self._readings, self._odometry):
+                for stale in [s for s in pending if s <= steps[-1][0]]:
+                    del pending[stale]
+        return steps
 
 
 def step_stamp(step: int) -> tuple:

@@ -1,0 +1,130 @@
+"""``rerun_viz``: watch any run of the stack in Rerun, from its topics alone.
+
+Subscribes ``map``, ``range``, ``odom``, ``veto``, ``collision`` and ``learner/status`` and logs them
+through ``collision_learner.rerun_view`` (the same entities as ``experiment --rerun-*``). A step is
+logged once its reading, odometry and veto are in (without a veto when the next step comes first); a
+step that does not follow the previous one starts a new run. Sink parameters: ``spawn``, ``connect``
+or ``serve`` if set, else ``save`` (an .rrd file, written as the run goes and closed on exit).
+"""
+
+import math
+import sys
+
+import numpy as np
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from sensor_msgs.msg import Range
+from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
+
+from collision_learner.rerun_view import RunView, open_recording
+from uav_grid_sim.commands import StepHalves, pose_of, stamp_step
+from uav_grid_sim.motion import Pose
+from uav_grid_sim.node_main import run_node
+
+DEFAULT_RECORDING = "rerun_run.rrd"
+
+
+class RerunVizNode(Node):
+    def __init__(self):
+        super().__init__("rerun_viz")
+
+        def parameter(name, default, description):
+            return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+
+        save = parameter("save", DEFAULT_RECORDING, "the .rrd file to write (when no other sink is set)")
+        spawn = parameter("spawn", False, "spawn a Rerun viewer and stream to it")
+        connect = parameter("connect", "", "URL of a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
+        serve = parameter("serve", False, "serve the recording over gRPC on loopback (the URL is logged)")
+        self.cell_size = parameter("cell_size", 1.0, "metres per cell, as in grid_sim")
+        if spawn or connect or serve:
+            sink = {"spawn": spawn} if spawn else {"connect": connect} if connect else {"serve": True}
+        elif save:
+            sink = {"save": save}
+        else:
+            raise ValueError("rerun_viz: no sink: set save to a file path, or spawn, connect or serve")
+        self.view = RunView(open_recording(**sink))
+        self.get_logger().info(f"logging the run to Rerun: {sink}")
+        self._halves = StepHalves()
+        self._vetoes = {}                         # step -> probability, for vetoes that beat their step
+        self._waiting = None                      # (step, pose, reading) waiting for its veto
+        self._last_step = None
+        self._new_run = True                      # the next step starts a run: at start-up, after a collision
+        self._steps_seen = 0
+        self._training = False
+        self._learnt = 0
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(OccupancyGrid, "map", self._on_map, latched)
+        self.create_subscription(Range, "range", self._on_range, 10)
+        self.create_subscription(Odometry, "odom", self._on_odom, 10)
+        self.create_subscription(SafetyVeto, "veto", self._on_veto, 10)
+        self.create_subscription(CollisionEvent, "collision", self._on_collision, 10)
+        self.create_subscription(LearnerStatus, "learner/status", self._on_status, 10)
+
+    def _on_map(self, grid: OccupancyGrid) -> None:
+        cells = np.array(grid.data, dtype=np.int16).reshape(grid.info.height, grid.info.width)
+        self.view.map(cells >= 50)
+
+    def _on_range(self, reading: Range) -> None:
+        self._take_steps(self._halves.add(stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec),
+                                          reading=reading))
+
+    def _on_odom(self, odom: Odometry) -> None:
+        self._take_steps(self._halves.add(stamp_step(odom.header.stamp.sec, odom.header.stamp.nanosec),
+                                          odometry=odom))
+
+    def _take_steps(self, steps: list) -> None:
+        for step, reading, odom in steps:
+            self._log_waiting(math.nan)
+            if self._new_run or step != self._last_step + 1:
+                self.view.reset(step)
+                self._new_run = False
+            self._last_step = step
+            self._steps_seen += 1
+            self._waiting = (step, pose_of(odom, self.cell_size), round(reading.range / self.cell_size))
+            if step in self._vetoes:
+                self._log_waiting(self._vetoes.pop(step))
+
+    def _log_waiting(self, probability: float) -> None:
+        if self._waiting is not None:
+            step, pose, reading = self._waiting
+            self.view.step(step, pose, reading, probability)
+            self._waiting = None
+
+    def _on_veto(self, veto: SafetyVeto) -> None:
+        if self._waiting is not None and self._waiting[0] == veto.step:
+            self._log_waiting(veto.collision_probability)
+        else:
+            self._vetoes = {veto.step: veto.collision_probability}
+
+    def _on_collision(self, collision: CollisionEvent) -> None:
+        self._log_waiting(math.nan)
+        self.view.collision(collision.step, Pose(collision.x, collision.y, collision.heading), collision.speed)
+        self._last_step, self._new_run = collision.step, True
+
+    def _on_status(self, status: LearnerStatus) -> None:
+        step = self._last_step or 0
+        if status.phase == LearnerStatus.PHASE_TRAINING and not self._training:
+            self.view.training(step, started=True)
+        elif status.phase == LearnerStatus.PHASE_GATHERING and status.collisions > self._learnt:
+            self.view.training(step, started=False, summary=f"loss {status.last_loss:.4f}")
+            metrics = {"precision": status.precision, "recall": status.recall, "accuracy": status.accuracy,
+                       "misclassified": status.misclassified}
+            self.view.learnt(status.iteration, step, metrics, status.last_loss, status.last_training_seconds,
+                             status.safe_events, status.collision_events, self._steps_seen)
+            self._learnt = status.collisions
+        self._training = status.phase == LearnerStatus.PHASE_TRAINING
+
+    def destroy_node(self) -> None:
+        self._log_waiting(math.nan)
+        self.view.close()
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run_node("rerun_viz", RerunVizNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

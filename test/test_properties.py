@@ -1,7 +1,7 @@
 """Property-based tests (hypothesis) of the two parsers of outside input: the cmd_vel decoder and the map text."""
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from uav_grid_sim.commands import Command, CommandError, decode_twist, encode_twist
@@ -21,6 +21,7 @@ def test_every_action_survives_encoding_and_decoding(command, cell_size):
 
 @settings(max_examples=500)
 @given(st.tuples(any_float, any_float, any_float), st.tuples(any_float, any_float, any_float), cell_sizes)
+@example((8.98846567431158e+307, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5)     # move / cell_size overflowed to inf
 def test_any_twist_is_one_action_or_a_command_error(linear, angular, cell_size):
     try:
         command = decode_twist(linear, angular, cell_size)

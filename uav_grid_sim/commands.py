@@ -54,8 +54,8 @@ def decode_twist(linear: tuple, angular: tuple, cell_size: float) -> Command:
             raise CommandError(f"cmd_vel angular.z={turn} is not +-{TURN:.6f} (one 45-degree turn)")
         return Command(Action.ROTATE_LEFT if turn > 0 else Action.ROTATE_RIGHT)
     if move:
-        cells = move / cell_size
-        speed = round(cells)
+        cells = move / cell_size          # may overflow to infinity for a huge move and a small cell
+        speed = round(cells) if math.isfinite(cells) else None
         if speed not in SPEEDS or abs(cells - speed) > TOLERANCE:
             raise CommandError(f"cmd_vel linear.x={move} is not 1, 2 or 3 cells of {cell_size} m "
                                f"(expected one of {[s * cell_size for s in SPEEDS]})")

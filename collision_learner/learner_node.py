@@ -21,6 +21,7 @@ from sensor_msgs.msg import Range
 from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
+from collision_learner.checkpoint import FILE_NAME, move_aside, read_checkpoint, restore, write_checkpoint
 from collision_learner.classifier import CollisionClassifier
 from collision_learner.events import COLLISION, SAFE, ReadingWindow, all_events, true_labels
 from collision_learner.memory import EventMemory, save_memory
@@ -61,8 +62,10 @@ class LearnerNode(Node):
         self.iterations = parameter("iterations", 0, (
             "after this many iterations the learner stops resetting the world, so the run ends there (0: never)"))
         self.cell_size = parameter("cell_size", 1.0, "metres per cell, as in grid_sim")
-        self.checkpoint_dir = Path(parameter("checkpoint_dir", "learner_checkpoint",
-                                             "folder learner/save writes model.pt and memory.npz to"))
+        self.checkpoint_dir = Path(parameter("checkpoint_dir", "learner_checkpoint", (
+            "folder of checkpoint.pt (written after every training phase, resumed from at start) and of the "
+            "model.pt and memory.npz that learner/save writes")))
+        fresh = parameter("fresh", False, "start over: move an existing checkpoint.pt aside instead of resuming")
 
         self.classifier = CollisionClassifier(model, seed)
         self.trainer = Trainer(self.classifier.network, training, seed)
@@ -74,6 +77,7 @@ class LearnerNode(Node):
         self.collisions = 0
         self.metrics = None
         self.last_report = None
+        self._resume(fresh)
         self._lock = threading.Lock()          # memory, window and model against the training thread
         self._training = self._after_collision = False
         self._worker = None
@@ -90,6 +94,23 @@ class LearnerNode(Node):
         self.reset_client = self.create_client(Trigger, "reset")
         self.create_timer(0.5, self.publish_status)
         self.publish_status()
+
+    def _resume(self, fresh: bool) -> None:
+        """Before any ROS entity exists: a checkpoint that cannot be read stops the node, never half-loaded."""
+        if fresh:
+            aside = move_aside(self.checkpoint_dir)
+            if aside is not None:
+                self.get_logger().info(f"fresh start: the previous checkpoint is now {aside}")
+            return
+        state = read_checkpoint(self.checkpoint_dir)
+        if state is None:
+            return
+        run = restore(state, self.trainer, self.memory)
+        self.collisions = int(run["collisions"])
+        self.veto.model_changed()
+        self.metrics = Metrics.of(self.classifier.predict(self.test_events), self.test_labels)
+        self.get_logger().info(f"resumed from {self.checkpoint_dir / FILE_NAME}: {self.collisions} collisions "
+                               f"learnt, {len(self.memory)} events in memory")
 
     @property
     def speed(self) -> int:
@@ -153,6 +174,7 @@ class LearnerNode(Node):
             self.veto.model_changed()
             if self._after_collision:
                 self.collisions += 1
+            write_checkpoint(self.checkpoint_dir, self.trainer, self.memory, {"collisions": self.collisions})
             self._training = False
         self.publish_status()
         if self._after_collision and not (self.iterations and self.collisions >= self.iterations * len(SPEEDS)):

@@ -32,7 +32,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--params-file", default="",
                         help="ROS parameters file for the three nodes (default: the package's config/stack.yaml)")
     parser.add_argument("--checkpoint-dir", default="learner_checkpoint",
-                        help="where the learner saves model.pt and memory.npz at the end")
+                        help="the learner's folder: checkpoint.pt after every training phase (a run resumes from "
+                             "it), model.pt and memory.npz at the end")
+    parser.add_argument("--fresh", action="store_true",
+                        help="start over; an existing checkpoint.pt is moved aside, never deleted")
     view = parser.add_argument_group("live view in Rerun (a fourth node, rerun_viz)").add_mutually_exclusive_group()
     view.add_argument("--rerun-save", metavar="PATH", default="rerun_run.rrd",
                       help="record the run to this .rrd file; open it with: rerun PATH")
@@ -61,12 +64,12 @@ def start_node(name: str, params_file: str, *parameters: str) -> subprocess.Pope
     return subprocess.Popen([str(executable), "--ros-args", "--params-file", params_file, *parameters])
 
 
-def start_world(params_file: str, checkpoint_dir: str, iterations: int, viz: list) -> list:
+def start_world(params_file: str, checkpoint_dir: str, iterations: int, fresh: bool, viz: list) -> list:
     """[controller (started later), simulator and learner, viewer]: the groups in the order they stop."""
     watchers = [start_node("rerun_viz", params_file, *viz)] if viz is not None else []
     return [[], [start_node("grid_sim", params_file),
                  start_node("learner", params_file, "-p", f"checkpoint_dir:={checkpoint_dir}",
-                            "-p", f"iterations:={iterations}")], watchers]
+                            "-p", f"iterations:={iterations}", "-p", f"fresh:={str(fresh).lower()}")], watchers]
 
 
 def stop_nodes(groups: list) -> None:
@@ -96,12 +99,14 @@ def main(argv=None) -> int:
         parser.error(f"argument --params-file: no such file {params_file!r}")
     rclpy.init()
     node = rclpy.create_node("stack_monitor")
-    started, records = time.monotonic(), []
+    started, records, learnt = time.monotonic(), [], [0]
 
     def on_status(status: LearnerStatus) -> None:
-        """Each training phase ends with a gathering status for its collision count: one record each."""
-        if status.collisions <= len(records) or status.phase != LearnerStatus.PHASE_GATHERING:
+        """Each training phase ends with a gathering status for its collision count: one record each (a
+        resumed learner's first status stands for the phases before the restart)."""
+        if status.collisions <= learnt[0] or status.phase != LearnerStatus.PHASE_GATHERING:
             return
+        learnt[0] = status.collisions
         records.append({"iteration": status.iteration, "metrics": {
             "precision": status.precision, "recall": status.recall, "accuracy": status.accuracy,
             "misclassified": status.misclassified}})
@@ -112,7 +117,8 @@ def main(argv=None) -> int:
 
     node.create_subscription(LearnerStatus, "learner/status", on_status, 10)
     save_client = node.create_client(Trigger, "learner/save")
-    groups = start_world(params_file, arguments.checkpoint_dir, arguments.iterations, viz_parameters(arguments))
+    groups = start_world(params_file, arguments.checkpoint_dir, arguments.iterations, arguments.fresh,
+                         viz_parameters(arguments))
     processes = [process for group in groups for process in group]
     target = arguments.iterations * len(SPEEDS)
     try:
@@ -132,7 +138,7 @@ def main(argv=None) -> int:
             if any(p.poll() is not None for p in processes):
                 print("stack: a node exited; stopping", file=sys.stderr)
                 return 1
-            if len(records) >= target:
+            if learnt[0] >= target:
                 break
         if save_client.wait_for_service(timeout_sec=5):
             future = save_client.call_async(Trigger.Request())

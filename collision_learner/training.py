@@ -72,6 +72,16 @@ class Adam:
         self.first_moments = [torch.zeros_like(p) for p in self.parameters]
         self.second_moments = [torch.zeros_like(p) for p in self.parameters]
 
+    def state_dict(self) -> dict:
+        return {"steps": self.steps, "first_moments": [m.clone() for m in self.first_moments],
+                "second_moments": [m.clone() for m in self.second_moments]}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.steps = int(state["steps"])
+        for mine, saved in ((self.first_moments, state["first_moments"]), (self.second_moments, state["second_moments"])):
+            for moment, value in zip(mine, saved, strict=True):
+                moment.copy_(value)
+
     def zero_grad(self) -> None:
         for parameter in self.parameters:
             parameter.grad = None
@@ -98,6 +108,16 @@ class Trainer:
         self._generator = torch.Generator().manual_seed(seed)
         self._initial_state = {k: v.clone() for k, v in network.state_dict().items()}
         self._optimizer = self._new_optimizer()
+
+    def state_dict(self) -> dict:
+        """What a later phase depends on: the network, the optimiser's moments and the batch-order generator."""
+        return {"network": self.network.state_dict(), "optimizer": self._optimizer.state_dict(),
+                "generator": self._generator.get_state()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.network.load_state_dict(state["network"])
+        self._optimizer.load_state_dict(state["optimizer"])
+        self._generator.set_state(state["generator"])
 
     def _new_optimizer(self) -> Adam:
         return Adam(self.network.parameters(), self.config.learning_rate)

@@ -102,7 +102,7 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path):
     answers, statuses = {}, []
     node.create_subscription(SafetyVeto, "veto", lambda v: answers.__setitem__(v.step, v), 10)
     node.create_subscription(LearnerStatus, "learner/status", statuses.append, 10)
-    learner = NodeProcess("learner", environment)
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}")
 
     def spin_until(condition, timeout=20.0):
         deadline = time.monotonic() + timeout
@@ -143,3 +143,22 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path):
         learner.stop()
         node.destroy_node()
         rclpy.shutdown()
+
+
+def test_learner_refuses_a_corrupted_checkpoint_and_a_fresh_start_moves_it_aside(tmp_path):
+    environment = ros_environment(tmp_path / "log")
+    folder = tmp_path / "checkpoint"
+    folder.mkdir()
+    (folder / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    refused = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={folder}")
+    assert refused.wait(timeout=30) == 2
+    assert f"{folder / 'checkpoint.pt'}: not a readable checkpoint" in refused.output()
+    assert "Traceback" not in refused.output()
+    assert (folder / "checkpoint.pt").read_bytes() == b"not a checkpoint"
+    fresh = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={folder}", "-p", "fresh:=true")
+    try:
+        fresh.wait_for_output("fresh start: the previous checkpoint is now", timeout=30)
+    finally:
+        assert fresh.stop() == 0, fresh.output()
+    assert not (folder / "checkpoint.pt").exists()
+    assert [p.read_bytes() for p in folder.glob("checkpoint.pt.old-*")] == [b"not a checkpoint"]

@@ -19,10 +19,13 @@ def run_node(name: str, make_node, args=None) -> int:
     rclpy.init(args=args)
     try:
         node = make_node()
-    except (ValueError, ParameterException) as error:   # MapError is a ValueError
+    except (ValueError, ParameterException) as error:   # MapError and CheckpointError are ValueErrors
         print(f"{name}: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    except KeyboardInterrupt:                            # Ctrl-C while the node was still starting
+        rclpy.try_shutdown()
+        return 0
     executor = EventsExecutor()
     executor.add_node(node)
     try:

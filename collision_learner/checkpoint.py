@@ -1,0 +1,83 @@
+"""The learner's checkpoint: model, optimiser, memory and run state in one file, written atomically.
+
+``checkpoint.pt`` in a folder holds a format tag and version, the ``Trainer`` state (network, Adam
+moments, batch-order generator), the memory as two tensors and ``run`` (collisions learnt and whatever
+else the owner keeps, e.g. the walk's RNG state). It is written to a temporary file, fsynced and renamed,
+so a crash leaves the previous checkpoint whole. A file that is truncated, corrupted, foreign or of
+another version is refused with a ``CheckpointError`` naming it; it is never overwritten, only moved
+aside on request (``move_aside``, for a fresh start).
+"""
+
+import os
+import time
+from pathlib import Path
+
+import torch
+
+from collision_learner.memory import EventMemory
+from collision_learner.training import Trainer
+
+FILE_NAME = "checkpoint.pt"
+FORMAT = "uav_collision_learning learner checkpoint"
+VERSION = 1
+KEYS = ("trainer", "events", "labels", "run")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be resumed from; the message names the file and what is wrong."""
+
+
+def write_checkpoint(folder, trainer: Trainer, memory: EventMemory, run: dict) -> Path:
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path, temporary = folder / FILE_NAME, folder / f".{FILE_NAME}.tmp"
+    events, labels = memory.arrays()
+    with open(temporary, "wb") as file:
+        torch.save({"format": FORMAT, "version": VERSION, "trainer": trainer.state_dict(),
+                    "events": torch.as_tensor(events), "labels": torch.as_tensor(labels), "run": run}, file)
+        file.flush()
+        os.fsync(file.fileno())
+    os.replace(temporary, path)
+    directory = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(directory)          # the rename itself survives a power cut
+    finally:
+        os.close(directory)
+    return path
+
+
+def read_checkpoint(folder):
+    """The saved state as a dict, or None when the folder holds no checkpoint."""
+    path = Path(folder) / FILE_NAME
+    if not path.exists():
+        return None
+    try:
+        state = torch.load(path, weights_only=True)
+    except Exception as error:          # torch raises many kinds for a damaged file
+        raise CheckpointError(f"{path}: not a readable checkpoint (truncated or corrupted?): {error}") from None
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: not a learner checkpoint of this project")
+    if state.get("version") != VERSION:
+        raise CheckpointError(f"{path}: format version {state.get('version')!r}; this version reads {VERSION}")
+    missing = [key for key in KEYS if key not in state]
+    if missing:
+        raise CheckpointError(f"{path}: incomplete, missing {', '.join(missing)}")
+    return state
+
+
+def restore(state: dict, trainer: Trainer, memory: EventMemory) -> dict:
+    """Loads the trainer and an empty memory from ``state``; returns its ``run`` part."""
+    trainer.load_state_dict(state["trainer"])
+    for event, label in zip(state["events"].tolist(), state["labels"].tolist()):
+        memory.store(tuple(event), label)
+    return state["run"]
+
+
+def move_aside(folder):
+    """Renames an existing checkpoint to checkpoint.pt.old-<unix time>; returns the new path or None."""
+    path = Path(folder) / FILE_NAME
+    if not path.exists():
+        return None
+    aside = path.with_name(f"{FILE_NAME}.old-{int(time.time())}")
+    path.rename(aside)
+    return aside

@@ -1,0 +1,63 @@
+"""The learner's checkpoint: a resumed run continues exactly, and a bad file is refused, never overwritten."""
+
+import numpy as np
+import pytest
+import torch
+
+from collision_learner.checkpoint import (FILE_NAME, CheckpointError, move_aside, read_checkpoint, restore,
+                                          write_checkpoint)
+from collision_learner.memory import EventMemory
+from collision_learner.self_learning import SelfLearner
+from uav_grid_sim.grid import generate_map
+from uav_grid_sim.world import World
+
+
+def learner():
+    torch.set_num_threads(1)
+    return SelfLearner(World(generate_map(seed=0)), seed=0)
+
+
+def test_a_run_resumed_from_its_checkpoint_learns_what_the_uninterrupted_run_learns(tmp_path):
+    straight = learner()
+    for _ in range(6):
+        straight.learn_next_collision()
+
+    first = learner()
+    for _ in range(4):
+        first.learn_next_collision()
+    write_checkpoint(tmp_path, first.trainer, first.memory,
+                     {"collisions": first.collisions, "moves": first.moves, "rng": first.rng.bit_generator.state})
+    resumed = learner()
+    run = restore(read_checkpoint(tmp_path), resumed.trainer, resumed.memory)
+    resumed.collisions, resumed.moves, resumed.rng.bit_generator.state = run["collisions"], run["moves"], run["rng"]
+    resumed.veto.model_changed()
+    for _ in range(2):
+        resumed.learn_next_collision()
+
+    for events_a, events_b in zip(straight.memory.arrays(), resumed.memory.arrays()):
+        assert np.array_equal(events_a, events_b)
+    assert resumed.moves == straight.moves
+    assert np.allclose(resumed.classifier.predict_proba(resumed.test_events),
+                       straight.classifier.predict_proba(straight.test_events), atol=1e-6)
+
+
+def test_no_checkpoint_reads_as_none_and_a_fresh_start_moves_the_old_one_aside(tmp_path):
+    assert read_checkpoint(tmp_path) is None and move_aside(tmp_path) is None
+    write_checkpoint(tmp_path, learner().trainer, EventMemory(), {"collisions": 0})
+    aside = move_aside(tmp_path)
+    assert aside.name.startswith(f"{FILE_NAME}.old-") and read_checkpoint(aside.parent) is None
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda path: path.write_bytes(path.read_bytes()[:200]), "not a readable checkpoint"),
+    (lambda path: path.write_bytes(b"\x00garbage" * 10), "not a readable checkpoint"),
+    (lambda path: torch.save({"weights": torch.zeros(3)}, path), "not a learner checkpoint"),
+    (lambda path: torch.save({**torch.load(path, weights_only=True), "version": 99}, path), "format version 99"),
+])
+def test_a_damaged_foreign_or_newer_checkpoint_is_refused_and_left_alone(tmp_path, damage, message):
+    path = write_checkpoint(tmp_path, learner().trainer, EventMemory(), {"collisions": 0})
+    damage(path)
+    before = path.read_bytes()
+    with pytest.raises(CheckpointError, match=message) as refused:
+        read_checkpoint(tmp_path)
+    assert str(path) in str(refused.value) and path.read_bytes() == before

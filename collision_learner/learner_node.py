@@ -138,7 +138,7 @@ class LearnerNode(Node):
             decision = self.veto.decide(event) if event is not None else None
             self._last = (step, pose, event)
         answer = SafetyVeto(stamp=reading.header.stamp, step=step, veto=True,
-                            collision_probability=float("nan"), known=False)
+                            collision_probability=float("nan"), known=False, speed=self.speed)
         if decision is not None:       # no answer yet (window filling, training) forbids forward: fail-safe
             answer.veto, answer.known = decision.veto, decision.known
             answer.collision_probability = decision.probability

@@ -2,8 +2,9 @@
 window, then picks uniformly among the actions the learner's veto for the current reading allows.
 
 It never moves forward without a veto answer for the current reading: an answer for another step is
-stale, and one that does not come within ``veto_timeout`` seconds counts as a veto. Forward moves use
-the speed schedule 1 -> 2 -> 3, one run per collision, like the learner. It starts the first run itself
+stale, and one that does not come within ``veto_timeout`` seconds counts as a veto. A forward move goes
+at the speed the veto answered for (the learner keeps the schedule 1 -> 2 -> 3, one run per collision,
+so a restarted learner and the controller cannot disagree). It starts the first run itself
 (``reset``) once the learner is listening; after a collision it waits, publishing nothing, until the
 learner has trained and reset the world.
 """
@@ -20,9 +21,8 @@ from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
 from collision_learner.policy import choose_action
-from collision_learner.schedule import speed_for_run
 from uav_grid_sim.commands import Command, fill_twist, stamp_step
-from uav_grid_sim.motion import HEADING_COUNT, Action
+from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Action
 from uav_grid_sim.node_main import run_node
 
 
@@ -35,7 +35,6 @@ class RandomWalkNode(Node):
         self.veto_timeout = self.declare_parameter("veto_timeout", 1.0, ParameterDescriptor(
             description="seconds to wait for the veto of a reading before treating it as a veto")).value
         self.rng = np.random.default_rng(seed)
-        self.collisions = 0
         self.run_start_step = None      # readings before this step belong to an earlier run
         self.turns_left = 0
         self.current_step = None
@@ -85,7 +84,6 @@ class RandomWalkNode(Node):
         self._decide()
 
     def _on_collision(self, collision: CollisionEvent) -> None:
-        self.collisions += 1
         self._begin_run(collision.step + 1)   # the learner's reset after training starts the next run
         self.current_step = None
 
@@ -100,7 +98,10 @@ class RandomWalkNode(Node):
             if self._timeout_timer.is_canceled():      # armed while a reading waits for its veto
                 self._timeout_timer.reset()
             return
-        self._act(veto.veto, step)
+        if not veto.veto and veto.speed not in SPEEDS:
+            self.get_logger().warning(f"veto for step {step} allows forward at speed {veto.speed}, not 1, 2 or 3: "
+                                      f"not moving forward")
+        self._act(veto.veto or veto.speed not in SPEEDS, step, veto.speed)
 
     def _on_veto_timeout(self) -> None:
         self._timeout_timer.cancel()
@@ -108,13 +109,13 @@ class RandomWalkNode(Node):
             self.get_logger().warning(f"no veto for the reading of step {self.current_step}: not moving forward")
             self._act(True, self.current_step)
 
-    def _act(self, vetoed: bool, step: int) -> None:
+    def _act(self, vetoed: bool, step: int, speed: int = None) -> None:
+        """``speed``: the one the veto answered for (the learner follows the speed schedule)."""
         if self.turns_left:
             self.turns_left -= 1
             self._send(Command(Action.ROTATE_LEFT), step)
             return
         action = choose_action(vetoed, self.rng)
-        speed = speed_for_run(self.collisions)
         self._send(Command(action, speed if action == Action.FORWARD else None), step)
 
     def _send(self, command: Command, step: int) -> None:

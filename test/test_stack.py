@@ -70,7 +70,7 @@ def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path):
         readings.append(reading)
         step = stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec)
         if step % 2:       # odd steps: a stale answer (for the step before, and allowing forward); even: none
-            vetoes.publish(SafetyVeto(step=step - 1, veto=False, known=True))
+            vetoes.publish(SafetyVeto(step=step - 1, veto=False, known=True, speed=1))
 
     node.create_subscription(Range, "range", answer_the_previous_step, 10)
     node.create_subscription(Odometry, "odom", lambda odom: None, 10)      # the controller waits for a learner

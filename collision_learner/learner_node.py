@@ -17,6 +17,7 @@ import torch
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Range
 from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
@@ -33,6 +34,8 @@ from collision_learner.training import Trainer, TrainingConfig
 from uav_grid_sim.commands import StepHalves, pose_of, stamp_step
 from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.node_main import run_node
+
+STATUS_QOS = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class LearnerNode(Node):
@@ -77,15 +80,17 @@ class LearnerNode(Node):
         self.collisions = 0
         self.metrics = None
         self.last_report = None
-        self._resume(fresh)
+        resumed = self._resume(fresh)
         self._lock = threading.Lock()          # memory, window and model against the training thread
+        self._status_lock = threading.Lock()
         self._training = self._after_collision = False
         self._worker = None
         self._last = None                      # (step, pose, event or None) of the latest reading
         self._halves = StepHalves()
 
         self.veto_publisher = self.create_publisher(SafetyVeto, "veto", 10)
-        self.status_publisher = self.create_publisher(LearnerStatus, "learner/status", 10)
+        # transient local: a viewer matched late still gets the phases it missed (the last 10 statuses)
+        self.status_publisher = self.create_publisher(LearnerStatus, "learner/status", STATUS_QOS)
         self.create_subscription(Odometry, "odom", self._on_odom, 10)
         self.create_subscription(Range, "range", self._on_range, 10)
         self.create_subscription(CollisionEvent, "collision", self._on_collision, 10)
@@ -94,23 +99,31 @@ class LearnerNode(Node):
         self.reset_client = self.create_client(Trigger, "reset")
         self.create_timer(0.5, self.publish_status)
         self.publish_status()
+        if resumed:      # the run it left may have ended in a collision that nobody will reset now
+            self._restart_timer = self.create_timer(0.1, self._restart_run)
 
-    def _resume(self, fresh: bool) -> None:
+    def _resume(self, fresh: bool) -> bool:
         """Before any ROS entity exists: a checkpoint that cannot be read stops the node, never half-loaded."""
         if fresh:
             aside = move_aside(self.checkpoint_dir)
             if aside is not None:
                 self.get_logger().info(f"fresh start: the previous checkpoint is now {aside}")
-            return
+            return False
         state = read_checkpoint(self.checkpoint_dir)
         if state is None:
-            return
+            return False
         run = restore(state, self.trainer, self.memory)
         self.collisions = int(run["collisions"])
         self.veto.model_changed()
         self.metrics = Metrics.of(self.classifier.predict(self.test_events), self.test_labels)
         self.get_logger().info(f"resumed from {self.checkpoint_dir / FILE_NAME}: {self.collisions} collisions "
                                f"learnt, {len(self.memory)} events in memory")
+        return True
+
+    def _restart_run(self) -> None:
+        if self.reset_client.service_is_ready():
+            self._restart_timer.cancel()
+            self.reset_client.call_async(Trigger.Request())
 
     @property
     def speed(self) -> int:
@@ -215,7 +228,8 @@ class LearnerNode(Node):
                 status.precision, status.recall = self.metrics.precision, self.metrics.recall
                 status.accuracy, status.misclassified = self.metrics.accuracy, self.metrics.misclassified
         status.stamp = self.get_clock().now().to_msg()
-        self.status_publisher.publish(status)
+        with self._status_lock:        # the timer and the training thread both publish
+            self.status_publisher.publish(status)
 
 
 def main(args=None) -> int:

@@ -24,6 +24,7 @@ from uav_grid_sim.motion import Pose
 from uav_grid_sim.node_main import run_node
 
 DEFAULT_RECORDING = "rerun_run.rrd"
+BACKLOG = 1000      # messages a topic may queue while the viewer lags: the walk does not wait for it
 
 
 class RerunVizNode(Node):
@@ -52,15 +53,16 @@ class RerunVizNode(Node):
         self._last_step = None
         self._new_run = True                      # the next step starts a run: at start-up, after a collision
         self._steps_seen = 0
-        self._training = False
-        self._learnt = 0
+        self._started = self._learnt = 0          # collision counts of the phases logged as started / done
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched_status = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(OccupancyGrid, "map", self._on_map, latched)
-        self.create_subscription(Range, "range", self._on_range, 10)
-        self.create_subscription(Odometry, "odom", self._on_odom, 10)
-        self.create_subscription(SafetyVeto, "veto", self._on_veto, 10)
-        self.create_subscription(CollisionEvent, "collision", self._on_collision, 10)
-        self.create_subscription(LearnerStatus, "learner/status", self._on_status, 10)
+        self.create_subscription(Range, "range", self._on_range, BACKLOG)
+        self.create_subscription(Odometry, "odom", self._on_odom, BACKLOG)
+        self.create_subscription(SafetyVeto, "veto", self._on_veto, BACKLOG)
+        self.create_subscription(CollisionEvent, "collision", self._on_collision, BACKLOG)
+        # transient local, like the learner's publisher, to get the statuses published before it matched
+        self.create_subscription(LearnerStatus, "learner/status", self._on_status, latched_status)
 
     def _on_map(self, grid: OccupancyGrid) -> None:
         cells = np.array(grid.data, dtype=np.int16).reshape(grid.info.height, grid.info.width)
@@ -105,7 +107,10 @@ class RerunVizNode(Node):
 
     def _on_status(self, status: LearnerStatus) -> None:
         step = self._last_step or 0
-        if status.phase == LearnerStatus.PHASE_TRAINING and not self._training:
+        # The learner publishes from two threads, so a periodic status may arrive after a newer one: each
+        # phase is logged once, by the collision count it is for, not by phase changes.
+        if status.phase == LearnerStatus.PHASE_TRAINING and status.collisions + 1 > self._started:
+            self._started = status.collisions + 1
             self.view.training(step, started=True)
         elif status.phase == LearnerStatus.PHASE_GATHERING and status.collisions > self._learnt:
             self.view.training(step, started=False, summary=f"loss {status.last_loss:.4f}")
@@ -114,7 +119,6 @@ class RerunVizNode(Node):
             self.view.learnt(status.iteration, step, metrics, status.last_loss, status.last_training_seconds,
                              status.safe_events, status.collision_events, self._steps_seen)
             self._learnt = status.collisions
-        self._training = status.phase == LearnerStatus.PHASE_TRAINING
 
     def destroy_node(self) -> None:
         self._log_waiting(math.nan)

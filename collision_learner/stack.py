@@ -122,10 +122,13 @@ def main(argv=None) -> int:
     processes = [process for group in groups for process in group]
     target = arguments.iterations * len(SPEEDS)
     try:
-        # The controller starts once the learner and the viewer listen: a viewer discovered late (DDS
-        # discovery takes 2-3 s here) would miss the first steps.
+        # The controller starts once the learner and the viewer listen on every topic they need: one
+        # discovered late (DDS discovery takes 2-3 s here) would miss the first steps or phases.
+        viewers = len(groups[2])
+        listeners = {"range": 1 + viewers, "odom": 1 + viewers, "collision": 1 + viewers, "veto": viewers,
+                     "learner/status": 1 + viewers}       # the learner, the viewer, and this monitor for status
         deadline = time.monotonic() + LISTEN_TIMEOUT_SECONDS
-        while node.count_subscribers("range") < len(processes) - 1:
+        while any(node.count_subscribers(topic) < count for topic, count in listeners.items()):
             rclpy.spin_once(node, timeout_sec=0.05)
             if any(p.poll() is not None for p in processes) or time.monotonic() > deadline:
                 print(f"stack: the learner and viewer did not come up within {LISTEN_TIMEOUT_SECONDS} s; stopping",

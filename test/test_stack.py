@@ -14,6 +14,7 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # noqa: E402
 
+from collision_learner.checkpoint import read_checkpoint  # noqa: E402
 from collision_learner.classifier import load_classifier  # noqa: E402
 from collision_learner.memory import load_memory  # noqa: E402
 from collision_learner.self_learning import SelfLearner  # noqa: E402
@@ -162,3 +163,50 @@ def test_learner_refuses_a_corrupted_checkpoint_and_a_fresh_start_moves_it_aside
         assert fresh.stop() == 0, fresh.output()
     assert not (folder / "checkpoint.pt").exists()
     assert [p.read_bytes() for p in folder.glob("checkpoint.pt.old-*")] == [b"not a checkpoint"]
+
+
+def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_goes_on(tmp_path):
+    environment = ros_environment(tmp_path / "log")
+    os.environ.update({k: environment[k] for k in ("ROS_DOMAIN_ID", "ROS_LOG_DIR", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    folder = tmp_path / "checkpoint"
+    learner_arguments = ("-p", f"checkpoint_dir:={folder}", "-p", "iterations:=2")
+    rclpy.init()
+    node = rclpy.create_node("observer")
+    statuses, commands = [], []
+    node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
+    node.create_subscription(Twist, "cmd_vel", commands.append, 50)
+    sim, learner = NodeProcess("grid_sim", environment), NodeProcess("learner", environment, *learner_arguments)
+    walker = NodeProcess("random_walk", environment)
+
+    def spin_until(condition, timeout=60.0):
+        deadline = time.monotonic() + timeout
+        while not condition() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.01)
+        return condition()
+
+    try:
+        assert spin_until(lambda: statuses and statuses[-1].phase == LearnerStatus.PHASE_TRAINING
+                          and 2 <= statuses[-1].collisions < 5), learner.output()
+        learner.process.kill()                                   # kill -9 in a training phase
+        learner.process.wait()
+        completed = statuses[-1].collisions
+        down = len(commands)
+        spin_until(lambda: False, timeout=1.5)
+        assert len(commands) == down                             # no veto, no move: the world is frozen anyway
+        saved = read_checkpoint(folder)
+        # the last completed phase (the one in flight may just have finished before the kill landed)
+        assert saved["run"]["collisions"] in (completed, completed + 1)
+        learner = NodeProcess("learner", environment, *learner_arguments)
+        learner.wait_for_output("resumed from", timeout=30)
+        assert f"{saved['run']['collisions']} collisions learnt" in learner.output()
+        assert spin_until(lambda: statuses[-1].collisions == 6 and statuses[-1].phase == LearnerStatus.PHASE_GATHERING)
+        final = read_checkpoint(folder)
+        assert final["run"]["collisions"] == 6
+        kept = dict(zip(map(tuple, final["events"].tolist()), final["labels"].tolist()))
+        for event, label in zip(map(tuple, saved["events"].tolist()), saved["labels"].tolist()):
+            assert event in kept and kept[event] >= label        # nothing learnt before the kill is lost
+    finally:
+        for process in (walker, learner, sim):
+            process.stop()
+        node.destroy_node()
+        rclpy.shutdown()

@@ -23,7 +23,11 @@ def run_node(name: str, make_node, args=None) -> int:
         print(f"{name}: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    except KeyboardInterrupt:                            # Ctrl-C while the node was still starting
+    except Exception:
+        if rclpy.ok():
+            raise
+        return 0     # Ctrl-C while the node was still starting: rclpy shut down under its constructor
+    except KeyboardInterrupt:
         rclpy.try_shutdown()
         return 0
     executor = EventsExecutor()

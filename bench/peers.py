@@ -28,11 +28,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from collision_learner.events import ReadingWindow, all_events, true_labels
+from collision_learner.events import all_events, true_labels
 from collision_learner.experiment import write_json
 from collision_learner.policy import choose_action
-from collision_learner.schedule import start_run
-from collision_learner.self_learning import SelfLearner
+from collision_learner.self_learning import SelfLearner, walk
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.motion import ROTATIONS, SPEEDS, Action
 from uav_grid_sim.world import World
@@ -63,18 +62,11 @@ class Checker:
         self.checks += 1
         shares = []
         for speed in SPEEDS:
-            rng = np.random.default_rng([self.seed, self.checks, speed])
-            window = ReadingWindow(self.window_length)
-            taken, forward = start_run(self.world, window, speed), 0
-            while taken < CHECK_STEPS:
-                action = decide(window.event(speed), rng)
-                result = self.world.step(action)
-                taken += 1
-                if result.collided:
-                    return None
-                forward += action == Action.FORWARD
-                window.push(result.reading)
-            shares.append(forward / taken)
+            report = walk(self.world, self.window_length, speed, CHECK_STEPS, decide,
+                          np.random.default_rng([self.seed, self.checks, speed]), stop_at_collision=True)
+            if report.collisions:
+                return None
+            shares.append(report.forward_share)
         return min(shares)
 
 

@@ -192,8 +192,10 @@ def rerun_sink(arguments):
     """The sink options for open_recording(), or None when no live view was asked for."""
     if arguments.rerun_save:
         return {"save": arguments.rerun_save}
-    if arguments.rerun_spawn or arguments.rerun_serve:
-        return {"spawn": arguments.rerun_spawn, "serve": arguments.rerun_serve}
+    if arguments.rerun_spawn:
+        return {"spawn": True}
+    if arguments.rerun_serve:
+        return {"serve": True}
     return {"connect": arguments.rerun_connect} if arguments.rerun_connect else None
 
 

@@ -17,7 +17,6 @@ import torch
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Range
 from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
@@ -33,10 +32,7 @@ from collision_learner.schedule import iteration_of, speed_for_run
 from collision_learner.training import Trainer, TrainingConfig
 from uav_grid_sim.commands import StepHalves, pose_of, stamp_step
 from uav_grid_sim.motion import SPEEDS
-from uav_grid_sim.node_main import run_node
-
-STATUS_QOS = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
+from uav_grid_sim.node_main import latched_qos, run_node
 
 class LearnerNode(Node):
     def __init__(self):
@@ -82,7 +78,6 @@ class LearnerNode(Node):
         self.last_report = None
         resumed = self._resume(fresh)
         self._lock = threading.Lock()          # memory, window and model against the training thread
-        self._status_lock = threading.Lock()
         self._training = self._after_collision = False
         self._worker = None
         self._last = None                      # (step, pose, event or None) of the latest reading
@@ -90,7 +85,7 @@ class LearnerNode(Node):
 
         self.veto_publisher = self.create_publisher(SafetyVeto, "veto", 10)
         # transient local: a viewer matched late still gets the phases it missed (the last 10 statuses)
-        self.status_publisher = self.create_publisher(LearnerStatus, "learner/status", STATUS_QOS)
+        self.status_publisher = self.create_publisher(LearnerStatus, "learner/status", latched_qos(10))
         self.create_subscription(Odometry, "odom", self._on_odom, 10)
         self.create_subscription(Range, "range", self._on_range, 10)
         self.create_subscription(CollisionEvent, "collision", self._on_collision, 10)
@@ -115,10 +110,13 @@ class LearnerNode(Node):
         run = restore(state, self.trainer, self.memory)
         self.collisions = int(run["collisions"])
         self.veto.model_changed()
-        self.metrics = Metrics.of(self.classifier.predict(self.test_events), self.test_labels)
+        self.metrics = self._evaluate()
         self.get_logger().info(f"resumed from {self.checkpoint_dir / FILE_NAME}: {self.collisions} collisions "
                                f"learnt, {len(self.memory)} events in memory")
         return True
+
+    def _evaluate(self) -> Metrics:
+        return Metrics.of(self.classifier.predict(self.test_events), self.test_labels)
 
     def _restart_run(self) -> None:
         if self.reset_client.service_is_ready():
@@ -181,7 +179,7 @@ class LearnerNode(Node):
         with self._lock:
             events, labels = self.memory.arrays()
         report = self.trainer.train(events, labels)
-        metrics = Metrics.of(self.classifier.predict(self.test_events), self.test_labels)
+        metrics = self._evaluate()
         with self._lock:
             self.last_report, self.metrics = report, metrics
             self.veto.model_changed()
@@ -228,8 +226,7 @@ class LearnerNode(Node):
                 status.precision, status.recall = self.metrics.precision, self.metrics.recall
                 status.accuracy, status.misclassified = self.metrics.accuracy, self.metrics.misclassified
         status.stamp = self.get_clock().now().to_msg()
-        with self._status_lock:        # the timer and the training thread both publish
-            self.status_publisher.publish(status)
+        self.status_publisher.publish(status)
 
 
 def main(args=None) -> int:

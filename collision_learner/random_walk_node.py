@@ -98,10 +98,11 @@ class RandomWalkNode(Node):
             if self._timeout_timer.is_canceled():      # armed while a reading waits for its veto
                 self._timeout_timer.reset()
             return
-        if not veto.veto and veto.speed not in SPEEDS:
+        unusable = not veto.veto and veto.speed not in SPEEDS
+        if unusable:
             self.get_logger().warning(f"veto for step {step} allows forward at speed {veto.speed}, not 1, 2 or 3: "
                                       f"not moving forward")
-        self._act(veto.veto or veto.speed not in SPEEDS, step, veto.speed)
+        self._act(veto.veto or unusable, step, veto.speed)
 
     def _on_veto_timeout(self) -> None:
         self._timeout_timer.cancel()

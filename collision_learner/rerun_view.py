@@ -22,7 +22,6 @@ from uav_grid_sim.motion import HEADING_VECTORS, Pose
 APPLICATION_ID = "uav_collision_learning"
 FLUSH_STEPS = 100
 SPEED_COLOURS = {1: (40, 160, 60), 2: (240, 160, 0), 3: (220, 30, 30)}
-STEP_ENTITIES = ("world/uav", "world/heading", "world/ray", "veto/probability")
 SERIES = ("metrics/precision", "metrics/recall", "metrics/accuracy", "errors/misclassified", "training/loss",
           "training/seconds", "memory/safe", "memory/collision", "movements/cumulative")
 
@@ -43,13 +42,13 @@ def default_blueprint() -> rrb.Blueprint:
         collapse_panels=True)
 
 
-def open_recording(save: str = None, spawn: bool = False, connect: str = None, serve: bool = False,
-                   recording_id: str = None) -> rr.RecordingStream:
+def open_recording(save: str = None, spawn: bool = False, connect: str = None,
+                   serve: bool = False) -> rr.RecordingStream:
     """A recording sent to one sink: an .rrd file, a spawned viewer, a running viewer's URL, or a gRPC server
     on loopback with a web viewer for a browser (both addresses are printed)."""
     if sum((save is not None, spawn, connect is not None, serve)) != 1:
         raise ValueError("choose exactly one Rerun sink: save, spawn, connect or serve")
-    recording = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+    recording = rr.RecordingStream(APPLICATION_ID)
     blueprint = default_blueprint()
     if save is not None:
         recording.save(save, default_blueprint=blueprint)
@@ -79,7 +78,7 @@ class _StepBuffer:
 
 
 class RunView:
-    """What happened in a run, logged as it happens. Call ``close()`` (or use ``with``) to send the rest."""
+    """What happened in a run, logged as it happens. Call ``close()`` to send the rest."""
 
     def __init__(self, recording: rr.RecordingStream):
         self.recording = recording
@@ -87,12 +86,6 @@ class RunView:
         self._trail = []
         self._collisions = []     # (x, y, speed)
         self._last_step = 0
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *_):
-        self.close()
 
     def map(self, blocked: np.ndarray, start: Pose = None) -> None:
         """The static map: ``blocked`` indexed [y, x] as in ``GridMap``; the start cell if known."""

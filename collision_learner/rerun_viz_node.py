@@ -14,14 +14,13 @@ import numpy as np
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Range
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
 from collision_learner.rerun_view import RunView, open_recording
 from uav_grid_sim.commands import StepHalves, pose_of, stamp_step
 from uav_grid_sim.motion import Pose
-from uav_grid_sim.node_main import run_node
+from uav_grid_sim.node_main import latched_qos, run_node
 
 DEFAULT_RECORDING = "rerun_run.rrd"
 BACKLOG = 1000      # messages a topic may queue while the viewer lags: the walk does not wait for it
@@ -48,21 +47,19 @@ class RerunVizNode(Node):
         self.view = RunView(open_recording(**sink))
         self.get_logger().info(f"logging the run to Rerun: {sink}")
         self._halves = StepHalves()
-        self._vetoes = {}                         # step -> probability, for vetoes that beat their step
+        self._early_veto = None                   # (step, probability) of a veto that beat its step
         self._waiting = None                      # (step, pose, reading) waiting for its veto
         self._last_step = None
         self._new_run = True                      # the next step starts a run: at start-up, after a collision
         self._steps_seen = 0
         self._started = self._learnt = 0          # collision counts of the phases logged as started / done
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        latched_status = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(OccupancyGrid, "map", self._on_map, latched)
+        self.create_subscription(OccupancyGrid, "map", self._on_map, latched_qos(1))
         self.create_subscription(Range, "range", self._on_range, BACKLOG)
         self.create_subscription(Odometry, "odom", self._on_odom, BACKLOG)
         self.create_subscription(SafetyVeto, "veto", self._on_veto, BACKLOG)
         self.create_subscription(CollisionEvent, "collision", self._on_collision, BACKLOG)
         # transient local, like the learner's publisher, to get the statuses published before it matched
-        self.create_subscription(LearnerStatus, "learner/status", self._on_status, latched_status)
+        self.create_subscription(LearnerStatus, "learner/status", self._on_status, latched_qos(10))
 
     def _on_map(self, grid: OccupancyGrid) -> None:
         cells = np.array(grid.data, dtype=np.int16).reshape(grid.info.height, grid.info.width)
@@ -85,8 +82,8 @@ class RerunVizNode(Node):
             self._last_step = step
             self._steps_seen += 1
             self._waiting = (step, pose_of(odom, self.cell_size), round(reading.range / self.cell_size))
-            if step in self._vetoes:
-                self._log_waiting(self._vetoes.pop(step))
+            if self._early_veto is not None and self._early_veto[0] == step:
+                self._log_waiting(self._early_veto[1])
 
     def _log_waiting(self, probability: float) -> None:
         if self._waiting is not None:
@@ -98,7 +95,7 @@ class RerunVizNode(Node):
         if self._waiting is not None and self._waiting[0] == veto.step:
             self._log_waiting(veto.collision_probability)
         else:
-            self._vetoes = {veto.step: veto.collision_probability}
+            self._early_veto = (veto.step, veto.collision_probability)
 
     def _on_collision(self, collision: CollisionEvent) -> None:
         self._log_waiting(math.nan)

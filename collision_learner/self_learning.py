@@ -123,27 +123,36 @@ class WalkReport:
         return self.forward_moves / self.steps if self.steps else 0.0
 
 
-def evaluation_walk(world: World, classifier: CollisionClassifier, steps: int, speed: int,
-                    seed: int, precomputed: np.ndarray = None) -> WalkReport:
-    """A random walk with the veto applied to every window, known or not; a collision restarts the run.
-
-    ``precomputed`` events (e.g. the all-events test set) are judged in one batch up front."""
-    rng = np.random.default_rng(seed)
-    veto = SafetyVeto(classifier, EventMemory(), judge_all=True)
-    if precomputed is not None:
-        veto.precompute(precomputed)
-    window = ReadingWindow(classifier.config.window_length)
+def walk(world: World, window_length: int, speed: int, steps: int, decide, rng: np.random.Generator,
+         stop_at_collision: bool = False) -> WalkReport:
+    """About ``steps`` moves from the start at ``speed``, ``decide(event, rng)`` choosing each action; a
+    collision restarts the run, or ends the walk with ``stop_at_collision``."""
+    window = ReadingWindow(window_length)
     taken = start_run(world, window, speed)
     forward_moves = collisions = 0
     while taken < steps:
-        action = choose_action(veto.decide(window.event(speed)).veto, rng)
+        action = decide(window.event(speed), rng)
         result = world.step(action)
         taken += 1
         if action == Action.FORWARD:
             forward_moves += 1
         if result.collided:
             collisions += 1
+            if stop_at_collision:
+                break
             taken += start_run(world, window, speed)
         else:
             window.push(result.reading)
     return WalkReport(speed, taken, forward_moves, collisions)
+
+
+def evaluation_walk(world: World, classifier: CollisionClassifier, steps: int, speed: int,
+                    seed: int, precomputed: np.ndarray = None) -> WalkReport:
+    """A random walk with the veto applied to every window, known or not; a collision restarts the run.
+
+    ``precomputed`` events (e.g. the all-events test set) are judged in one batch up front."""
+    veto = SafetyVeto(classifier, EventMemory(), judge_all=True)
+    if precomputed is not None:
+        veto.precompute(precomputed)
+    return walk(world, classifier.config.window_length, speed, steps,
+                lambda event, rng: choose_action(veto.decide(event).veto, rng), np.random.default_rng(seed))

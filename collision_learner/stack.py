@@ -99,14 +99,15 @@ def main(argv=None) -> int:
         parser.error(f"argument --params-file: no such file {params_file!r}")
     rclpy.init()
     node = rclpy.create_node("stack_monitor")
-    started, records, learnt = time.monotonic(), [], [0]
+    started, records, learnt = time.monotonic(), [], 0
 
     def on_status(status: LearnerStatus) -> None:
         """Each training phase ends with a gathering status for its collision count: one record each (a
         resumed learner's first status stands for the phases before the restart)."""
-        if status.collisions <= learnt[0] or status.phase != LearnerStatus.PHASE_GATHERING:
+        nonlocal learnt
+        if status.collisions <= learnt or status.phase != LearnerStatus.PHASE_GATHERING:
             return
-        learnt[0] = status.collisions
+        learnt = status.collisions
         records.append({"iteration": status.iteration, "metrics": {
             "precision": status.precision, "recall": status.recall, "accuracy": status.accuracy,
             "misclassified": status.misclassified}})
@@ -117,8 +118,8 @@ def main(argv=None) -> int:
 
     node.create_subscription(LearnerStatus, "learner/status", on_status, 10)
     save_client = node.create_client(Trigger, "learner/save")
-    groups = start_world(params_file, arguments.checkpoint_dir, arguments.iterations, arguments.fresh,
-                         viz_parameters(arguments))
+    viz = viz_parameters(arguments)
+    groups = start_world(params_file, arguments.checkpoint_dir, arguments.iterations, arguments.fresh, viz)
     processes = [process for group in groups for process in group]
     target = arguments.iterations * len(SPEEDS)
     try:
@@ -141,7 +142,7 @@ def main(argv=None) -> int:
             if any(p.poll() is not None for p in processes):
                 print("stack: a node exited; stopping", file=sys.stderr)
                 return 1
-            if learnt[0] >= target:
+            if learnt >= target:
                 break
         if save_client.wait_for_service(timeout_sec=5):
             future = save_client.call_async(Trigger.Request())
@@ -161,8 +162,7 @@ def main(argv=None) -> int:
               f"{final['misclassified']} events of the all-events test set misclassified\n")
         iterations = min(arguments.iterations, 50)
         print(table_one_markdown(table_one([{"collisions": records}], iterations), iterations))
-    if viz_parameters(arguments) is not None and not (arguments.rerun_spawn or arguments.rerun_connect
-                                                      or arguments.rerun_serve):
+    if viz is not None and viz[-1].startswith("save:="):
         print(f"\nthe run in Rerun: {arguments.rerun_save} (open it with: scripts/ros-env rerun {arguments.rerun_save})")
     return 0
 

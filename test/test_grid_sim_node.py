@@ -9,7 +9,6 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Odometry  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent  # noqa: E402
@@ -18,6 +17,7 @@ from ros_processes import EXECUTABLES, NodeProcess, ros_environment  # noqa: E40
 from uav_grid_sim.commands import Command, fill_twist, stamp_step  # noqa: E402
 from uav_grid_sim.grid import parse_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
+from uav_grid_sim.node_main import latched_qos  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
 MAP = "..#....\n.......\n.......\n.S.....\n.......\n"   # 7 x 5, start (1, 1) facing east, one block at (2, 4)
@@ -37,8 +37,7 @@ class Probe:
         self.node.create_subscription(Range, "range", self.ranges.append, 10)
         self.node.create_subscription(Odometry, "odom", self.odoms.append, 10)
         self.node.create_subscription(CollisionEvent, "collision", self.collisions.append, 10)
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.node.create_subscription(OccupancyGrid, "map", self.maps.append, latched)
+        self.node.create_subscription(OccupancyGrid, "map", self.maps.append, latched_qos(1))
         self.commands = self.node.create_publisher(Twist, "cmd_vel", 10)
         self.reset_client = self.node.create_client(Trigger, "reset")
 

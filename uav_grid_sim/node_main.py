@@ -1,4 +1,4 @@
-"""The ``main()`` every node of this package shares: start, spin, and shut down cleanly on Ctrl-C."""
+"""What the nodes of this package share: ``main()`` (start, spin, shut down cleanly on Ctrl-C) and latched QoS."""
 
 import sys
 
@@ -6,8 +6,16 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile
 
 WAIT_SLICE_SECONDS = 1.0
+
+
+
+def latched_qos(depth: int) -> QoSProfile:
+    """Reliable and transient local: a subscriber matched late still gets the last ``depth`` messages.
+    Both ends must use it (a volatile publisher does not serve a transient-local subscriber)."""
+    return QoSProfile(depth=depth, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def run_node(name: str, make_node, args=None) -> int:

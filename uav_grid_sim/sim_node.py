@@ -15,7 +15,6 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Range
 from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import CollisionEvent
@@ -24,7 +23,7 @@ from uav_grid_sim.commands import CommandError, decode_twist, step_stamp
 from uav_grid_sim.grid import generate_map, load_map
 from uav_grid_sim.motion import SPEEDS, Action
 from uav_grid_sim.world import World
-from uav_grid_sim.node_main import run_node
+from uav_grid_sim.node_main import latched_qos, run_node
 
 RANGE_FRAME, MAP_FRAME, BODY_FRAME = "range_sensor", "map", "base_link"
 
@@ -68,8 +67,7 @@ class GridSimNode(Node):
         self.range_publisher = self.create_publisher(Range, "range", 10)
         self.odom_publisher = self.create_publisher(Odometry, "odom", 10)
         self.collision_publisher = self.create_publisher(CollisionEvent, "collision", 10)
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.map_publisher = self.create_publisher(OccupancyGrid, "map", latched)
+        self.map_publisher = self.create_publisher(OccupancyGrid, "map", latched_qos(1))
         self.create_subscription(Twist, "cmd_vel", self._on_command, 10)
         self.create_service(Trigger, "reset", self._on_reset)
         if self._timer_driven:

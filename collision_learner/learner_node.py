@@ -23,7 +23,8 @@ from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
 from collision_learner.checkpoint import FILE_NAME, move_aside, read_checkpoint, restore, write_checkpoint
 from collision_learner.classifier import CollisionClassifier
-from collision_learner.events import COLLISION, SAFE, ReadingWindow, all_events, true_labels
+from collision_learner.events import all_events, true_labels
+from collision_learner.labelling import EventLabeller
 from collision_learner.memory import EventMemory, save_memory
 from collision_learner.metrics import Metrics
 from collision_learner.model import ModelConfig
@@ -32,7 +33,7 @@ from collision_learner.schedule import iteration_of, speed_for_run
 from collision_learner.training import Trainer, TrainingConfig
 from uav_grid_sim.commands import StepHalves, pose_of, stamp_step
 from uav_grid_sim.motion import SPEEDS
-from uav_grid_sim.node_main import latched_qos, run_node
+from uav_grid_sim.node_main import latched_qos, run_node, sensor_qos
 
 class LearnerNode(Node):
     def __init__(self):
@@ -70,7 +71,6 @@ class LearnerNode(Node):
         self.trainer = Trainer(self.classifier.network, training, seed)
         self.memory = EventMemory()
         self.veto = Veto(self.classifier, self.memory)
-        self.window = ReadingWindow(model.window_length)
         self.test_events = all_events(model.window_length, model.max_range)
         self.test_labels = true_labels(self.test_events)
         self.collisions = 0
@@ -78,16 +78,16 @@ class LearnerNode(Node):
         self.last_report = None
         resumed = self._resume(fresh)
         self._lock = threading.Lock()          # memory, window and model against the training thread
+        self.labeller = EventLabeller(model.window_length, self.memory)
         self._training = self._after_collision = False
         self._worker = None
-        self._last = None                      # (step, pose, event or None) of the latest reading
         self._halves = StepHalves()
 
         self.veto_publisher = self.create_publisher(SafetyVeto, "veto", 10)
         # transient local: a viewer matched late still gets the phases it missed (the last 10 statuses)
         self.status_publisher = self.create_publisher(LearnerStatus, "learner/status", latched_qos(10))
-        self.create_subscription(Odometry, "odom", self._on_odom, 10)
-        self.create_subscription(Range, "range", self._on_range, 10)
+        self.create_subscription(Odometry, "odom", self._on_odom, sensor_qos(10))
+        self.create_subscription(Range, "range", self._on_range, sensor_qos(10))
         self.create_subscription(CollisionEvent, "collision", self._on_collision, 10)
         self.create_service(Trigger, "learner/retrain", self._on_retrain)
         self.create_service(Trigger, "learner/save", self._on_save)
@@ -137,17 +137,10 @@ class LearnerNode(Node):
             self._on_step(*step)
 
     def _on_step(self, step: int, reading: Range, odom: Odometry) -> None:
-        pose = pose_of(odom, self.cell_size)
         with self._lock:
-            follows = self._last is not None and step == self._last[0] + 1
-            if follows and self._last[2] is not None and pose == self._last[1].advanced(self.speed):
-                self.memory.store(self._last[2], SAFE)      # the forward move from the last event arrived
-            if not follows:
-                self.window.clear()                         # a reset or a gap: never glue readings across it
-            self.window.push(round(reading.range / self.cell_size))
-            event = self.window.event(self.speed) if self.window.full and not self._training else None
+            event = self.labeller.step(step, round(reading.range / self.cell_size), pose_of(odom, self.cell_size),
+                                       self.speed, judging=not self._training)
             decision = self.veto.decide(event) if event is not None else None
-            self._last = (step, pose, event)
         answer = SafetyVeto(stamp=reading.header.stamp, step=step, veto=True,
                             collision_probability=float("nan"), known=False, speed=self.speed)
         if decision is not None:       # no answer yet (window filling, training) forbids forward: fail-safe
@@ -157,12 +150,12 @@ class LearnerNode(Node):
 
     def _on_collision(self, collision: CollisionEvent) -> None:
         with self._lock:
-            if self._training or self._last is None or self._last[2] is None \
-                    or collision.step != self._last[0] + 1:
-                self.get_logger().warning(f"collision at step {collision.step} does not follow a known event; not learnt")
-                return
-            self.memory.store(self._last[2], COLLISION)
-            self._last = None
+            learnt = not self._training and self.labeller.collision(collision.step) is not None
+        if not learnt:       # its event is unknown (a lost reading, the window filling): the run goes on
+            self.get_logger().warning(f"collision at step {collision.step} does not follow a known event; "
+                                      f"not learnt, resetting the world")
+            self.reset_client.call_async(Trigger.Request())
+            return
         self.get_logger().info(f"collision {self.collisions + 1} at speed {collision.speed}: training")
         self._start_training(after_collision=True)
 

@@ -4,6 +4,7 @@ import pytest
 from collision_learner.events import COLLISION, SAFE, ReadingWindow, all_events, true_labels
 from collision_learner.memory import EventMemory
 from collision_learner.metrics import Metrics
+from uav_grid_sim.motion import Action
 
 
 def test_paper_test_set_has_24000_events_2400_collisions():
@@ -64,3 +65,28 @@ def test_metrics_follow_the_papers_equation():
     assert nothing_predicted.precision == 0.0 and nothing_predicted.recall == 0.0
     with pytest.raises(ValueError, match="do not match"):
         Metrics.of(np.zeros(3, bool), np.zeros(4, bool))
+
+
+def test_labeller_stores_the_outcome_of_each_forward_move_and_never_glues_across_a_gap_or_a_reset():
+    from collision_learner.labelling import EventLabeller
+    from uav_grid_sim.motion import Pose
+    memory = EventMemory()
+    labeller = EventLabeller(3, memory)
+    east = Pose(5, 5, 0)
+    assert labeller.step(1, 9, east.rotated(Action.ROTATE_LEFT), 1) is None          # window filling
+    assert labeller.step(2, 8, east, 1) is None
+    assert labeller.step(3, 7, east.rotated(Action.ROTATE_RIGHT), 1) == (9, 8, 7, 1)
+    assert labeller.step(4, 6, east, 1) == (8, 7, 6, 1)      # a turn: no outcome stored
+    assert labeller.step(5, 5, east.advanced(1), 1) == (7, 6, 5, 1)
+    assert memory.arrays()[0].tolist() == [[8, 7, 6, 1]] and memory.safe_count == 1
+    assert labeller.step(7, 3, east.advanced(3), 1) is None    # step 6 was lost: the window starts over
+    assert labeller.step(8, 2, east.advanced(4), 1) is None
+    assert labeller.step(9, 9, Pose(1, 1, 0), 1) is None       # a jump to the start: a reset, not a move
+    assert labeller.step(10, 8, Pose(1, 1, 1), 1) is None
+    assert labeller.step(11, 7, Pose(1, 1, 0), 1, judging=False) is None              # training
+    assert labeller.step(12, 1, Pose(1, 1, 1), 1) == (8, 7, 1, 1)
+    assert labeller.collision(13) == (8, 7, 1, 1) and memory.collision_count == 1
+    for step, reading in enumerate([9, 8, 7], start=14):
+        labeller.step(step, reading, Pose(1, 1, step % 8), 1)
+    assert labeller.collision(18) is None           # step 17 was lost: which event collided is unknown
+    assert memory.collision_count == 1 and len(memory) == 2

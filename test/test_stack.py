@@ -191,8 +191,10 @@ def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_g
         learner.process.wait()
         completed = statuses[-1].collisions
         down = len(commands)
-        spin_until(lambda: False, timeout=1.5)
-        assert len(commands) == down                             # no veto, no move: the world is frozen anyway
+        spin_until(lambda: False, timeout=2.5)
+        # no veto, no forward move (a phase that ended just before the kill reset the world: the
+        # controller then turns on its veto timeout)
+        assert all(c.linear.x == 0.0 for c in commands[down:]), commands[down:]
         saved = read_checkpoint(folder)
         # the last completed phase (the one in flight may just have finished before the kill landed)
         assert saved["run"]["collisions"] in (completed, completed + 1)

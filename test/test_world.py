@@ -131,4 +131,18 @@ def test_step_halves_pair_reading_and_odometry_and_drop_orphans():
     assert halves.add(6, odometry="o6") == []
     assert halves.add(5, odometry="o5") == [(5, "r5", "o5")]
     assert halves.add(7, reading="r7") == [] and halves.add(7, odometry="o7") == [(7, "r7", "o7")]
-    assert halves.add(6, reading="r6") == []       # its odometry was dropped once step 7 was complete
+    assert halves.add(7, reading="r7") == [] and halves.add(7, odometry="o7") == []     # duplicates
+    assert halves.add(8, reading="r8") == []
+
+
+def test_step_halves_start_over_with_a_restarted_simulator_clock():
+    from uav_grid_sim.commands import StepHalves
+    halves = StepHalves()
+    assert halves.add(9, reading="r9") == [] and halves.add(9, odometry="o9") == [(9, "r9", "o9")]
+    assert halves.add(10, reading="old r10") == []                  # its odometry never came: the sim died
+    assert halves.add(1, reading="r1") == [] and halves.add(1, odometry="o1") == [(1, "r1", "o1")]
+    for step in range(2, 10):
+        halves.add(step, reading=f"r{step}")
+        halves.add(step, odometry=f"o{step}")
+    assert halves.add(10, odometry="o10") == []          # never glued to the old clock's reading
+    assert halves.add(10, reading="r10") == [(10, "r10", "o10")]

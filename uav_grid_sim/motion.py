@@ -36,6 +36,13 @@ class Pose:
         return Pose(self.x + dx * cells, self.y + dy * cells, self.heading)
 
 
+def one_action_apart(before: Pose, after: Pose) -> bool:
+    """Whether one turn or one forward move (at any speed) leads from ``before`` to ``after``; a reset
+    or a restarted world does not."""
+    return after in (before.rotated(Action.ROTATE_LEFT), before.rotated(Action.ROTATE_RIGHT)) or \
+        any(after == before.advanced(speed) for speed in SPEEDS)
+
+
 def check_speed(speed: int) -> int:
     if speed not in SPEEDS:
         raise ValueError(f"speed must be one of {SPEEDS} cells per step, got {speed!r}")

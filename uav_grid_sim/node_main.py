@@ -1,4 +1,4 @@
-"""What the nodes of this package share: ``main()`` (start, spin, shut down cleanly on Ctrl-C) and latched QoS."""
+"""What the nodes of this package share: ``main()`` (start, spin, shut down cleanly on Ctrl-C) and QoS profiles."""
 
 import sys
 
@@ -6,10 +6,15 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 WAIT_SLICE_SECONDS = 1.0
 
+
+def sensor_qos(depth: int) -> QoSProfile:
+    """Best effort: a subscription with it takes a sensor driver's best-effort stream as well as grid_sim's
+    reliable one. A lost reading is then a gap in the steps, which the learner never glues across."""
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def latched_qos(depth: int) -> QoSProfile:

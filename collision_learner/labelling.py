@@ -1,0 +1,51 @@
+"""Events and their outcomes from the world's steps as seen from outside it: a reading and a pose per step,
+and collisions. The learner node labels the live run with it, and a recorded run replays through it.
+
+A step glues onto the window only when it follows the previous one: the next step number, and a pose one
+action away. A gap (a lost message), a reset or a restarted simulator empties the window instead, so no
+event mixes readings from before and after it.
+"""
+
+from dataclasses import dataclass
+from typing import Optional
+
+from collision_learner.events import COLLISION, SAFE, Event, ReadingWindow
+from collision_learner.memory import EventMemory
+from uav_grid_sim.motion import Pose, one_action_apart
+
+
+@dataclass(frozen=True)
+class _Step:
+    number: int
+    pose: Pose
+    event: Optional[Event]       # what a forward move from this step would be, if the window was full
+
+
+class EventLabeller:
+    def __init__(self, window_length: int, memory: EventMemory):
+        self.window = ReadingWindow(window_length)
+        self.memory = memory
+        self._last = None
+
+    def step(self, number: int, reading: int, pose: Pose, speed: int, judging: bool = True) -> Optional[Event]:
+        """The event of this step (None while the window fills, or when not ``judging``: while training).
+        A forward move from the previous step's event that arrived (``speed`` cells on) labels it safe."""
+        last = self._last
+        follows = last is not None and number == last.number + 1 and one_action_apart(last.pose, pose)
+        if follows and last.event is not None and pose == last.pose.advanced(last.event[-1]):
+            self.memory.store(last.event, SAFE)
+        if not follows:
+            self.window.clear()
+        self.window.push(reading)
+        event = self.window.event(speed) if self.window.full and judging else None
+        self._last = _Step(number, pose, event)
+        return event
+
+    def collision(self, number: int) -> Optional[Event]:
+        """Labels the previous step's event a collision if the collision is the step right after it; returns
+        it, or None when the collision follows no known event (nothing is stored)."""
+        last, self._last = self._last, None
+        if last is None or last.event is None or number != last.number + 1:
+            return None
+        self.memory.store(last.event, COLLISION)
+        return last.event

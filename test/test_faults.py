@@ -1,0 +1,118 @@
+"""Faults over real DDS: lost and duplicated readings, and nodes killed with SIGKILL and restarted."""
+
+import math
+import os
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from nav_msgs.msg import Odometry  # noqa: E402
+from sensor_msgs.msg import Range  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # noqa: E402
+
+from collision_learner.checkpoint import read_checkpoint  # noqa: E402
+from collision_learner.events import true_labels  # noqa: E402
+from ros_processes import NodeProcess, ros_environment  # noqa: E402
+from uav_grid_sim.commands import step_stamp  # noqa: E402
+from uav_grid_sim.grid import generate_map  # noqa: E402
+from uav_grid_sim.motion import Action  # noqa: E402
+from uav_grid_sim.node_main import sensor_qos  # noqa: E402
+from uav_grid_sim.world import World  # noqa: E402
+
+WINDOW = 3
+
+
+def windows_of(runs: list) -> set:
+    """Every event a learner may store from these runs: ``WINDOW`` readings of consecutive steps of one run,
+    none of them lost, with the speed the learner answered the last one for. ``runs``: per run, a list of
+    (reading or None if lost, speed answered or None)."""
+    events = set()
+    for run in runs:
+        for end in range(WINDOW - 1, len(run)):
+            window = run[end - WINDOW + 1:end + 1]
+            if all(reading is not None for reading, _ in window) and window[-1][1] is not None:
+                events.add((*(reading for reading, _ in window), window[-1][1]))
+    return events
+
+
+def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabelled(tmp_path):
+    """A stand-in simulator walks the core world at random and publishes best effort (as a sensor driver
+    would), losing 10% of the readings and sending 5% of the steps twice."""
+    environment = ros_environment(tmp_path / "log")
+    os.environ.update({k: environment[k] for k in ("ROS_DOMAIN_ID", "ROS_LOG_DIR", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    folder = tmp_path / "checkpoint"
+    rclpy.init()
+    node = rclpy.create_node("lossy_sim")
+    ranges = node.create_publisher(Range, "range", sensor_qos(10))
+    odoms = node.create_publisher(Odometry, "odom", sensor_qos(10))
+    collisions = node.create_publisher(CollisionEvent, "collision", 10)
+    answers, statuses = {}, []
+    node.create_subscription(SafetyVeto, "veto", lambda v: answers.__setitem__(v.step, v), 100)
+    node.create_subscription(LearnerStatus, "learner/status", statuses.append, 10)
+    world, rng = World(generate_map(seed=0)), np.random.default_rng(3)
+    clock = {"step": 0}
+    runs = [[]]
+
+    def on_reset(request, response):
+        world.reset()
+        clock["step"] += 1
+        runs.append([])
+        response.success = True
+        return response
+
+    node.create_service(Trigger, "reset", on_reset)
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={folder}")
+
+    def spin_until(condition, timeout=20.0):
+        deadline = time.monotonic() + timeout
+        while not condition() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.005)
+        return condition()
+
+    def publish_step():
+        step, lost = clock["step"], rng.random() < 0.10
+        reading = Range(range=float(world.reading()))
+        reading.header.stamp.sec, reading.header.stamp.nanosec = step_stamp(step)
+        odom = Odometry()
+        odom.header.stamp = reading.header.stamp
+        odom.pose.pose.position.x, odom.pose.pose.position.y = world.pose.x + 0.5, world.pose.y + 0.5
+        yaw = world.pose.heading * math.pi / 4
+        odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        for _ in range(2 if rng.random() < 0.05 else 1):
+            if not lost:
+                ranges.publish(reading)
+            odoms.publish(odom)
+        answered = not lost and spin_until(lambda: step in answers, timeout=5.0)
+        runs[-1].append((None if lost else world.reading(), answers[step].speed if answered else None))
+
+    try:
+        assert spin_until(lambda: statuses and node.count_subscribers("range") >= 1), learner.output()
+        speed, steps = 1, 0
+        while not (statuses[-1].collisions >= 4 and statuses[-1].phase == LearnerStatus.PHASE_GATHERING):
+            assert steps < 4000, "the learner did not learn 4 collisions in 4,000 steps:\n" + learner.output()
+            publish_step()
+            speed = runs[-1][-1][1] or speed
+            action = Action(rng.choice([Action.ROTATE_LEFT, Action.ROTATE_RIGHT, Action.FORWARD, Action.FORWARD]))
+            if action == Action.FORWARD:
+                world.set_speed(speed)
+            result = world.step(action)
+            clock["step"] += 1
+            steps += 1
+            if result.collided:
+                collisions.publish(CollisionEvent(step=clock["step"], x=result.pose.x, y=result.pose.y, speed=speed))
+                assert spin_until(lambda: not world.crashed, timeout=30.0), learner.output()   # trained, reset
+        saved = read_checkpoint(folder)
+        events, labels = saved["events"], saved["labels"]
+        assert labels.sum() >= 1 and len(labels) >= 20
+        assert np.array_equal(labels, true_labels(events))                # no mislabelled event
+        possible = windows_of(runs)
+        glued = [event for event in map(tuple, events.tolist()) if event not in possible]
+        assert not glued, f"events of readings that never came one after the other: {glued}"
+        assert sum(reading is None for run in runs for reading, _ in run) >= 0.05 * steps
+    finally:
+        learner.stop()
+        node.destroy_node()
+        rclpy.shutdown()

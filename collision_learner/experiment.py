@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from collision_learner.memory import EventMemory, save_memory
+from collision_learner.memory import save_memory
 from collision_learner.model import ModelConfig
 from collision_learner.plots import plot_map, plot_metrics, plot_movements
 from collision_learner.report import first_perfect_iteration, table_one, table_one_markdown

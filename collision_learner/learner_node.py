@@ -11,6 +11,7 @@ collisions learnt, as in the in-process loop.
 
 import sys
 import threading
+import time
 from pathlib import Path
 
 import torch
@@ -34,6 +35,9 @@ from collision_learner.training import Trainer, TrainingConfig
 from uav_grid_sim.commands import StepHalves, pose_of, stamp_step
 from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.node_main import latched_qos, run_node, sensor_qos
+
+RESET_RETRY_SECONDS = 2.0
+
 
 class LearnerNode(Node):
     def __init__(self):
@@ -92,10 +96,12 @@ class LearnerNode(Node):
         self.create_service(Trigger, "learner/retrain", self._on_retrain)
         self.create_service(Trigger, "learner/save", self._on_save)
         self.reset_client = self.create_client(Trigger, "reset")
+        self._reset_wanted, self._reset_sent = False, None      # sent: monotonic time, None if not yet
+        self.create_timer(0.1, self._retry_reset)
         self.create_timer(0.5, self.publish_status)
         self.publish_status()
         if resumed:      # the run it left may have ended in a collision that nobody will reset now
-            self._restart_timer = self.create_timer(0.1, self._restart_run)
+            self._reset_world()
 
     def _resume(self, fresh: bool) -> bool:
         """Before any ROS entity exists: a checkpoint that cannot be read stops the node, never half-loaded."""
@@ -118,10 +124,29 @@ class LearnerNode(Node):
     def _evaluate(self) -> Metrics:
         return Metrics.of(self.classifier.predict(self.test_events), self.test_labels)
 
-    def _restart_run(self) -> None:
+    def _reset_world(self) -> None:
+        """Asks grid_sim for a reset now if it serves, or as soon as it does, and again every
+        RESET_RETRY_SECONDS until it answers: a simulator killed and restarted meanwhile never gets a
+        request sent to the one before it. Any thread."""
+        self._reset_wanted, self._reset_sent = True, None
         if self.reset_client.service_is_ready():
-            self._restart_timer.cancel()
-            self.reset_client.call_async(Trigger.Request())
+            self._send_reset()
+
+    def _send_reset(self) -> None:
+        self._reset_sent = time.monotonic()
+        self.reset_client.call_async(Trigger.Request()).add_done_callback(self._on_reset_done)
+
+    def _on_reset_done(self, future) -> None:
+        self._reset_wanted = False
+
+    def _retry_reset(self) -> None:
+        if not self._reset_wanted or not self.reset_client.service_is_ready():
+            return
+        if self._reset_sent is None:
+            self._send_reset()
+        elif time.monotonic() - self._reset_sent > RESET_RETRY_SECONDS:
+            self.get_logger().warning(f"no answer to reset in {RESET_RETRY_SECONDS} s: asking again")
+            self._send_reset()
 
     @property
     def speed(self) -> int:
@@ -154,7 +179,7 @@ class LearnerNode(Node):
         if not learnt:       # its event is unknown (a lost reading, the window filling): the run goes on
             self.get_logger().warning(f"collision at step {collision.step} does not follow a known event; "
                                       f"not learnt, resetting the world")
-            self.reset_client.call_async(Trigger.Request())
+            self._reset_world()
             return
         self.get_logger().info(f"collision {self.collisions + 1} at speed {collision.speed}: training")
         self._start_training(after_collision=True)
@@ -182,7 +207,7 @@ class LearnerNode(Node):
             self._training = False
         self.publish_status()
         if self._after_collision and not (self.iterations and self.collisions >= self.iterations * len(SPEEDS)):
-            self.reset_client.call_async(Trigger.Request())
+            self._reset_world()
 
     def _on_retrain(self, request, response):
         if self._training or not len(self.memory):

@@ -5,8 +5,9 @@ It never moves forward without a veto answer for the current reading: an answer 
 stale, and one that does not come within ``veto_timeout`` seconds counts as a veto. A forward move goes
 at the speed the veto answered for (the learner keeps the schedule 1 -> 2 -> 3, one run per collision,
 so a restarted learner and the controller cannot disagree). It starts the first run itself
-(``reset``) once the learner is listening; after a collision it waits, publishing nothing, until the
-learner has trained and reset the world.
+(``reset``) once the learner is listening, and again when the simulator stops answering (killed, then
+restarted: ``world_timeout``); after a collision it waits, publishing nothing, until the learner has
+trained and reset the world.
 """
 
 import re
@@ -48,8 +49,13 @@ class RandomWalkNode(Node):
         self.create_subscription(CollisionEvent, "collision", self._on_collision, 10)
         self.create_subscription(LearnerStatus, "learner/status", self._on_status, 10)
         self.reset_client = self.create_client(Trigger, "reset")
+        self.world_timeout = self.declare_parameter("world_timeout", 5.0, ParameterDescriptor(description=(
+            "seconds without a reading after a command or a reset before the simulator counts as gone and a "
+            "new run starts (more than a step period of grid_sim's step_rate)"))).value
+        self._reset_future = None
         self._start_timer = self.create_timer(0.1, self._start_when_learner_listens)
         self._timeout_timer = self.create_timer(self.veto_timeout, self._on_veto_timeout, autostart=False)
+        self._world_timer = self.create_timer(self.world_timeout, self._on_world_silent, autostart=False)
 
     def _on_status(self, status: LearnerStatus) -> None:
         self.learner_seen = True
@@ -59,9 +65,24 @@ class RandomWalkNode(Node):
                 and self.count_subscribers("odom") >= 1):
             return
         self._start_timer.cancel()
-        self.reset_client.call_async(Trigger.Request()).add_done_callback(self._on_first_reset)
+        self._world_timer.reset()
+        self._reset_future = self.reset_client.call_async(Trigger.Request())
+        self._reset_future.add_done_callback(self._on_first_reset)
+
+    def _on_world_silent(self) -> None:
+        """Nothing came back from a command or a reset: the simulator was killed (a restarted one is at its
+        start with a new clock, and a request sent before it came is lost). Start a new run with it."""
+        self._world_timer.cancel()
+        self._timeout_timer.cancel()
+        self.get_logger().warning(f"no answer from the simulator in {self.world_timeout} s: starting a new run")
+        self.run_start_step = self.current_step = self.latest_step = self.acted_step = self._reset_future = None
+        self.vetoes.clear()
+        self._start_timer.reset()
 
     def _on_first_reset(self, future) -> None:
+        if future is not self._reset_future:
+            return           # the answer to a reset given up on
+        self._world_timer.cancel()
         match = re.search(r"at step (\d+)", future.result().message)
         self._begin_run(int(match.group(1)))
         if self.latest_step is not None and self.latest_step >= self.run_start_step:
@@ -74,8 +95,13 @@ class RandomWalkNode(Node):
 
     def _on_range(self, reading: Range) -> None:
         step = stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec)
+        if self.latest_step is not None and step < self.latest_step and self.run_start_step is not None:
+            self.get_logger().warning(f"the simulator's clock went back from step {self.latest_step} to {step}: "
+                                      f"a restarted simulator, a new run")
+            self._begin_run(step)
         self.latest_step = step
         if self.run_start_step is not None and step >= self.run_start_step:
+            self._world_timer.cancel()
             self.current_step = step
             self._decide()
 
@@ -84,6 +110,7 @@ class RandomWalkNode(Node):
         self._decide()
 
     def _on_collision(self, collision: CollisionEvent) -> None:
+        self._world_timer.cancel()            # the learner resets the world once it has trained
         self._begin_run(collision.step + 1)   # the learner's reset after training starts the next run
         self.current_step = None
 
@@ -121,6 +148,7 @@ class RandomWalkNode(Node):
 
     def _send(self, command: Command, step: int) -> None:
         self._timeout_timer.cancel()
+        self._world_timer.reset()
         self.acted_step = step
         self.commands.publish(fill_twist(Twist(), command, self.cell_size))
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
+from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -114,5 +115,70 @@ def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabell
         assert sum(reading is None for run in runs for reading, _ in run) >= 0.05 * steps
     finally:
         learner.stop()
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+def test_the_stack_goes_on_after_the_controller_and_the_simulator_are_killed_and_restarted(tmp_path):
+    """A restarted node starts a new run with a reset: the controller then turns a full round, so no event
+    could span the restart even if the learner glued readings (it does not, test above: a reset or a new
+    simulator clock is a step that does not follow)."""
+    environment = ros_environment(tmp_path / "log")
+    os.environ.update({k: environment[k] for k in ("ROS_DOMAIN_ID", "ROS_LOG_DIR", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    folder = tmp_path / "checkpoint"
+    rclpy.init()
+    node = rclpy.create_node("observer")
+    statuses, commands = [], []
+    node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
+    node.create_subscription(Twist, "cmd_vel", commands.append, 1000)
+    walker_arguments = ("-p", "world_timeout:=2.0")
+    sim = NodeProcess("grid_sim", environment)
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={folder}")
+    walker = NodeProcess("random_walk", environment, *walker_arguments)
+
+    def spin_until(condition, timeout=60.0):
+        deadline = time.monotonic() + timeout
+        while not condition() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.01)
+        return condition()
+
+    def learnt_two_more(moves=200):
+        """Two more collisions learnt, then ``moves`` commands into the next run (gathering)."""
+        target = statuses[-1].collisions + 2
+        assert spin_until(lambda: statuses[-1].collisions >= target
+                          and statuses[-1].phase == LearnerStatus.PHASE_GATHERING), \
+            "\n".join([sim.output(), learner.output(), walker.output()])
+        sent = len(commands)
+        assert spin_until(lambda: len(commands) >= sent + moves or statuses[-1].collisions > target)
+
+    try:
+        assert spin_until(lambda: statuses), learner.output()
+        learnt_two_more()
+        walker.process.kill()
+        walker.process.wait()
+        before = read_checkpoint(folder)
+        spin_until(lambda: False, timeout=0.5)           # the commands still on their way
+        sent = len(commands)
+        spin_until(lambda: False, timeout=1.0)
+        assert len(commands) == sent                     # nobody else moves the UAV
+        walker = NodeProcess("random_walk", environment, *walker_arguments)
+        learnt_two_more()
+        sent = len(commands)
+        spin_until(lambda: len(commands) > sent)       # mid-run: the command just sent gets no reading
+        sim.process.kill()
+        sim.process.wait()
+        sim = NodeProcess("grid_sim", environment)
+        learnt_two_more()
+        # the controller notices either way: the command got no reading, or (when the simulator died while
+        # the learner trained) the reset after training came from a clock that started over
+        assert "no answer from the simulator" in walker.output() or "clock went back" in walker.output()
+        after = read_checkpoint(folder)
+        kept = dict(zip(map(tuple, after["events"].tolist()), after["labels"].tolist()))
+        for event, label in zip(map(tuple, before["events"].tolist()), before["labels"].tolist()):
+            assert kept.get(event, -1) >= label              # nothing learnt is lost
+        assert np.array_equal(after["labels"], true_labels(after["events"]))
+    finally:
+        for process in (walker, learner, sim):
+            process.stop()
         node.destroy_node()
         rclpy.shutdown()

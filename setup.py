@@ -26,6 +26,7 @@ setup(
             "grid_sim = uav_grid_sim.sim_node:main",
             "learner = collision_learner.learner_node:main",
             "random_walk = collision_learner.random_walk_node:main",
+            "record = collision_learner.record_node:main",
             "rerun_viz = collision_learner.rerun_viz_node:main",
             "stack = collision_learner.stack:main",
         ],

@@ -1,5 +1,5 @@
-"""``stack``: grid_sim, learner and random_walk as three processes (and rerun_viz, the live view), until N
-iterations or Ctrl-C.
+"""``stack``: grid_sim, learner and random_walk as three processes (and rerun_viz, the live view, and record,
+the bag recorder), until N iterations or Ctrl-C.
 
 Prints the progress from ``learner/status``; at the end asks the learner to save its checkpoint (model
 and memory) and prints the best metrics next to the paper's Table I.
@@ -43,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--rerun-connect", metavar="URL", help="stream to a running viewer instead")
     view.add_argument("--rerun-serve", action="store_true", help="serve on loopback instead (the URL is printed)")
     view.add_argument("--no-rerun", action="store_true", help="no live view")
+    parser.add_argument("--record", metavar="PATH", help=(
+        "record every topic to a rosbag2 MCAP bag in this new folder (a fifth node, record); read it with "
+        "rosbags, or open it in Rerun: rerun mcap convert PATH/PATH.mcap -o run.rrd"))
     return parser
 
 
@@ -64,9 +67,13 @@ def start_node(name: str, params_file: str, *parameters: str) -> subprocess.Pope
     return subprocess.Popen([str(executable), "--ros-args", "--params-file", params_file, *parameters])
 
 
-def start_world(params_file: str, checkpoint_dir: str, iterations: int, fresh: bool, viz: list) -> list:
-    """[controller (started later), simulator and learner, viewer]: the groups in the order they stop."""
+def start_world(params_file: str, checkpoint_dir: str, iterations: int, fresh: bool, viz: list,
+                record: str) -> list:
+    """[controller (started later), simulator and learner, viewer and recorder]: the groups in the order
+    they stop."""
     watchers = [start_node("rerun_viz", params_file, *viz)] if viz is not None else []
+    if record:
+        watchers.append(start_node("record", params_file, "-p", f"path:={Path(record).resolve()}"))
     return [[], [start_node("grid_sim", params_file),
                  start_node("learner", params_file, "-p", f"checkpoint_dir:={checkpoint_dir}",
                             "-p", f"iterations:={iterations}", "-p", f"fresh:={str(fresh).lower()}")], watchers]
@@ -97,6 +104,9 @@ def main(argv=None) -> int:
         parser.error(f"the ROS package {PACKAGE} is not installed here: source colcon_ws/install/setup.bash")
     if not Path(params_file).is_file():
         parser.error(f"argument --params-file: no such file {params_file!r}")
+    if arguments.record and Path(arguments.record).exists():
+        parser.error(f"argument --record: {arguments.record!r} exists already; bags are never overwritten, "
+                     f"give a new folder")
     rclpy.init()
     node = rclpy.create_node("stack_monitor")
     started, records, learnt = time.monotonic(), [], 0
@@ -119,21 +129,23 @@ def main(argv=None) -> int:
     node.create_subscription(LearnerStatus, "learner/status", on_status, 10)
     save_client = node.create_client(Trigger, "learner/save")
     viz = viz_parameters(arguments)
-    groups = start_world(params_file, arguments.checkpoint_dir, arguments.iterations, arguments.fresh, viz)
+    groups = start_world(params_file, arguments.checkpoint_dir, arguments.iterations, arguments.fresh, viz,
+                         arguments.record)
     processes = [process for group in groups for process in group]
     target = arguments.iterations * len(SPEEDS)
     try:
-        # The controller starts once the learner and the viewer listen on every topic they need: one
-        # discovered late (DDS discovery takes 2-3 s here) would miss the first steps or phases.
-        viewers = len(groups[2])
-        listeners = {"range": 1 + viewers, "odom": 1 + viewers, "collision": 1 + viewers, "veto": viewers,
-                     "learner/status": 1 + viewers}       # the learner, the viewer, and this monitor for status
+        # The controller starts once the learner, the viewer and the recorder listen on every topic they
+        # need: one discovered late (DDS discovery takes 2-3 s here) would miss the first steps or phases.
+        watchers, recorders = len(groups[2]), int(bool(arguments.record))
+        listeners = {"range": 1 + watchers, "odom": 1 + watchers, "collision": 1 + watchers, "veto": watchers,
+                     "learner/status": 1 + watchers,     # the learner or this monitor, and the watchers
+                     "cmd_vel": 1 + recorders}           # the simulator and the recorder
         deadline = time.monotonic() + LISTEN_TIMEOUT_SECONDS
         while any(node.count_subscribers(topic) < count for topic, count in listeners.items()):
             rclpy.spin_once(node, timeout_sec=0.05)
             if any(p.poll() is not None for p in processes) or time.monotonic() > deadline:
-                print(f"stack: the learner and viewer did not come up within {LISTEN_TIMEOUT_SECONDS} s; stopping",
-                      file=sys.stderr)
+                print(f"stack: the learner, viewer or recorder did not come up within {LISTEN_TIMEOUT_SECONDS} s; "
+                      f"stopping", file=sys.stderr)
                 return 1
         groups[0].append(start_node("random_walk", params_file))
         processes.append(groups[0][0])
@@ -164,6 +176,8 @@ def main(argv=None) -> int:
         print(table_one_markdown(table_one([{"collisions": records}], iterations), iterations))
     if viz is not None and viz[-1].startswith("save:="):
         print(f"\nthe run in Rerun: {arguments.rerun_save} (open it with: scripts/ros-env rerun {arguments.rerun_save})")
+    if arguments.record:
+        print(f"every topic of the run: the rosbag2 MCAP bag {arguments.record}")
     return 0
 
 

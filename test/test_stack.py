@@ -3,7 +3,10 @@
 import math
 import os
 import subprocess
+import sys
 import time
+from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +20,7 @@ from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # 
 from collision_learner.checkpoint import read_checkpoint  # noqa: E402
 from collision_learner.classifier import load_classifier  # noqa: E402
 from collision_learner.memory import load_memory  # noqa: E402
+from collision_learner.recording import TOPICS, read_bag, replay_memory  # noqa: E402
 from collision_learner.self_learning import SelfLearner  # noqa: E402
 from ros_processes import EXECUTABLES, NodeProcess, ros_environment  # noqa: E402
 from test_rerun_view import rows_per_entity  # noqa: E402
@@ -28,9 +32,10 @@ from uav_grid_sim.world import World  # noqa: E402
 
 def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path):
     environment = ros_environment(tmp_path / "log")
-    checkpoint, recording = tmp_path / "checkpoint", tmp_path / "run.rrd"
+    checkpoint, recording, bag = tmp_path / "checkpoint", tmp_path / "run.rrd", tmp_path / "bag"
     run = subprocess.run([str(EXECUTABLES / "stack"), "--iterations", "3", "--checkpoint-dir", str(checkpoint),
-                          "--rerun-save", str(recording)], env=environment, capture_output=True, text=True, timeout=240)
+                          "--rerun-save", str(recording), "--record", str(bag)],
+                         env=environment, capture_output=True, text=True, timeout=240)
     assert run.returncode == 0, run.stdout + run.stderr
     assert "iteration   3  collisions    9" in run.stdout
 
@@ -55,6 +60,18 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path)
     assert rows["world/uav"] in (records[-1].moves, records[-1].moves + 1)
     assert rows["world/collisions"] == rows["metrics/accuracy"] == rows["memory/safe"] == 9
     assert rows["log"] == 4 * 9
+
+    # the bag holds every topic; its range/odom/collision replay to the memory the learner built live
+    recorded = Counter(topic for topic, _, _ in read_bag(bag))
+    assert set(recorded) == set(TOPICS) and recorded["collision"] == 9
+    assert recorded["range"] == recorded["odom"] == rows["world/uav"]
+    replayed = replay_memory(bag, window_length=3).arrays()
+    assert np.array_equal(replayed[0], events) and np.array_equal(replayed[1], labels)
+    converted = tmp_path / "bag.rrd"
+    subprocess.run([str(Path(sys.executable).parent / "rerun"), "mcap", "convert", str(bag / "bag.mcap"),
+                    "-o", str(converted)], check=True, capture_output=True, timeout=60)
+    rows = rows_per_entity(converted)                      # Rerun opens it: one entity per topic
+    assert all(rows[topic] >= count for topic, count in recorded.items())
 
 
 def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path):
@@ -212,3 +229,25 @@ def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_g
             process.stop()
         node.destroy_node()
         rclpy.shutdown()
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--iterations", "0"], "argument --iterations: expected a positive integer, got 0"),
+    (["--params-file", "/nonexistent.yaml"], "argument --params-file: no such file '/nonexistent.yaml'"),
+    (["--record", "."], "argument --record: '.' exists already; bags are never overwritten"),
+    (["--no-rerun", "--rerun-spawn"], "not allowed with argument"),
+])
+def test_bad_stack_options_are_named_before_any_node_starts(arguments, message, capsys):
+    from collision_learner.stack import main
+    with pytest.raises(SystemExit) as exit_:
+        main(arguments)
+    assert exit_.value.code == 2
+    error = capsys.readouterr().err
+    assert message in error and "Traceback" not in error
+
+
+def test_a_bag_that_is_not_one_is_named(tmp_path):
+    from collision_learner.recording import RecordingError
+    (tmp_path / "bag").mkdir()
+    with pytest.raises(RecordingError, match=f"cannot read the bag {tmp_path / 'bag'}"):
+        list(read_bag(tmp_path / "bag"))

@@ -1,9 +1,9 @@
 """The live view of a run in Rerun, for the in-process loop and the ``rerun_viz`` node alike (no ROS here).
 
 Entities (timelines ``step`` and ``iteration``):
-  world/obstacles (static image, a pixel a cell), world/start, world/uav (point), world/heading (arrow), world/ray (to the
-  first blocked cell), world/trail (the current run), world/collisions (every collision so far, coloured
-  by speed); veto/probability per step; metrics/{precision,recall,accuracy}, errors/misclassified,
+  world/obstacles (static image, a pixel a cell), world/start, world/uav (point), world/heading (arrow),
+  world/ray (to the first blocked cell), world/trail (the last ``TRAIL_STEPS`` steps of the current run),
+  world/collisions (every collision so far, coloured by speed); veto/probability per step; metrics/{precision,recall,accuracy}, errors/misclassified,
   training/{loss,seconds}, memory/{safe,collision}, movements/cumulative (Fig. 3) per collision learnt;
   log (collisions, training start and end, resets).
 Per-step entities are buffered and sent as columns (``send_columns``) at every collision, reset, close
@@ -11,6 +11,7 @@ and every ``FLUSH_STEPS`` steps: one ``log`` call a step costs ~10x more.
 """
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,6 +22,9 @@ from uav_grid_sim.motion import HEADING_VECTORS, Pose
 
 APPLICATION_ID = "uav_collision_learning"
 FLUSH_STEPS = 100
+# a run of a learner that no longer collides never ends: its whole trail, logged at every flush, would grow
+# the recording quadratically
+TRAIL_STEPS = 500
 SPEED_COLOURS = {1: (40, 160, 60), 2: (240, 160, 0), 3: (220, 30, 30)}
 SERIES = ("metrics/precision", "metrics/recall", "metrics/accuracy", "errors/misclassified", "training/loss",
           "training/seconds", "memory/safe", "memory/collision", "movements/cumulative")
@@ -83,7 +87,7 @@ class RunView:
     def __init__(self, recording: rr.RecordingStream):
         self.recording = recording
         self._buffer = _StepBuffer()
-        self._trail = []
+        self._trail = deque(maxlen=TRAIL_STEPS)
         self._collisions = []     # (x, y, speed)
         self._last_step = 0
 
@@ -142,7 +146,7 @@ class RunView:
 
     def reset(self, step: int) -> None:
         self.flush()
-        self._trail = []
+        self._trail.clear()
         self.recording.set_time("step", sequence=step)
         self.recording.log("log", rr.TextLog("reset to the start", level=rr.TextLogLevel.DEBUG))
 
@@ -160,7 +164,7 @@ class RunView:
         self.recording.send_columns("veto/probability", indexes=[steps],
                                     columns=rr.Scalars.columns(scalars=buffer.probabilities))
         self.recording.set_time("step", sequence=self._last_step)
-        self.recording.log("world/trail", rr.LineStrips2D([self._trail], colors=(120, 120, 255)))
+        self.recording.log("world/trail", rr.LineStrips2D([list(self._trail)], colors=(120, 120, 255)))
         self.recording.reset_time()
         self._buffer = _StepBuffer()
 

@@ -15,6 +15,7 @@ rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # noqa: E402
 
 from collision_learner.checkpoint import read_checkpoint  # noqa: E402
@@ -141,8 +142,18 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path):
         assert spin_until(lambda: step in answers), learner.output()
         return answers[step]
 
+    retrain = node.create_client(Trigger, "learner/retrain")
+
+    def retrain_twice():
+        """Two requests back to back: the second arrives while the first one's phase trains."""
+        assert retrain.wait_for_service(timeout_sec=20)
+        futures = [retrain.call_async(Trigger.Request()) for _ in range(2)]
+        assert spin_until(lambda: all(f.done() for f in futures))
+        return [(f.result().success, f.result().message) for f in futures]
+
     try:
         assert spin_until(lambda: statuses and node.count_subscribers("range") >= 1), learner.output()
+        assert retrain_twice() == [(False, "memory is empty: nothing to train on")] * 2
         turn = [publish_step(step, reading, step % 8) for step, reading in enumerate([9, 6, 4, 1], start=1)]
         assert [a.veto for a in turn] == [True, True, False, False]     # filling window: fail-safe veto
         assert not turn[-1].known and math.isnan(turn[-1].collision_probability)
@@ -157,6 +168,10 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path):
         assert statuses[-1].collision_events == 3 and statuses[-1].safe_events == 0
         again = [publish_step(step, reading, step % 8) for step, reading in enumerate([9, 6, 4, 1], start=50)]
         assert again[-1].known and again[-1].veto and again[-1].collision_probability >= 0.5
+        (started, _), refused = retrain_twice()
+        assert started and refused == (False, "already training")
+        assert spin_until(lambda: statuses[-1].phase == LearnerStatus.PHASE_GATHERING)
+        assert statuses[-1].collisions == 3                 # a retrain on demand is no collision learnt
     finally:
         learner.stop()
         node.destroy_node()

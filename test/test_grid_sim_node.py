@@ -198,10 +198,22 @@ def test_install_layout_is_what_ros2_run_expects(ros):
     assert (__import__("pathlib").Path(get_package_share_directory("uav_collision_learning")) / "package.xml").is_file()
 
 
-def test_a_bad_parameter_stops_grid_sim_with_a_clear_error(ros, tmp_path):
-    missing = NodeProcess("grid_sim", ros, "-p", f"map_file:={tmp_path / 'none.txt'}")
-    assert missing.wait() == 2
-    assert "cannot read map file" in missing.output() and "Traceback" not in missing.output()
-    too_small = NodeProcess("grid_sim", ros, "-p", "width:=2")
-    assert too_small.wait() == 2
-    assert "width" in too_small.output() and "Traceback" not in too_small.output()
+@pytest.mark.parametrize("executable, parameters, message", [
+    ("grid_sim", ["map_file:={folder}/none.txt"], "cannot read map file"),
+    ("grid_sim", ["map_file:={folder}/no_start.txt"], "found 0 start cells 'S', expected exactly one"),
+    ("grid_sim", ["map_file:={folder}/ragged.txt"], "row 2 has 2 cells, expected 4 like row 1"),
+    ("grid_sim", ["width:=2"], "Parameter width out of range. Min: 3, Max: 1000, value: 2"),
+    ("grid_sim", ["height:=-5"], "Parameter height out of range. Min: 3, Max: 1000, value: -5"),
+    ("grid_sim", ["obstacle_count:=10000"], "could place only"),
+    ("grid_sim", ["max_range:=0"], "Parameter max_range out of range. Min: 1, Max: 1000, value: 0"),
+    ("learner", ["window_length:=0"], "window_length n must be at least 1, got 0"),
+    ("learner", ["max_range:=0"], "max_range must be at least 1 cell, got 0"),
+])
+def test_a_bad_parameter_stops_the_node_with_a_clear_error(ros, tmp_path, executable, parameters, message):
+    (tmp_path / "no_start.txt").write_text("....\n.#..\n")
+    (tmp_path / "ragged.txt").write_text("S...\n.#\n")
+    arguments = [a for p in parameters for a in ("-p", p.format(folder=tmp_path))]
+    process = NodeProcess(executable, ros, *arguments, "-p", f"checkpoint_dir:={tmp_path}") \
+        if executable == "learner" else NodeProcess(executable, ros, *arguments)
+    assert process.wait(timeout=30) == 2, process.output()
+    assert message in process.output() and "Traceback" not in process.output(), process.output()

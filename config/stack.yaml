@@ -21,6 +21,7 @@ random_walk:
     seed: 0
     cell_size: 1.0
     veto_timeout: 1.0
+    world_timeout: 5.0    # no reading for this long after a command: the simulator restarted
 rerun_viz:
   ros__parameters:
     cell_size: 1.0

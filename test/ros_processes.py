@@ -23,6 +23,11 @@ def ros_environment(log_dir: Path) -> dict:
     return environment
 
 
+def join_domain(environment: dict) -> None:
+    """This test process, about to rclpy.init(), joins the nodes' private domain (and logs with theirs)."""
+    os.environ.update({k: environment[k] for k in ("ROS_DOMAIN_ID", "ROS_LOG_DIR", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+
+
 class NodeProcess:
     """An executable from the workspace install (where `ros2 run` finds it), stopped with SIGINT."""
 
@@ -66,3 +71,12 @@ class NodeProcess:
                 self.process.wait()
         self._reader.join(timeout=2)
         return self.process.returncode
+
+
+def spin_until(node, condition, timeout: float = 20.0) -> bool:
+    """Spins ``node`` until ``condition()`` holds or ``timeout`` seconds pass; returns ``condition()``."""
+    import rclpy
+    deadline = time.monotonic() + timeout
+    while not condition() and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.005)
+    return condition()

@@ -1,8 +1,6 @@
 """Faults over real DDS: lost and duplicated readings, and nodes killed with SIGKILL and restarted."""
 
 import math
-import os
-import time
 
 import numpy as np
 import pytest
@@ -16,7 +14,7 @@ from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # 
 
 from collision_learner.checkpoint import read_checkpoint  # noqa: E402
 from collision_learner.events import true_labels  # noqa: E402
-from ros_processes import NodeProcess, ros_environment  # noqa: E402
+from ros_processes import NodeProcess, join_domain, ros_environment, spin_until  # noqa: E402
 from uav_grid_sim.commands import step_stamp  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
@@ -43,7 +41,7 @@ def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabell
     """A stand-in simulator walks the core world at random and publishes best effort (as a sensor driver
     would), losing 10% of the readings and sending 5% of the steps twice."""
     environment = ros_environment(tmp_path / "log")
-    os.environ.update({k: environment[k] for k in ("ROS_DOMAIN_ID", "ROS_LOG_DIR", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    join_domain(environment)
     folder = tmp_path / "checkpoint"
     rclpy.init()
     node = rclpy.create_node("lossy_sim")
@@ -67,12 +65,6 @@ def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabell
     node.create_service(Trigger, "reset", on_reset)
     learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={folder}")
 
-    def spin_until(condition, timeout=20.0):
-        deadline = time.monotonic() + timeout
-        while not condition() and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.005)
-        return condition()
-
     def publish_step():
         step, lost = clock["step"], rng.random() < 0.10
         reading = Range(range=float(world.reading()))
@@ -86,11 +78,11 @@ def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabell
             if not lost:
                 ranges.publish(reading)
             odoms.publish(odom)
-        answered = not lost and spin_until(lambda: step in answers, timeout=5.0)
+        answered = not lost and spin_until(node, lambda: step in answers, timeout=5.0)
         runs[-1].append((None if lost else world.reading(), answers[step].speed if answered else None))
 
     try:
-        assert spin_until(lambda: statuses and node.count_subscribers("range") >= 1), learner.output()
+        assert spin_until(node, lambda: statuses and node.count_subscribers("range") >= 1), learner.output()
         speed, steps = 1, 0
         while not (statuses[-1].collisions >= 4 and statuses[-1].phase == LearnerStatus.PHASE_GATHERING):
             assert steps < 4000, "the learner did not learn 4 collisions in 4,000 steps:\n" + learner.output()
@@ -104,7 +96,7 @@ def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabell
             steps += 1
             if result.collided:
                 collisions.publish(CollisionEvent(step=clock["step"], x=result.pose.x, y=result.pose.y, speed=speed))
-                assert spin_until(lambda: not world.crashed, timeout=30.0), learner.output()   # trained, reset
+                assert spin_until(node, lambda: not world.crashed, timeout=30.0), learner.output()   # trained, reset
         saved = read_checkpoint(folder)
         events, labels = saved["events"], saved["labels"]
         assert labels.sum() >= 1 and len(labels) >= 20
@@ -124,7 +116,7 @@ def test_the_stack_goes_on_after_the_controller_and_the_simulator_are_killed_and
     could span the restart even if the learner glued readings (it does not, test above: a reset or a new
     simulator clock is a step that does not follow)."""
     environment = ros_environment(tmp_path / "log")
-    os.environ.update({k: environment[k] for k in ("ROS_DOMAIN_ID", "ROS_LOG_DIR", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    join_domain(environment)
     folder = tmp_path / "checkpoint"
     rclpy.init()
     node = rclpy.create_node("observer")
@@ -136,35 +128,29 @@ def test_the_stack_goes_on_after_the_controller_and_the_simulator_are_killed_and
     learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={folder}")
     walker = NodeProcess("random_walk", environment, *walker_arguments)
 
-    def spin_until(condition, timeout=60.0):
-        deadline = time.monotonic() + timeout
-        while not condition() and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.01)
-        return condition()
-
     def learnt_two_more(moves=200):
         """Two more collisions learnt, then ``moves`` commands into the next run (gathering)."""
         target = statuses[-1].collisions + 2
-        assert spin_until(lambda: statuses[-1].collisions >= target
+        assert spin_until(node, lambda: statuses[-1].collisions >= target
                           and statuses[-1].phase == LearnerStatus.PHASE_GATHERING), \
             "\n".join([sim.output(), learner.output(), walker.output()])
         sent = len(commands)
-        assert spin_until(lambda: len(commands) >= sent + moves or statuses[-1].collisions > target)
+        assert spin_until(node, lambda: len(commands) >= sent + moves or statuses[-1].collisions > target)
 
     try:
-        assert spin_until(lambda: statuses), learner.output()
+        assert spin_until(node, lambda: statuses), learner.output()
         learnt_two_more()
         walker.process.kill()
         walker.process.wait()
         before = read_checkpoint(folder)
-        spin_until(lambda: False, timeout=0.5)           # the commands still on their way
+        spin_until(node, lambda: False, timeout=0.5)           # the commands still on their way
         sent = len(commands)
-        spin_until(lambda: False, timeout=1.0)
+        spin_until(node, lambda: False, timeout=1.0)
         assert len(commands) == sent                     # nobody else moves the UAV
         walker = NodeProcess("random_walk", environment, *walker_arguments)
         learnt_two_more()
         sent = len(commands)
-        spin_until(lambda: len(commands) > sent)       # mid-run: the command just sent gets no reading
+        spin_until(node, lambda: len(commands) > sent)       # mid-run: the command just sent gets no reading
         sim.process.kill()
         sim.process.wait()
         sim = NodeProcess("grid_sim", environment)

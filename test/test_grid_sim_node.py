@@ -2,7 +2,6 @@
 
 import math
 import os
-import time
 
 import pytest
 
@@ -13,7 +12,7 @@ from sensor_msgs.msg import Range  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent  # noqa: E402
 
-from ros_processes import EXECUTABLES, NodeProcess, ros_environment  # noqa: E402
+from ros_processes import EXECUTABLES, NodeProcess, join_domain, ros_environment, spin_until  # noqa: E402
 from uav_grid_sim.commands import Command, fill_twist, stamp_step  # noqa: E402
 from uav_grid_sim.grid import parse_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
@@ -42,12 +41,7 @@ class Probe:
         self.reset_client = self.node.create_client(Trigger, "reset")
 
     def spin_until(self, condition, timeout=5.0) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            rclpy.spin_once(self.node, timeout_sec=0.02)
-        return condition()
+        return spin_until(self.node, condition, timeout)
 
     def send(self, command=None, **fields):
         twist = fill_twist(Twist(), command, 1.0) if command is not None else Twist()
@@ -74,7 +68,7 @@ class Probe:
 @pytest.fixture(scope="module")
 def ros(tmp_path_factory):
     environment = ros_environment(tmp_path_factory.mktemp("ros_log"))
-    os.environ.update({k: environment[k] for k in ("ROS_DOMAIN_ID", "ROS_LOG_DIR", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    join_domain(environment)
     rclpy.init()
     yield environment
     rclpy.shutdown()

@@ -1,7 +1,6 @@
 """The whole stack over real DDS: lockstep equivalence with the in-process loop, and the fail-safe controller."""
 
 import math
-import os
 import subprocess
 import sys
 import time
@@ -23,7 +22,7 @@ from collision_learner.classifier import load_classifier  # noqa: E402
 from collision_learner.memory import load_memory  # noqa: E402
 from collision_learner.recording import TOPICS, read_bag, replay_memory  # noqa: E402
 from collision_learner.self_learning import SelfLearner  # noqa: E402
-from ros_processes import EXECUTABLES, NodeProcess, ros_environment  # noqa: E402
+from ros_processes import EXECUTABLES, NodeProcess, join_domain, ros_environment, spin_until  # noqa: E402
 from test_rerun_view import rows_per_entity  # noqa: E402
 from uav_grid_sim.commands import stamp_step, step_stamp  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
@@ -77,7 +76,7 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path)
 
 def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path):
     environment = ros_environment(tmp_path / "log")
-    os.environ.update({k: environment[k] for k in ("ROS_DOMAIN_ID", "ROS_LOG_DIR", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    join_domain(environment)
     rclpy.init()
     node = rclpy.create_node("fake_learner")
     commands, readings = [], []
@@ -112,7 +111,7 @@ def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path):
 
 def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path):
     environment = ros_environment(tmp_path / "log")
-    os.environ.update({k: environment[k] for k in ("ROS_DOMAIN_ID", "ROS_LOG_DIR", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    join_domain(environment)
     rclpy.init()
     node = rclpy.create_node("fake_sim")
     ranges = node.create_publisher(Range, "range", 10)
@@ -122,12 +121,6 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path):
     node.create_subscription(SafetyVeto, "veto", lambda v: answers.__setitem__(v.step, v), 10)
     node.create_subscription(LearnerStatus, "learner/status", statuses.append, 10)
     learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}")
-
-    def spin_until(condition, timeout=20.0):
-        deadline = time.monotonic() + timeout
-        while not condition() and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.02)
-        return condition()
 
     def publish_step(step, reading, heading):
         sec, nanosec = step_stamp(step)
@@ -139,7 +132,7 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path):
         odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = math.sin(heading * math.pi / 8), math.cos(heading * math.pi / 8)
         ranges.publish(message)
         odoms.publish(odom)
-        assert spin_until(lambda: step in answers), learner.output()
+        assert spin_until(node, lambda: step in answers), learner.output()
         return answers[step]
 
     retrain = node.create_client(Trigger, "learner/retrain")
@@ -148,11 +141,11 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path):
         """Two requests back to back: the second arrives while the first one's phase trains."""
         assert retrain.wait_for_service(timeout_sec=20)
         futures = [retrain.call_async(Trigger.Request()) for _ in range(2)]
-        assert spin_until(lambda: all(f.done() for f in futures))
+        assert spin_until(node, lambda: all(f.done() for f in futures))
         return [(f.result().success, f.result().message) for f in futures]
 
     try:
-        assert spin_until(lambda: statuses and node.count_subscribers("range") >= 1), learner.output()
+        assert spin_until(node, lambda: statuses and node.count_subscribers("range") >= 1), learner.output()
         assert retrain_twice() == [(False, "memory is empty: nothing to train on")] * 2
         turn = [publish_step(step, reading, step % 8) for step, reading in enumerate([9, 6, 4, 1], start=1)]
         assert [a.veto for a in turn] == [True, True, False, False]     # filling window: fail-safe veto
@@ -163,14 +156,14 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path):
                 for step, reading in enumerate([9, 6, 4, speed], start=first):
                     publish_step(step, reading, step % 8)
             collisions.publish(CollisionEvent(step=first + 4 if learnt > 1 else 5, x=12, y=12, speed=speed))
-            assert spin_until(lambda: statuses[-1].collisions == learnt
+            assert spin_until(node, lambda: statuses[-1].collisions == learnt
                               and statuses[-1].phase == LearnerStatus.PHASE_GATHERING), learner.output()
         assert statuses[-1].collision_events == 3 and statuses[-1].safe_events == 0
         again = [publish_step(step, reading, step % 8) for step, reading in enumerate([9, 6, 4, 1], start=50)]
         assert again[-1].known and again[-1].veto and again[-1].collision_probability >= 0.5
         (started, _), refused = retrain_twice()
         assert started and refused == (False, "already training")
-        assert spin_until(lambda: statuses[-1].phase == LearnerStatus.PHASE_GATHERING)
+        assert spin_until(node, lambda: statuses[-1].phase == LearnerStatus.PHASE_GATHERING)
         assert statuses[-1].collisions == 3                 # a retrain on demand is no collision learnt
     finally:
         learner.stop()
@@ -199,7 +192,7 @@ def test_learner_refuses_a_corrupted_checkpoint_and_a_fresh_start_moves_it_aside
 
 def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_goes_on(tmp_path):
     environment = ros_environment(tmp_path / "log")
-    os.environ.update({k: environment[k] for k in ("ROS_DOMAIN_ID", "ROS_LOG_DIR", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    join_domain(environment)
     folder = tmp_path / "checkpoint"
     learner_arguments = ("-p", f"checkpoint_dir:={folder}", "-p", "iterations:=2")
     rclpy.init()
@@ -210,20 +203,14 @@ def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_g
     sim, learner = NodeProcess("grid_sim", environment), NodeProcess("learner", environment, *learner_arguments)
     walker = NodeProcess("random_walk", environment)
 
-    def spin_until(condition, timeout=60.0):
-        deadline = time.monotonic() + timeout
-        while not condition() and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.01)
-        return condition()
-
     try:
-        assert spin_until(lambda: statuses and statuses[-1].phase == LearnerStatus.PHASE_TRAINING
+        assert spin_until(node, lambda: statuses and statuses[-1].phase == LearnerStatus.PHASE_TRAINING
                           and 2 <= statuses[-1].collisions < 5), learner.output()
         learner.process.kill()                                   # kill -9 in a training phase
         learner.process.wait()
         completed = statuses[-1].collisions
         down = len(commands)
-        spin_until(lambda: False, timeout=2.5)
+        spin_until(node, lambda: False, timeout=2.5)
         # no veto, no forward move (a phase that ended just before the kill reset the world: the
         # controller then turns on its veto timeout)
         assert all(c.linear.x == 0.0 for c in commands[down:]), commands[down:]
@@ -233,7 +220,7 @@ def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_g
         learner = NodeProcess("learner", environment, *learner_arguments)
         learner.wait_for_output("resumed from", timeout=30)
         assert f"{saved['run']['collisions']} collisions learnt" in learner.output()
-        assert spin_until(lambda: statuses[-1].collisions == 6 and statuses[-1].phase == LearnerStatus.PHASE_GATHERING)
+        assert spin_until(node, lambda: statuses[-1].collisions == 6 and statuses[-1].phase == LearnerStatus.PHASE_GATHERING)
         final = read_checkpoint(folder)
         assert final["run"]["collisions"] == 6
         kept = dict(zip(map(tuple, final["events"].tolist()), final["labels"].tolist()))

@@ -64,6 +64,15 @@ class Probe:
         assert self.spin_until(future.done)
         return future.result()
 
+    def first_reading(self, process) -> None:
+        """Resets until the reading and odometry of the reset arrive: grid_sim may match this node's
+        subscriptions a moment after this node sees its service."""
+        for _ in range(10):
+            self.reset()
+            if self.spin_until(lambda: self.ranges and self.odoms, timeout=1.0):
+                return
+        raise AssertionError(f"no reading from grid_sim after 10 resets:\n{process.output()}")
+
 
 @pytest.fixture(scope="module")
 def ros(tmp_path_factory):
@@ -81,8 +90,7 @@ def sim(ros, tmp_path):
     process = NodeProcess("grid_sim", ros, "-p", f"map_file:={map_file}")
     probe = Probe()
     assert probe.spin_until(lambda: probe.maps and probe.reset_client.service_is_ready(), timeout=15), process.output()
-    probe.reset()                                  # a known first reading, whatever was missed at start-up
-    assert probe.spin_until(lambda: probe.ranges)
+    probe.first_reading(process)                   # a known first reading, whatever was missed at start-up
     yield probe, process
     probe.node.destroy_node()
     assert process.stop() == 0, process.output()
@@ -161,8 +169,7 @@ def test_at_a_fixed_step_rate_only_the_latest_command_of_a_tick_is_applied(ros, 
     probe = Probe()
     try:
         assert probe.spin_until(lambda: probe.reset_client.service_is_ready(), timeout=15), process.output()
-        probe.reset()
-        assert probe.spin_until(lambda: probe.odoms)
+        probe.first_reading(process)
         seen = len(probe.odoms)
         for command in (LEFT, LEFT, LEFT, RIGHT):    # one burst, well inside one 0.5 s tick
             probe.send(command)

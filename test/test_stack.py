@@ -210,6 +210,7 @@ def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_g
         learner.process.kill()                                   # kill -9 in a training phase
         learner.process.wait()
         completed = statuses[-1].collisions
+        spin_until(node, lambda: False, timeout=0.5)      # commands (and vetoes) already on their way
         down = len(commands)
         spin_until(node, lambda: False, timeout=2.5)
         # no veto, no forward move (a phase that ended just before the kill reset the world: the

@@ -28,7 +28,7 @@ from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
 from collision_learner.experiment import write_json
 from collision_learner.self_learning import SelfLearner
-from uav_grid_sim.commands import stamp_step
+from uav_grid_sim.commands import message_step
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.world import World
@@ -83,7 +83,7 @@ def latency_run(iterations: int) -> dict:
     node = rclpy.create_node("bench_latency_probe")
     reading_times, veto_times = {}, {}
     node.create_subscription(Range, "range", lambda m: reading_times.setdefault(
-        stamp_step(m.header.stamp.sec, m.header.stamp.nanosec), time.perf_counter()), 10)
+        message_step(m), time.perf_counter()), 10)
     node.create_subscription(SafetyVeto, "veto", lambda m: veto_times.setdefault(m.step, time.perf_counter()), 10)
     run_stack(node, iterations, rerun=False)
     node.destroy_node()

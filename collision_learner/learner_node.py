@@ -32,7 +32,7 @@ from collision_learner.model import ModelConfig
 from collision_learner.policy import SafetyVeto as Veto
 from collision_learner.schedule import iteration_of, speed_for_run
 from collision_learner.training import Trainer, TrainingConfig
-from uav_grid_sim.commands import StepHalves, pose_of, stamp_step
+from uav_grid_sim.commands import StepHalves, cells_of, message_step, pose_of
 from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.node_main import latched_qos, run_node, sensor_qos
 
@@ -153,17 +153,16 @@ class LearnerNode(Node):
         return speed_for_run(self.collisions)
 
     def _on_odom(self, odom: Odometry) -> None:
-        for step in self._halves.add(stamp_step(odom.header.stamp.sec, odom.header.stamp.nanosec), odometry=odom):
+        for step in self._halves.add(message_step(odom), odometry=odom):
             self._on_step(*step)
 
     def _on_range(self, reading: Range) -> None:
-        for step in self._halves.add(stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec),
-                                     reading=reading):
+        for step in self._halves.add(message_step(reading), reading=reading):
             self._on_step(*step)
 
     def _on_step(self, step: int, reading: Range, odom: Odometry) -> None:
         with self._lock:
-            event = self.labeller.step(step, round(reading.range / self.cell_size), pose_of(odom, self.cell_size),
+            event = self.labeller.step(step, cells_of(reading, self.cell_size), pose_of(odom, self.cell_size),
                                        self.speed, judging=not self._training)
             decision = self.veto.decide(event) if event is not None else None
         answer = SafetyVeto(stamp=reading.header.stamp, step=step, veto=True,

@@ -22,7 +22,7 @@ from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
 from collision_learner.policy import choose_action
-from uav_grid_sim.commands import Command, fill_twist, stamp_step
+from uav_grid_sim.commands import Command, fill_twist, message_step
 from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Action
 from uav_grid_sim.node_main import run_node
 
@@ -35,6 +35,9 @@ class RandomWalkNode(Node):
             description="metres per cell, as in grid_sim")).value
         self.veto_timeout = self.declare_parameter("veto_timeout", 1.0, ParameterDescriptor(
             description="seconds to wait for the veto of a reading before treating it as a veto")).value
+        self.world_timeout = self.declare_parameter("world_timeout", 5.0, ParameterDescriptor(description=(
+            "seconds without a reading after a command or a reset before the simulator counts as gone and a "
+            "new run starts (more than a step period of grid_sim's step_rate)"))).value
         self.rng = np.random.default_rng(seed)
         self.run_start_step = None      # readings before this step belong to an earlier run
         self.turns_left = 0
@@ -49,9 +52,6 @@ class RandomWalkNode(Node):
         self.create_subscription(CollisionEvent, "collision", self._on_collision, 10)
         self.create_subscription(LearnerStatus, "learner/status", self._on_status, 10)
         self.reset_client = self.create_client(Trigger, "reset")
-        self.world_timeout = self.declare_parameter("world_timeout", 5.0, ParameterDescriptor(description=(
-            "seconds without a reading after a command or a reset before the simulator counts as gone and a "
-            "new run starts (more than a step period of grid_sim's step_rate)"))).value
         self._reset_future = None
         self._start_timer = self.create_timer(0.1, self._start_when_learner_listens)
         self._timeout_timer = self.create_timer(self.veto_timeout, self._on_veto_timeout, autostart=False)
@@ -94,7 +94,7 @@ class RandomWalkNode(Node):
         self.vetoes = {step: veto for step, veto in self.vetoes.items() if step >= first_step}
 
     def _on_range(self, reading: Range) -> None:
-        step = stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec)
+        step = message_step(reading)
         if self.latest_step is not None and step < self.latest_step and self.run_start_step is not None:
             self.get_logger().warning(f"the simulator's clock went back from step {self.latest_step} to {step}: "
                                       f"a restarted simulator, a new run")

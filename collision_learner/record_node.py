@@ -13,9 +13,8 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from collision_learner.recording import TOPICS, BagWriter
-from uav_grid_sim.node_main import latched_qos, run_node
+from uav_grid_sim.node_main import BACKLOG, latched_qos, run_node
 
-BACKLOG = 1000      # messages a topic may queue while the recorder lags: the walk does not wait for it
 LATCHED = ("map", "learner/status")
 
 

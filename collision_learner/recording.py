@@ -13,7 +13,7 @@ from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 from collision_learner.labelling import EventLabeller
 from collision_learner.memory import EventMemory
 from collision_learner.schedule import speed_for_run
-from uav_grid_sim.commands import StepHalves, pose_of, stamp_step
+from uav_grid_sim.commands import StepHalves, cells_of, message_step, pose_of
 
 INTERFACES = "uav_collision_msgs"
 TOPICS = {           # the stack's topics (relative names, as the nodes use them) and their types
@@ -91,9 +91,7 @@ def replay_memory(path: Path, window_length: int, cell_size: float = 1.0) -> Eve
         if topic == "collision":
             learnt += labeller.collision(message.step) is not None
         elif topic in ("range", "odom"):
-            step = stamp_step(message.header.stamp.sec, message.header.stamp.nanosec)
             half = {"reading": message} if topic == "range" else {"odometry": message}
-            for number, reading, odom in halves.add(step, **half):
-                labeller.step(number, round(reading.range / cell_size), pose_of(odom, cell_size),
-                              speed_for_run(learnt))
+            for number, reading, odom in halves.add(message_step(message), **half):
+                labeller.step(number, cells_of(reading, cell_size), pose_of(odom, cell_size), speed_for_run(learnt))
     return memory

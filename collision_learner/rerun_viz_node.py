@@ -18,12 +18,11 @@ from sensor_msgs.msg import Range
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
 from collision_learner.rerun_view import RunView, open_recording
-from uav_grid_sim.commands import StepHalves, pose_of, stamp_step
+from uav_grid_sim.commands import StepHalves, cells_of, message_step, pose_of
 from uav_grid_sim.motion import Pose
-from uav_grid_sim.node_main import latched_qos, run_node
+from uav_grid_sim.node_main import BACKLOG, latched_qos, run_node
 
 DEFAULT_RECORDING = "rerun_run.rrd"
-BACKLOG = 1000      # messages a topic may queue while the viewer lags: the walk does not wait for it
 
 
 class RerunVizNode(Node):
@@ -66,12 +65,10 @@ class RerunVizNode(Node):
         self.view.map(cells >= 50)
 
     def _on_range(self, reading: Range) -> None:
-        self._take_steps(self._halves.add(stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec),
-                                          reading=reading))
+        self._take_steps(self._halves.add(message_step(reading), reading=reading))
 
     def _on_odom(self, odom: Odometry) -> None:
-        self._take_steps(self._halves.add(stamp_step(odom.header.stamp.sec, odom.header.stamp.nanosec),
-                                          odometry=odom))
+        self._take_steps(self._halves.add(message_step(odom), odometry=odom))
 
     def _take_steps(self, steps: list) -> None:
         for step, reading, odom in steps:
@@ -81,7 +78,7 @@ class RerunVizNode(Node):
                 self._new_run = False
             self._last_step = step
             self._steps_seen += 1
-            self._waiting = (step, pose_of(odom, self.cell_size), round(reading.range / self.cell_size))
+            self._waiting = (step, pose_of(odom, self.cell_size), cells_of(reading, self.cell_size))
             if self._early_veto is not None and self._early_veto[0] == step:
                 self._log_waiting(self._early_veto[1])
 

@@ -13,7 +13,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent  # noqa: E402
 
 from ros_processes import EXECUTABLES, NodeProcess, join_domain, ros_environment, spin_until  # noqa: E402
-from uav_grid_sim.commands import Command, fill_twist, stamp_step  # noqa: E402
+from uav_grid_sim.commands import Command, fill_twist, message_step  # noqa: E402
 from uav_grid_sim.grid import parse_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
 from uav_grid_sim.node_main import latched_qos  # noqa: E402
@@ -103,7 +103,7 @@ def yaw(odom):
 def test_twists_move_the_uav_and_range_and_odom_agree_with_the_core(sim):
     probe, _ = sim
     world = World(parse_map(MAP))
-    last_step = stamp_step(probe.ranges[-1].header.stamp.sec, probe.ranges[-1].header.stamp.nanosec)
+    last_step = message_step(probe.ranges[-1])
     for command in [LEFT, forward(2), RIGHT, RIGHT, forward(1), RIGHT, RIGHT, forward(2), LEFT]:
         expected = world.step(command.action) if command.action != Action.FORWARD else (
             world.set_speed(command.speed) or world.step(command.action))
@@ -114,7 +114,7 @@ def test_twists_move_the_uav_and_range_and_odom_agree_with_the_core(sim):
             (expected.pose.x + 0.5, expected.pose.y + 0.5))
         assert yaw(odom) == pytest.approx(expected.pose.heading * math.pi / 4)
         assert odom.twist.twist.linear.x == pytest.approx(world.speed)
-        step = stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec)
+        step = message_step(reading)
         assert step == last_step + 1 and odom.header.stamp == reading.header.stamp
         last_step = step
     assert reading.header.frame_id == "range_sensor" and reading.max_range == pytest.approx(20)
@@ -157,8 +157,7 @@ def test_a_bad_cmd_vel_is_rejected_and_the_world_does_not_step(sim, fields, logg
     process.wait_for_output(logged)
     assert not probe.spin_until(lambda: probe.ranges[-1] is not before, timeout=0.3)
     reading, odom = probe.step(LEFT)                # the next valid command is the very next step
-    assert stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec) == \
-        stamp_step(before.header.stamp.sec, before.header.stamp.nanosec) + 1
+    assert message_step(reading) == message_step(before) + 1
     assert reading.range == pytest.approx(4) and yaw(odom) == pytest.approx(math.pi / 4)
 
 

@@ -24,7 +24,7 @@ from collision_learner.recording import TOPICS, read_bag, replay_memory  # noqa:
 from collision_learner.self_learning import SelfLearner  # noqa: E402
 from ros_processes import EXECUTABLES, NodeProcess, join_domain, ros_environment, spin_until  # noqa: E402
 from test_rerun_view import rows_per_entity  # noqa: E402
-from uav_grid_sim.commands import stamp_step, step_stamp  # noqa: E402
+from uav_grid_sim.commands import message_step, step_stamp  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import SPEEDS  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
@@ -87,7 +87,7 @@ def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path):
 
     def answer_the_previous_step(reading):
         readings.append(reading)
-        step = stamp_step(reading.header.stamp.sec, reading.header.stamp.nanosec)
+        step = message_step(reading)
         if step % 2:       # odd steps: a stale answer (for the step before, and allowing forward); even: none
             vetoes.publish(SafetyVeto(step=step - 1, veto=False, known=True, speed=1))
 

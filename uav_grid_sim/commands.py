@@ -1,5 +1,5 @@
-"""How one discrete action travels in a ``geometry_msgs/Twist`` on ``cmd_vel``, how a pose reads from
-``nav_msgs/Odometry``, and the simulated clock.
+"""How one discrete action travels in a ``geometry_msgs/Twist`` on ``cmd_vel``, how a reading, a pose and a
+step read from grid_sim's messages, and the simulated clock.
 
 Plain numbers only (no ROS import), so the simulator, the controller and the tests share one decoder.
 
@@ -76,6 +76,16 @@ def fill_twist(twist, command: Command, cell_size: float):
     (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y, twist.angular.z) = \
         encode_twist(command, cell_size)
     return twist
+
+
+def message_step(message) -> int:
+    """The step of a message grid_sim stamped (anything with header.stamp.sec and .nanosec)."""
+    return stamp_step(message.header.stamp.sec, message.header.stamp.nanosec)
+
+
+def cells_of(reading, cell_size: float) -> int:
+    """The reading of a sensor_msgs/Range from grid_sim, in cells."""
+    return round(reading.range / cell_size)
 
 
 def pose_of(odom, cell_size: float) -> Pose:

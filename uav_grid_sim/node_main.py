@@ -9,6 +9,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 WAIT_SLICE_SECONDS = 1.0
+BACKLOG = 1000      # messages a watcher (viewer, recorder) queues a topic while it lags: the walk never waits for it
 
 
 def sensor_qos(depth: int) -> QoSProfile:

@@ -34,7 +34,7 @@ from collision_learner.schedule import iteration_of, speed_for_run
 from collision_learner.training import Trainer, TrainingConfig
 from uav_grid_sim.commands import StepHalves, cells_of, message_step, pose_of
 from uav_grid_sim.motion import SPEEDS
-from uav_grid_sim.node_main import latched_qos, run_node, sensor_qos
+from uav_grid_sim.node_main import BACKLOG, latched_qos, run_node, sensor_qos
 
 RESET_RETRY_SECONDS = 2.0
 
@@ -87,7 +87,7 @@ class LearnerNode(Node):
         self._worker = None
         self._halves = StepHalves()
 
-        self.veto_publisher = self.create_publisher(SafetyVeto, "veto", 10)
+        self.veto_publisher = self.create_publisher(SafetyVeto, "veto", BACKLOG)
         # transient local: a viewer matched late still gets the phases it missed (the last 10 statuses)
         self.status_publisher = self.create_publisher(LearnerStatus, "learner/status", latched_qos(10))
         self.create_subscription(Odometry, "odom", self._on_odom, sensor_qos(10))

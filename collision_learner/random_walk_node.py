@@ -24,7 +24,7 @@ from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 from collision_learner.policy import choose_action
 from uav_grid_sim.commands import Command, fill_twist, message_step
 from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Action
-from uav_grid_sim.node_main import run_node
+from uav_grid_sim.node_main import BACKLOG, run_node
 
 
 class RandomWalkNode(Node):
@@ -46,7 +46,7 @@ class RandomWalkNode(Node):
         self.acted_step = None
         self.learner_seen = False
         self.vetoes = {}
-        self.commands = self.create_publisher(Twist, "cmd_vel", 10)
+        self.commands = self.create_publisher(Twist, "cmd_vel", BACKLOG)
         self.create_subscription(Range, "range", self._on_range, 10)
         self.create_subscription(SafetyVeto, "veto", self._on_veto, 10)
         self.create_subscription(CollisionEvent, "collision", self._on_collision, 10)

@@ -9,7 +9,9 @@ from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 WAIT_SLICE_SECONDS = 1.0
-BACKLOG = 1000      # messages a watcher (viewer, recorder) queues a topic while it lags: the walk never waits for it
+# Messages a watcher (viewer, recorder) may lag behind on a topic; the walk never waits for it. Both ends need
+# it: a reliable keep-last publisher overwrites what a lagging reader has not yet acknowledged.
+BACKLOG = 1000
 
 
 def sensor_qos(depth: int) -> QoSProfile:

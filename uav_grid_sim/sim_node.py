@@ -23,7 +23,7 @@ from uav_grid_sim.commands import CommandError, decode_twist, step_stamp
 from uav_grid_sim.grid import generate_map, load_map
 from uav_grid_sim.motion import SPEEDS, Action
 from uav_grid_sim.world import World
-from uav_grid_sim.node_main import latched_qos, run_node
+from uav_grid_sim.node_main import BACKLOG, latched_qos, run_node
 
 RANGE_FRAME, MAP_FRAME, BODY_FRAME = "range_sensor", "map", "base_link"
 
@@ -64,9 +64,9 @@ class GridSimNode(Node):
         self._pending = None
         self.add_on_set_parameters_callback(self._on_parameters)
 
-        self.range_publisher = self.create_publisher(Range, "range", 10)
-        self.odom_publisher = self.create_publisher(Odometry, "odom", 10)
-        self.collision_publisher = self.create_publisher(CollisionEvent, "collision", 10)
+        self.range_publisher = self.create_publisher(Range, "range", BACKLOG)
+        self.odom_publisher = self.create_publisher(Odometry, "odom", BACKLOG)
+        self.collision_publisher = self.create_publisher(CollisionEvent, "collision", BACKLOG)
         self.map_publisher = self.create_publisher(OccupancyGrid, "map", latched_qos(1))
         self.create_subscription(Twist, "cmd_vel", self._on_command, 10)
         self.create_service(Trigger, "reset", self._on_reset)

@@ -14,6 +14,11 @@ from collision_learner.memory import EventMemory
 from uav_grid_sim.motion import Pose, one_action_apart
 
 
+def follows(last_number: int, last_pose: Pose, number: int, pose: Pose) -> bool:
+    """Whether a step continues the run of the step before it: the next number, one action on."""
+    return number == last_number + 1 and one_action_apart(last_pose, pose)
+
+
 @dataclass(frozen=True)
 class _Step:
     number: int
@@ -31,10 +36,10 @@ class EventLabeller:
         """The event of this step (None while the window fills, or when not ``judging``: while training).
         A forward move from the previous step's event that arrived (``speed`` cells on) labels it safe."""
         last = self._last
-        follows = last is not None and number == last.number + 1 and one_action_apart(last.pose, pose)
-        if follows and last.event is not None and pose == last.pose.advanced(last.event[-1]):
+        continues = last is not None and follows(last.number, last.pose, number, pose)
+        if continues and last.event is not None and pose == last.pose.advanced(last.event[-1]):
             self.memory.store(last.event, SAFE)
-        if not follows:
+        if not continues:
             self.window.clear()
         self.window.push(reading)
         event = self.window.event(speed) if self.window.full and judging else None

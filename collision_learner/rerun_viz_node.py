@@ -3,7 +3,7 @@
 Subscribes ``map``, ``range``, ``odom``, ``veto``, ``collision`` and ``learner/status`` and logs them
 through ``collision_learner.rerun_view`` (the same entities as ``experiment --rerun-*``). A step is
 logged once its reading, odometry and veto are in (without a veto when the next step comes first); a
-step that does not follow the previous one starts a new run. Sink parameters: ``spawn``, ``connect``
+step that does not follow the previous one (``labelling.follows``, the learner's rule) starts a new run. Sink parameters: ``spawn``, ``connect``
 or ``serve`` if set, else ``save`` (an .rrd file, written as the run goes and closed on exit).
 """
 
@@ -17,6 +17,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Range
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
+from collision_learner.labelling import follows
 from collision_learner.rerun_view import RunView, open_recording
 from uav_grid_sim.commands import StepHalves, cells_of, message_step, pose_of
 from uav_grid_sim.motion import Pose
@@ -48,7 +49,7 @@ class RerunVizNode(Node):
         self._halves = StepHalves()
         self._early_veto = None                   # (step, probability) of a veto that beat its step
         self._waiting = None                      # (step, pose, reading) waiting for its veto
-        self._last_step = None
+        self._last_step = self._last_pose = None
         self._new_run = True                      # the next step starts a run: at start-up, after a collision
         self._steps_seen = 0
         self._started = self._learnt = 0          # collision counts of the phases logged as started / done
@@ -73,12 +74,13 @@ class RerunVizNode(Node):
     def _take_steps(self, steps: list) -> None:
         for step, reading, odom in steps:
             self._log_waiting(math.nan)
-            if self._new_run or step != self._last_step + 1:
+            pose = pose_of(odom, self.cell_size)
+            if self._new_run or not follows(self._last_step, self._last_pose, step, pose):
                 self.view.reset(step)
                 self._new_run = False
-            self._last_step = step
+            self._last_step, self._last_pose = step, pose
             self._steps_seen += 1
-            self._waiting = (step, pose_of(odom, self.cell_size), cells_of(reading, self.cell_size))
+            self._waiting = (step, pose, cells_of(reading, self.cell_size))
             if self._early_veto is not None and self._early_veto[0] == step:
                 self._log_waiting(self._early_veto[1])
 

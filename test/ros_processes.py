@@ -80,3 +80,14 @@ def spin_until(node, condition, timeout: float = 20.0) -> bool:
     while not condition() and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.005)
     return condition()
+
+
+def call_service(node, client, request, attempts: int = 5, reply_timeout: float = 2.0):
+    """The reply to ``request``, asked again when none comes: a server that has not yet discovered this new
+    client's reply reader drops its reply after 100 ms (rmw_fastrtps; ros2/ros2#1253), more often under load."""
+    assert client.wait_for_service(timeout_sec=10), f"no {client.srv_name} service"
+    for _ in range(attempts):
+        future = client.call_async(request)
+        if spin_until(node, future.done, reply_timeout):
+            return future.result()
+    raise AssertionError(f"no reply from {client.srv_name} to {attempts} requests")

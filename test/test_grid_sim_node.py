@@ -12,7 +12,7 @@ from sensor_msgs.msg import Range  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent  # noqa: E402
 
-from ros_processes import EXECUTABLES, NodeProcess, join_domain, ros_environment, spin_until  # noqa: E402
+from ros_processes import EXECUTABLES, NodeProcess, call_service, join_domain, ros_environment, spin_until  # noqa: E402
 from uav_grid_sim.commands import Command, fill_twist, message_step  # noqa: E402
 from uav_grid_sim.grid import parse_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
@@ -59,10 +59,7 @@ class Probe:
         return self.ranges[-1], self.odoms[-1]
 
     def reset(self):
-        assert self.reset_client.wait_for_service(timeout_sec=5)
-        future = self.reset_client.call_async(Trigger.Request())
-        assert self.spin_until(future.done)
-        return future.result()
+        return call_service(self.node, self.reset_client, Trigger.Request())
 
     def first_reading(self, process) -> None:
         """Resets until the reading and odometry of the reset arrive: grid_sim may match this node's

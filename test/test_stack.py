@@ -22,7 +22,7 @@ from collision_learner.classifier import load_classifier  # noqa: E402
 from collision_learner.memory import load_memory  # noqa: E402
 from collision_learner.recording import TOPICS, read_bag, replay_memory  # noqa: E402
 from collision_learner.self_learning import SelfLearner  # noqa: E402
-from ros_processes import EXECUTABLES, NodeProcess, join_domain, ros_environment, spin_until  # noqa: E402
+from ros_processes import EXECUTABLES, NodeProcess, call_service, join_domain, ros_environment, spin_until  # noqa: E402
 from test_rerun_view import rows_per_entity  # noqa: E402
 from uav_grid_sim.commands import message_step, step_stamp  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
@@ -147,6 +147,8 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path):
 
     try:
         assert spin_until(node, lambda: statuses and node.count_subscribers("range") >= 1), learner.output()
+        empty = call_service(node, retrain, Trigger.Request())   # answered: the learner now knows this client
+        assert (empty.success, empty.message) == (False, "memory is empty: nothing to train on")
         assert retrain_twice() == [(False, "memory is empty: nothing to train on")] * 2
         turn = [publish_step(step, reading, step % 8) for step, reading in enumerate([9, 6, 4, 1], start=1)]
         assert [a.veto for a in turn] == [True, True, False, False]     # filling window: fail-safe veto

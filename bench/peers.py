@@ -156,6 +156,17 @@ def rl_run(method: str, seed: int, max_steps: int) -> dict:
         checker.collision_events & (np.array([table[k] for k in checker.keys]) == Action.FORWARD)))}
 
 
+def perfect_veto_shares(seeds: int) -> list:
+    """The check's smallest forward share under a veto that is never wrong (the ground-truth labels): what
+    the self-learning method's walk gets at best, since it differs from this only where its model errs."""
+    shares = []
+    for seed in range(seeds):
+        checker = Checker(seed)
+        table = dict(zip(checker.keys, checker.collision_events.tolist()))
+        shares.append(checker.walk(lambda event, rng: choose_action(table[event], rng)))
+    return shares
+
+
 def run_job(job: tuple) -> tuple:
     method, seed, max_rl_steps = job
     started = time.perf_counter()
@@ -189,7 +200,7 @@ def percent(share) -> str:
     return f"{100 * share:.1f} %" if share is not None else "-"
 
 
-def write_table(summary: dict, path: Path) -> None:
+def write_table(summary: dict, perfect_shares: list, path: Path) -> None:
     lines = ["| method | collision-free | training collisions, median (min-max) | training steps, median | "
              "test events it drives into, median | forward share of the check walks, median | "
              "first check with no collision at any forward share: collisions, median (its share) |",
@@ -205,6 +216,13 @@ def write_table(summary: dict, path: Path) -> None:
         lines.append("")
         lines.append(f"Best RL peer / self-learning, median training collisions: "
                      f"{min(rl) / summary['self-learning']['collisions_median']:.1f} x (target: at least 10 x).")
+    lines.append("")
+    lines.append(f"A veto that is never wrong (the ground-truth labels) gets a forward share of "
+                 f"{percent(statistics.median(perfect_shares))} ({percent(min(perfect_shares))}-"
+                 f"{percent(max(perfect_shares))}) in one check per seed (its smallest share, that of the walk at "
+                 f"speed 3). That is under the bar of {percent(MIN_FORWARD_SHARE)}: a random walk with a perfect "
+                 f"veto does not reach it on this map, so the self-learning method passes it only when one of "
+                 f"its many checks happens to come out above it.")
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -253,7 +271,7 @@ def main() -> None:
                 write_json(results, results_path)
     summary = summarise(results, options.seeds)
     write_json({"runs": results, "summary": summary}, results_path)
-    write_table(summary, ROOT / "docs" / "peers.md")
+    write_table(summary, perfect_veto_shares(options.seeds), ROOT / "docs" / "peers.md")
     plot(results, ROOT / "docs" / "peers.png")
     print((ROOT / "docs" / "peers.md").read_text())
 

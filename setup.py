@@ -28,6 +28,7 @@ setup(
             "random_walk = collision_learner.random_walk_node:main",
             "record = collision_learner.record_node:main",
             "rerun_viz = collision_learner.rerun_viz_node:main",
+            "salvage_bag = collision_learner.recording:salvage_main",
             "stack = collision_learner.stack:main",
         ],
     },

@@ -3,7 +3,8 @@
 Subscribes the topics of ``collision_learner.recording.TOPICS`` and writes each message's serialized bytes
 as received, stamped with the receive time. Parameter ``path``: the bag folder to create (it must not
 exist). The bag is closed (index and metadata.yaml written) on exit; ``rosbags`` reads it back, and
-``rerun mcap convert`` turns it into a Rerun recording.
+``rerun mcap convert`` turns it into a Rerun recording. It is flushed every second, so the bag of a killed
+recorder still holds all but its last second, which ``salvage_bag`` copies into a closed bag.
 """
 
 import importlib
@@ -16,6 +17,7 @@ from collision_learner.recording import TOPICS, BagWriter
 from uav_grid_sim.node_main import BACKLOG, latched_qos, run_node
 
 LATCHED = ("map", "learner/status")
+FLUSH_SECONDS = 1.0       # a kill -9 loses at most this much of the run (salvage_bag copies the rest)
 
 
 def message_class(msgtype: str):
@@ -35,6 +37,7 @@ class RecordNode(Node):
         for topic, msgtype in TOPICS.items():
             qos = latched_qos(10) if topic in LATCHED else BACKLOG
             self.create_subscription(message_class(msgtype), topic, self._writer_of(topic), qos, raw=True)
+        self.create_timer(FLUSH_SECONDS, self.bag.flush)
         self.get_logger().info(f"recording {', '.join(TOPICS)} to {path}")
 
     def _writer_of(self, topic: str):

@@ -2,12 +2,19 @@
 replay of a bag's ``range``/``odom``/``collision`` through the same labelling the learner runs live.
 
 No rclpy: the ``record`` node hands over the serialized bytes it receives, in the order it receives them.
+A bag whose recorder was killed has no index and no metadata.yaml; ``salvage_bag`` copies what it flushed
+into a closed bag.
 """
 
+import argparse
+import os
+import struct
+import sys
 from pathlib import Path
 
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import McapReader, ReaderError
 from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 
 from collision_learner.labelling import EventLabeller
@@ -64,13 +71,97 @@ class BagWriter:
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
         self._writer.write(self._connections[topic], stamp_ns, data)
 
+    def flush(self) -> None:
+        """Writes what is buffered as a complete MCAP chunk and syncs the file, so a recorder killed after this
+        loses only what came later. rosbags (0.11.9) has no flush: it buffers chunks of 1 MiB."""
+        storage = self._writer.storage
+        if storage.chunk.bio.tell():
+            storage.close_chunk()
+        storage.bio.flush()
+        os.fsync(storage.bio.fileno())
+
     def close(self) -> None:
         """Writes the bag's index and metadata.yaml; a bag not closed (the recorder killed) has neither."""
         self._writer.close()
 
 
+def _unclosed_mcap(path: Path) -> Path:
+    """The MCAP file of a bag folder that was never closed, or None if ``path`` does not look like one."""
+    files = sorted(path.glob("*.mcap")) if path.is_dir() else []
+    return files[0] if len(files) == 1 and not (path / "metadata.yaml").exists() else None
+
+
+def _complete_records_end(bio) -> int:
+    """The file offset after the last whole top-level MCAP record (each is an opcode byte, a little-endian
+    uint64 length and that many bytes): a killed writer leaves a partial one after it."""
+    size = bio.seek(0, os.SEEK_END)
+    offset = 8                                   # the magic
+    while offset + 9 <= size:
+        bio.seek(offset + 1)
+        (length,) = struct.unpack("<Q", bio.read(8))
+        if offset + 9 + length > size:
+            break
+        offset += 9 + length
+    return offset
+
+
+def salvage_bag(path: Path) -> tuple:
+    """Copies every message in the flushed chunks of a bag whose recorder was killed into the new, closed
+    bag ``<path>-salvaged`` (the broken one is left as it is); returns that path and the messages copied."""
+    path = Path(path)
+    source = _unclosed_mcap(path)
+    if source is None:
+        raise RecordingError(f"{path} is not a bag left unclosed by a killed recorder "
+                             f"(expected a folder with one .mcap file and no metadata.yaml)")
+    target = path.with_name(path.name + "-salvaged")
+    if target.exists():
+        raise RecordingError(f"{target} exists already: move it away to salvage {path} again")
+    mcap = McapReader(source)
+    copied = 0
+    try:
+        with source.open("rb") as bio:
+            mcap.bio = bio
+            mcap.data_end = _complete_records_end(bio)
+            bio.seek(9)                              # the magic and the header record's opcode
+            mcap.data_start = 17 + struct.unpack("<Q", bio.read(8))[0]
+            mcap.meta_scan()
+            if not mcap.statistics.message_count:
+                raise RecordingError(f"{source} holds no flushed message: its recorder was killed within a second")
+            unknown = {c.topic for c in mcap.connections} - {f"/{topic}" for topic in TOPICS}
+            if unknown:
+                raise RecordingError(f"{path} has topics this stack does not record: {', '.join(sorted(unknown))}")
+            bag = BagWriter(target)
+            try:
+                for connection, stamp_ns, data in mcap.messages_scan(mcap.connections):
+                    bag.write(connection.topic.lstrip("/"), stamp_ns, data)
+                    copied += 1
+            finally:
+                bag.close()
+    except (ReaderError, OSError, struct.error) as error:
+        raise RecordingError(f"cannot salvage {source}: {error}") from None
+    return target, copied
+
+
+def salvage_main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="salvage_bag", description=(
+        "Copy what a killed record node flushed (all but its last second) into the closed bag PATH-salvaged, "
+        "which rosbags, ros2 bag and rerun open."))
+    parser.add_argument("path", type=Path, help="the bag folder the killed recorder left")
+    options = parser.parse_args(argv)
+    try:
+        target, copied = salvage_bag(options.path)
+    except RecordingError as error:
+        print(f"salvage_bag: {error}", file=sys.stderr)
+        return 2
+    print(f"{copied} messages of {options.path} salvaged into {target}")
+    return 0
+
+
 def read_bag(path: Path):
     """Yields (topic without the leading /, receive time ns, message) in the order they were recorded."""
+    if _unclosed_mcap(Path(path)) is not None:
+        raise RecordingError(f"the bag {path} was never closed (its recorder was killed): "
+                             f"salvage_bag {path} copies what it flushed into a closed bag")
     store = typestore()
     try:
         with Reader(Path(path)) as reader:

@@ -1,6 +1,7 @@
 """The whole stack over real DDS: lockstep equivalence with the in-process loop, and the fail-safe controller."""
 
 import math
+import signal
 import subprocess
 import sys
 import time
@@ -232,6 +233,34 @@ def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_g
             assert event in kept and kept[event] >= label        # nothing learnt before the kill is lost
     finally:
         for process in (walker, learner, sim):
+            process.stop()
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+def test_ctrl_c_to_every_node_at_once_mid_training_stops_each_cleanly(tmp_path):
+    """What ``ros2 launch`` does on Ctrl-C: every node gets SIGINT in the same instant."""
+    environment = ros_environment(tmp_path / "log")
+    join_domain(environment)
+    rclpy.init()
+    node = rclpy.create_node("observer")
+    statuses = []
+    node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
+    nodes = [NodeProcess("grid_sim", environment), NodeProcess("record", environment, "-p", f"path:={tmp_path / 'bag'}"),
+             NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}"),
+             NodeProcess("random_walk", environment)]
+    try:
+        assert spin_until(node, lambda: statuses and statuses[-1].phase == LearnerStatus.PHASE_TRAINING
+                          and statuses[-1].collisions >= 2), nodes[2].output()
+        for process in nodes:
+            process.process.send_signal(signal.SIGINT)
+        for process in nodes:
+            assert process.wait() == 0, process.output()
+            assert "Traceback" not in process.output(), process.output()
+        assert (tmp_path / "bag" / "metadata.yaml").is_file()      # the recorder closed its bag
+        assert read_checkpoint(tmp_path / "checkpoint")["run"]["collisions"] >= statuses[-1].collisions
+    finally:
+        for process in nodes:
             process.stop()
         node.destroy_node()
         rclpy.shutdown()

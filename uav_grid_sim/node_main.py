@@ -1,12 +1,15 @@
 """What the nodes of this package share: ``main()`` (start, spin, shut down cleanly on Ctrl-C) and QoS profiles."""
 
+import signal
 import sys
+import threading
 
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 WAIT_SLICE_SECONDS = 1.0
 # Messages a watcher (viewer, recorder) may lag behind on a topic; the walk never waits for it. Both ends need
@@ -31,27 +34,31 @@ def run_node(name: str, make_node, args=None) -> int:
 
     rclpy's C++ events executor: the lockstep stack walks 2.5x faster than with the single-threaded executor
     (1,099 against 440 steps/s, bench/ros_stack.py), and the multi-threaded one was slower still. Its ``spin()``
-    and an unbounded ``spin_once()`` never ran a timer here (rclpy 7.1.6), so it spins in bounded slices."""
-    rclpy.init(args=args)
+    and an unbounded ``spin_once()`` never ran a timer here (rclpy 7.1.6), so it spins in bounded slices.
+
+    Ctrl-C and SIGTERM only ask the loop to stop; the node is destroyed, then rclpy shut down, after the slice.
+    rclpy's own handlers shut the context down at once and raise KeyboardInterrupt wherever the main thread
+    is: inside the events executor that surfaced as "RuntimeError: Unable to convert call argument", and a
+    training phase finishing after it could no longer publish. ``ros2 launch`` signals every node at once."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = make_node()
     except (ValueError, ParameterException) as error:   # MapError and CheckpointError are ValueErrors
         print(f"{name}: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    except Exception:
-        if rclpy.ok():
-            raise
-        return 0     # Ctrl-C while the node was still starting: rclpy shut down under its constructor
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:   # Ctrl-C while the node was still starting
         rclpy.try_shutdown()
         return 0
+    stop = threading.Event()
+    for signal_number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signal_number, lambda *_: stop.set())
     executor = EventsExecutor()
     executor.add_node(node)
     try:
-        while rclpy.ok():
+        while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=WAIT_SLICE_SECONDS)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         node.destroy_node()

@@ -14,11 +14,13 @@ from pathlib import Path
 
 import rclpy
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix, get_package_share_directory
+from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import LearnerStatus
 
 from collision_learner.report import table_one, table_one_markdown
 from uav_grid_sim.motion import SPEEDS
+from uav_grid_sim.node_main import stop_requests
 
 PACKAGE = "uav_collision_learning"
 LISTEN_TIMEOUT_SECONDS = 60
@@ -107,7 +109,8 @@ def main(argv=None) -> int:
     if arguments.record and Path(arguments.record).exists():
         parser.error(f"argument --record: {arguments.record!r} exists already; bags are never overwritten, "
                      f"give a new folder")
-    rclpy.init()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)   # see node_main.run_node: Ctrl-C only asks
+    interrupted = stop_requests()
     node = rclpy.create_node("stack_monitor")
     started, records, learnt = time.monotonic(), [], 0
 
@@ -141,28 +144,29 @@ def main(argv=None) -> int:
                      "learner/status": 1 + watchers,     # the learner or this monitor, and the watchers
                      "cmd_vel": 1 + recorders}           # the simulator and the recorder
         deadline = time.monotonic() + LISTEN_TIMEOUT_SECONDS
-        while any(node.count_subscribers(topic) < count for topic, count in listeners.items()):
+        while not interrupted.is_set() and any(node.count_subscribers(topic) < count
+                                               for topic, count in listeners.items()):
             rclpy.spin_once(node, timeout_sec=0.05)
-            if any(p.poll() is not None for p in processes) or time.monotonic() > deadline:
+            if not interrupted.is_set() and (any(p.poll() is not None for p in processes)
+                                             or time.monotonic() > deadline):
                 print(f"stack: the learner, viewer or recorder did not come up within {LISTEN_TIMEOUT_SECONDS} s; "
                       f"stopping", file=sys.stderr)
                 return 1
-        groups[0].append(start_node("random_walk", params_file))
-        processes.append(groups[0][0])
-        while True:
+        if not interrupted.is_set():
+            groups[0].append(start_node("random_walk", params_file))
+            processes.append(groups[0][0])
+        while not interrupted.is_set() and learnt < target:
             rclpy.spin_once(node, timeout_sec=0.1)
-            if any(p.poll() is not None for p in processes):
+            if any(p.poll() is not None for p in processes) and not interrupted.is_set():
                 print("stack: a node exited; stopping", file=sys.stderr)
                 return 1
-            if learnt >= target:
-                break
-        if save_client.wait_for_service(timeout_sec=5):
+        if interrupted.is_set():     # Ctrl-C in a terminal reaches the nodes too: they stop by themselves
+            print("\nstack: interrupted", file=sys.stderr)
+        elif save_client.wait_for_service(timeout_sec=5):
             future = save_client.call_async(Trigger.Request())
             rclpy.spin_until_future_complete(node, future, timeout_sec=30)
             if future.result() is not None:
                 print(future.result().message)
-    except KeyboardInterrupt:
-        print("\nstack: interrupted", file=sys.stderr)
     finally:
         stop_nodes(groups)
         node.destroy_node()

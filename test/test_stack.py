@@ -1,6 +1,7 @@
 """The whole stack over real DDS: lockstep equivalence with the in-process loop, and the fail-safe controller."""
 
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -264,6 +265,33 @@ def test_ctrl_c_to_every_node_at_once_mid_training_stops_each_cleanly(tmp_path):
             process.stop()
         node.destroy_node()
         rclpy.shutdown()
+
+
+@pytest.mark.parametrize("stop", [
+    lambda stack: os.killpg(stack.pid, signal.SIGINT),    # a terminal's Ctrl-C: the stack and every node at once
+    lambda stack: stack.send_signal(signal.SIGTERM),      # kill, docker stop, systemd: the stack alone
+], ids=["ctrl-c", "sigterm"])
+def test_a_signalled_stack_stops_its_nodes_and_prints_its_table(tmp_path, stop):
+    environment = ros_environment(tmp_path / "log")
+    output = tmp_path / "stack.txt"
+    with output.open("w") as sink:
+        stack = subprocess.Popen([str(EXECUTABLES / "stack"), "--checkpoint-dir", str(tmp_path / "checkpoint"),
+                                  "--rerun-save", str(tmp_path / "run.rrd")], env=environment, stdout=sink, stderr=subprocess.STDOUT,
+                                 start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while "iteration   2" not in output.read_text() and time.monotonic() < deadline and stack.poll() is None:
+            time.sleep(0.1)
+        assert "iteration   2" in output.read_text(), output.read_text()
+        stop(stack)
+        assert stack.wait(timeout=30) == 0, output.read_text()
+    finally:
+        if stack.poll() is None:
+            os.killpg(stack.pid, signal.SIGKILL)
+    printed = output.read_text()
+    assert "stack: interrupted" in printed and "The paper's Table I, for comparison" in printed, printed
+    assert "Traceback" not in printed and "ERROR" not in printed, printed
+    assert read_checkpoint(tmp_path / "checkpoint")["run"]["collisions"] >= 4
 
 
 @pytest.mark.parametrize("arguments, message", [

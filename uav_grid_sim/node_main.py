@@ -29,6 +29,15 @@ def latched_qos(depth: int) -> QoSProfile:
     return QoSProfile(depth=depth, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def stop_requests() -> threading.Event:
+    """An event that Ctrl-C (SIGINT) and SIGTERM set, and nothing else: for a process that called
+    ``rclpy.init(signal_handler_options=SignalHandlerOptions.NO)`` and stops by itself when it sees it."""
+    stop = threading.Event()
+    for signal_number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signal_number, lambda *_: stop.set())
+    return stop
+
+
 def run_node(name: str, make_node, args=None) -> int:
     """Spin the node ``make_node()`` builds; a bad parameter or map is one line on stderr and exit code 2.
 
@@ -50,9 +59,7 @@ def run_node(name: str, make_node, args=None) -> int:
     except KeyboardInterrupt:   # Ctrl-C while the node was still starting
         rclpy.try_shutdown()
         return 0
-    stop = threading.Event()
-    for signal_number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signal_number, lambda *_: stop.set())
+    stop = stop_requests()
     executor = EventsExecutor()
     executor.add_node(node)
     try:

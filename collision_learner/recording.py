@@ -34,6 +34,9 @@ TOPICS = {           # the stack's topics (relative names, as the nodes use them
 }
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
 class RecordingError(ValueError):
     """A bag that cannot be written or read; the message names the path."""
 
@@ -95,7 +98,7 @@ def _complete_records_end(bio) -> int:
     """The file offset after the last whole top-level MCAP record (each is an opcode byte, a little-endian
     uint64 length and that many bytes): a killed writer leaves a partial one after it."""
     size = bio.seek(0, os.SEEK_END)
-    offset = 8                                   # the magic
+    offset = len(MCAP_MAGIC)
     while offset + 9 <= size:
         bio.seek(offset + 1)
         (length,) = struct.unpack("<Q", bio.read(8))
@@ -120,10 +123,12 @@ def salvage_bag(path: Path) -> tuple:
     copied = 0
     try:
         with source.open("rb") as bio:
+            if bio.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+                raise RecordingError(f"{source} is not an MCAP file (it does not start with the MCAP magic)")
             mcap.bio = bio
             mcap.data_end = _complete_records_end(bio)
-            bio.seek(9)                              # the magic and the header record's opcode
-            mcap.data_start = 17 + struct.unpack("<Q", bio.read(8))[0]
+            bio.seek(len(MCAP_MAGIC) + 1)            # the header record's length, after its opcode
+            mcap.data_start = len(MCAP_MAGIC) + 9 + struct.unpack("<Q", bio.read(8))[0]
             mcap.meta_scan()
             if not mcap.statistics.message_count:
                 raise RecordingError(f"{source} holds no flushed message: its recorder was killed within a second")
@@ -145,7 +150,7 @@ def salvage_bag(path: Path) -> tuple:
 def salvage_main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="salvage_bag", description=(
         "Copy what a killed record node flushed (all but its last second) into the closed bag PATH-salvaged, "
-        "which rosbags, ros2 bag and rerun open."))
+        "which rosbags reads and rerun mcap convert opens."))
     parser.add_argument("path", type=Path, help="the bag folder the killed recorder left")
     options = parser.parse_args(argv)
     try:

@@ -75,6 +75,11 @@ def test_salvage_bag_names_a_bad_path_without_a_traceback(tmp_path, capsys):
     assert salvage_main([str(tmp_path / "missing")]) == 2
     error = capsys.readouterr().err
     assert f"salvage_bag: {tmp_path / 'missing'} is not a bag left unclosed" in error and "Traceback" not in error
+    (tmp_path / "bag").mkdir()
+    (tmp_path / "bag" / "bag.mcap").write_bytes(b"not an mcap file at all")
+    assert salvage_main([str(tmp_path / "bag")]) == 2
+    assert "bag.mcap is not an MCAP file" in capsys.readouterr().err
+    assert not (tmp_path / "bag-salvaged").exists()
 
 
 def test_a_record_node_killed_with_sigkill_leaves_all_but_its_last_second(tmp_path):

@@ -14,7 +14,7 @@ from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # 
 
 from collision_learner.checkpoint import read_checkpoint  # noqa: E402
 from collision_learner.events import true_labels  # noqa: E402
-from ros_processes import NodeProcess, join_domain, ros_environment, spin_until  # noqa: E402
+from ros_processes import NodeProcess, spin_until  # noqa: E402
 from uav_grid_sim.commands import step_stamp  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
@@ -37,14 +37,11 @@ def windows_of(runs: list) -> set:
     return events
 
 
-def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabelled(tmp_path):
+def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabelled(tmp_path, domain_node):
     """A stand-in simulator walks the core world at random and publishes best effort (as a sensor driver
     would), losing 10% of the readings and sending 5% of the steps twice."""
-    environment = ros_environment(tmp_path / "log")
-    join_domain(environment)
+    environment, node = domain_node
     folder = tmp_path / "checkpoint"
-    rclpy.init()
-    node = rclpy.create_node("lossy_sim")
     ranges = node.create_publisher(Range, "range", sensor_qos(10))
     odoms = node.create_publisher(Odometry, "odom", sensor_qos(10))
     collisions = node.create_publisher(CollisionEvent, "collision", 10)
@@ -107,19 +104,14 @@ def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabell
         assert sum(reading is None for run in runs for reading, _ in run) >= 0.05 * steps
     finally:
         learner.stop()
-        node.destroy_node()
-        rclpy.shutdown()
 
 
-def test_the_stack_goes_on_after_the_controller_and_the_simulator_are_killed_and_restarted(tmp_path):
+def test_the_stack_goes_on_after_the_controller_and_the_simulator_are_killed_and_restarted(tmp_path, domain_node):
     """A restarted node starts a new run with a reset: the controller then turns a full round, so no event
     could span the restart even if the learner glued readings (it does not, test above: a reset or a new
     simulator clock is a step that does not follow)."""
-    environment = ros_environment(tmp_path / "log")
-    join_domain(environment)
+    environment, node = domain_node
     folder = tmp_path / "checkpoint"
-    rclpy.init()
-    node = rclpy.create_node("observer")
     statuses, commands = [], []
     node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
     node.create_subscription(Twist, "cmd_vel", commands.append, 1000)
@@ -166,5 +158,3 @@ def test_the_stack_goes_on_after_the_controller_and_the_simulator_are_killed_and
     finally:
         for process in (walker, learner, sim):
             process.stop()
-        node.destroy_node()
-        rclpy.shutdown()

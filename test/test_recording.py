@@ -13,7 +13,7 @@ rclpy = pytest.importorskip("rclpy")
 from sensor_msgs.msg import Range  # noqa: E402
 
 from collision_learner.recording import RecordingError, read_bag, salvage_bag, salvage_main  # noqa: E402
-from ros_processes import NodeProcess, join_domain, ros_environment, spin_until  # noqa: E402
+from ros_processes import NodeProcess, spin_until  # noqa: E402
 from uav_grid_sim.node_main import BACKLOG  # noqa: E402
 
 WRITER = textwrap.dedent("""
@@ -82,11 +82,8 @@ def test_salvage_bag_names_a_bad_path_without_a_traceback(tmp_path, capsys):
     assert not (tmp_path / "bag-salvaged").exists()
 
 
-def test_a_record_node_killed_with_sigkill_leaves_all_but_its_last_second(tmp_path):
-    environment = ros_environment(tmp_path / "log")
-    join_domain(environment)
-    rclpy.init()
-    node = rclpy.create_node("sensor")
+def test_a_record_node_killed_with_sigkill_leaves_all_but_its_last_second(tmp_path, domain_node):
+    environment, node = domain_node
     publisher = node.create_publisher(Range, "range", BACKLOG)
     recorder = NodeProcess("record", environment, "-p", f"path:={tmp_path / 'bag'}")
     try:
@@ -107,5 +104,3 @@ def test_a_record_node_killed_with_sigkill_leaves_all_but_its_last_second(tmp_pa
         assert ranges(salvage_bag(tmp_path / "bag")[0]) == [float(r) for r in range(20)]
     finally:
         recorder.stop()
-        node.destroy_node()
-        rclpy.shutdown()

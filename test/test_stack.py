@@ -24,7 +24,7 @@ from collision_learner.classifier import load_classifier  # noqa: E402
 from collision_learner.memory import load_memory  # noqa: E402
 from collision_learner.recording import TOPICS, read_bag, replay_memory  # noqa: E402
 from collision_learner.self_learning import SelfLearner  # noqa: E402
-from ros_processes import EXECUTABLES, NodeProcess, call_service, join_domain, ros_environment, spin_until  # noqa: E402
+from ros_processes import EXECUTABLES, NodeProcess, call_service, ros_environment, spin_until  # noqa: E402
 from test_rerun_view import rows_per_entity  # noqa: E402
 from uav_grid_sim.commands import message_step, step_stamp  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
@@ -77,11 +77,8 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path)
     assert all(rows[topic] >= count for topic, count in recorded.items())
 
 
-def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path):
-    environment = ros_environment(tmp_path / "log")
-    join_domain(environment)
-    rclpy.init()
-    node = rclpy.create_node("fake_learner")
+def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path, domain_node):
+    environment, node = domain_node
     commands, readings = [], []
     node.create_subscription(Twist, "cmd_vel", commands.append, 10)
     vetoes = node.create_publisher(SafetyVeto, "veto", 10)
@@ -108,15 +105,10 @@ def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path):
     finally:
         walker.stop()
         sim.stop()
-        node.destroy_node()
-        rclpy.shutdown()
 
 
-def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path):
-    environment = ros_environment(tmp_path / "log")
-    join_domain(environment)
-    rclpy.init()
-    node = rclpy.create_node("fake_sim")
+def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path, domain_node):
+    environment, node = domain_node
     ranges = node.create_publisher(Range, "range", 10)
     odoms = node.create_publisher(Odometry, "odom", 10)
     collisions = node.create_publisher(CollisionEvent, "collision", 10)
@@ -172,8 +164,6 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path):
         assert statuses[-1].collisions == 3                 # a retrain on demand is no collision learnt
     finally:
         learner.stop()
-        node.destroy_node()
-        rclpy.shutdown()
 
 
 def test_learner_refuses_a_corrupted_checkpoint_and_a_fresh_start_moves_it_aside(tmp_path):
@@ -195,13 +185,10 @@ def test_learner_refuses_a_corrupted_checkpoint_and_a_fresh_start_moves_it_aside
     assert [p.read_bytes() for p in folder.glob("checkpoint.pt.old-*")] == [b"not a checkpoint"]
 
 
-def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_goes_on(tmp_path):
-    environment = ros_environment(tmp_path / "log")
-    join_domain(environment)
+def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_goes_on(tmp_path, domain_node):
+    environment, node = domain_node
     folder = tmp_path / "checkpoint"
     learner_arguments = ("-p", f"checkpoint_dir:={folder}", "-p", "iterations:=2")
-    rclpy.init()
-    node = rclpy.create_node("observer")
     statuses, commands = [], []
     node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
     node.create_subscription(Twist, "cmd_vel", commands.append, 50)
@@ -235,16 +222,11 @@ def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_g
     finally:
         for process in (walker, learner, sim):
             process.stop()
-        node.destroy_node()
-        rclpy.shutdown()
 
 
-def test_ctrl_c_to_every_node_at_once_mid_training_stops_each_cleanly(tmp_path):
+def test_ctrl_c_to_every_node_at_once_mid_training_stops_each_cleanly(tmp_path, domain_node):
     """What ``ros2 launch`` does on Ctrl-C: every node gets SIGINT in the same instant."""
-    environment = ros_environment(tmp_path / "log")
-    join_domain(environment)
-    rclpy.init()
-    node = rclpy.create_node("observer")
+    environment, node = domain_node
     statuses = []
     node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
     nodes = [NodeProcess("grid_sim", environment), NodeProcess("record", environment, "-p", f"path:={tmp_path / 'bag'}"),
@@ -263,8 +245,6 @@ def test_ctrl_c_to_every_node_at_once_mid_training_stops_each_cleanly(tmp_path):
     finally:
         for process in nodes:
             process.stop()
-        node.destroy_node()
-        rclpy.shutdown()
 
 
 @pytest.mark.parametrize("stop", [

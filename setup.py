@@ -23,13 +23,13 @@ setup(
     entry_points={
         "console_scripts": [
             "experiment = collision_learner.experiment:main",
-            "grid_sim = uav_grid_sim.sim_node:main",
-            "learner = collision_learner.learner_node:main",
-            "random_walk = collision_learner.random_walk_node:main",
-            "record = collision_learner.record_node:main",
-            "rerun_viz = collision_learner.rerun_viz_node:main",
-            "salvage_bag = collision_learner.recording:salvage_main",
-            "stack = collision_learner.stack:main",
+            "grid_sim = uav_grid_sim.ros.sim_node:main",
+            "learner = collision_learner.ros.learner_node:main",
+            "random_walk = collision_learner.ros.random_walk_node:main",
+            "record = collision_learner.ros.record_node:main",
+            "rerun_viz = collision_learner.ros.rerun_viz_node:main",
+            "salvage_bag = collision_learner.ros.recording:salvage_main",
+            "stack = collision_learner.ros.stack:main",
         ],
     },
 )

@@ -191,7 +191,8 @@ def summarise(results: dict, seeds: int) -> dict:
             "forward_share_median": statistics.median(r["forward_share"] for r in reached) if reached else None,
             "no_collision_collisions_median": statistics.median(
                 r["no_collision_at"][0] if r["no_collision_at"] else r["collisions"] for r in runs),
-            "no_collision_share_median": statistics.median(r["no_collision_at"][2] for r in runs if r["no_collision_at"])
+            "no_collision_share_median": statistics.median(r["no_collision_at"][2] for r in runs
+                                                           if r["no_collision_at"])
             if any(r["no_collision_at"] for r in runs) else None}
     return summary
 

@@ -1,8 +1,9 @@
 """Benchmark of the ROS stack (issue: ROS 2 stack), side by side with the in-process loop.
 
 - wall time of a 50-iteration learning run (seed 0): in-process ``SelfLearner`` vs the ``stack`` command in
-  lockstep (without the Rerun view, ``--no-rerun``, and with it recording to an .rrd file), alternated --repeats times because this 2-core machine is noisy; medians and their ratio. The
-  stack is timed from its launch to its exit (node start-up and shut-down included); its probe hears only
+  lockstep (without the Rerun view, ``--no-rerun``, and with it recording to an .rrd file), alternated --repeats
+  times because this 2-core machine is noisy; medians and their ratio. The stack is timed from its launch to its
+  exit (node start-up and shut-down included); its probe hears only
   ``collision`` and ``learner/status``, a few hundred messages, so it does not slow the walk;
 - lockstep steps per second while walking, from that run: the steps between the first and the last
   collision heard, over the time between them less the training phases (training -> gathering status);
@@ -28,7 +29,7 @@ from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
 from collision_learner.experiment import write_json
 from collision_learner.self_learning import SelfLearner
-from uav_grid_sim.commands import message_step
+from uav_grid_sim.ros.wire import message_step
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.world import World
@@ -69,7 +70,8 @@ def timed_stack_run(iterations: int, rerun: bool) -> dict:
             phases[-1].append(now)
             training[status.collisions] = status.last_training_seconds
 
-    node.create_subscription(CollisionEvent, "collision", lambda c: collisions.append((c.step, time.perf_counter())), 50)
+    node.create_subscription(CollisionEvent, "collision",
+                             lambda c: collisions.append((c.step, time.perf_counter())), 50)
     node.create_subscription(LearnerStatus, "learner/status", on_status, 50)
     wall = run_stack(node, iterations, rerun)
     node.destroy_node()

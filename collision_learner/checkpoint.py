@@ -3,8 +3,8 @@
 ``checkpoint.pt`` in a folder holds a format tag and version, the ``Trainer`` state (network, Adam
 moments, batch-order generator), the memory as two tensors and ``run`` (the learner node keeps the
 collisions learnt in it; the controller's walk generator is not in it). It is written to a temporary
-file, fsynced and renamed, so a crash leaves the previous checkpoint whole. A file that is truncated, corrupted, foreign or of
-another version is refused with a ``CheckpointError`` naming it; it is never overwritten, only moved
+file, fsynced and renamed, so a crash leaves the previous checkpoint whole. A file that is truncated, corrupted,
+foreign or of another version is refused with a ``CheckpointError`` naming it; it is never overwritten, only moved
 aside on request (``move_aside``, for a fresh start).
 """
 

@@ -1,6 +1,6 @@
-"""Events: the window of the last n readings followed by the speed, and the all-events test set."""
+"""Events: the window of the last n readings followed by the speed (``uav_grid_sim.runs.ReadingWindow``), their
+labels, and the all-events test set."""
 
-from collections import deque
 from itertools import product
 
 import numpy as np
@@ -9,31 +9,6 @@ from uav_grid_sim.motion import SPEEDS
 
 Event = tuple  # (x1, ..., xn, speed), plain ints: hashable, so memory can hold each event once
 SAFE, COLLISION = 0, 1
-
-
-class ReadingWindow:
-    """The last n readings; the oldest drops out as each new one arrives."""
-
-    def __init__(self, length: int):
-        if length < 1:
-            raise ValueError(f"window length n must be at least 1, got {length!r}")
-        self.length = length
-        self._readings = deque(maxlen=length)
-
-    def push(self, reading: int) -> None:
-        self._readings.append(int(reading))
-
-    def clear(self) -> None:
-        self._readings.clear()
-
-    @property
-    def full(self) -> bool:
-        return len(self._readings) == self.length
-
-    def event(self, speed: int) -> Event:
-        if not self.full:
-            raise RuntimeError(f"the window holds {len(self._readings)} of {self.length} readings; fill it first")
-        return (*self._readings, speed)
 
 
 def true_labels(events: np.ndarray) -> np.ndarray:

@@ -1,7 +1,8 @@
 """``experiment``: independent self-learning trials, reproducing the paper's Table I and Fig. 3.
 
 Writes into ``--out``: results.json, table1.md, fig3_movements.png, metrics.png, map.png, map.txt, and
-per trial trial_<k>/model.pt (load with ``classifier.load_classifier``) and trial_<k>/memory.npz (``memory.load_memory``).
+per trial trial_<k>/model.pt (load with ``classifier.load_classifier``) and trial_<k>/memory.npz
+(``memory.load_memory``).
 results.json is rewritten after every finished trial, so a crash loses at most the trials still running.
 """
 
@@ -22,6 +23,7 @@ from tqdm import tqdm
 from collision_learner.memory import save_memory
 from collision_learner.model import ModelConfig
 from collision_learner.plots import plot_map, plot_metrics, plot_movements
+from collision_learner.rerun_sink import RerunSink, add_sink_options, sink_of
 from collision_learner.report import first_perfect_iteration, table_one, table_one_markdown
 from collision_learner.self_learning import DEFAULT_MAX_MOVES_PER_COLLISION, SelfLearner, evaluation_walk
 from collision_learner.training import TrainingConfig
@@ -57,7 +59,7 @@ class TrialSpec:
     eval_steps: int
     max_moves_per_collision: int
     out: str
-    rerun: dict = None        # open_recording()'s sink for this trial's live view; None: no view
+    rerun: RerunSink = None   # where trial 1's live view goes; None: no view
 
 
 def run_trial(spec: TrialSpec, progress=None) -> dict:
@@ -68,8 +70,8 @@ def run_trial(spec: TrialSpec, progress=None) -> dict:
     learner = SelfLearner(World(grid, spec.model.max_range), spec.model, spec.training, spec.seed,
                           spec.max_moves_per_collision)
     if spec.rerun is not None:
-        from collision_learner.rerun_view import RunView, open_recording   # rerun only when a view is asked for
-        learner.view = RunView(open_recording(**spec.rerun))
+        from collision_learner.rerun_view import RunView   # rerun's viewer start-up only when a view is asked for
+        learner.view = RunView(spec.rerun.open())
         learner.view.map(grid.blocked, grid.start)
     records = []
     try:
@@ -143,14 +145,16 @@ def build_parser() -> argparse.ArgumentParser:
                      help="processes running trials in parallel; the default %(default)s means one per trial, at "
                           "most twice the cores; results do not depend on it")
     run.add_argument("--eval-steps", type=_non_negative, default=10_000,
-                     help="steps of the evaluation walk at each speed after learning (veto on every window); 0 skips it")
+                     help="steps of the evaluation walk at each speed after learning (veto on every window); "
+                          "0 skips it")
     run.add_argument("--max-moves-per-collision", type=_positive, default=DEFAULT_MAX_MOVES_PER_COLLISION,
                      help="a trial stops early when no collision comes within this many moves")
     world = parser.add_argument_group("world")
     world.add_argument("--map", dest="map_file", default="", metavar="FILE",
                        help="text map ('#' obstacle, '.' free, 'S' start; first line is north) instead of a random one")
     world.add_argument("--map-per-trial", action="store_true",
-                       help="draw a new random map for each trial from its seed, instead of one map from --seed for all")
+                       help="draw a new random map for each trial from its seed, instead of one map from --seed "
+                            "for all")
     world.add_argument("--width", type=_positive, default=MapSpec.width, help="grid width in cells")
     world.add_argument("--height", type=_positive, default=MapSpec.height, help="grid height in cells")
     world.add_argument("--obstacles", type=_non_negative, default=MapSpec.obstacle_count,
@@ -178,25 +182,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="weigh collision events by the safe/collision ratio of memory in the loss")
     net.add_argument("--cold-start", action="store_true",
                      help="re-initialise the network before every training phase instead of continuing from the last")
-    view = parser.add_argument_group("live view in Rerun (trial 1)").add_mutually_exclusive_group()
-    view.add_argument("--rerun-save", metavar="PATH", help="save the recording to an .rrd file (open: rerun PATH)")
-    view.add_argument("--rerun-spawn", action="store_true", help="spawn a Rerun viewer and stream to it")
-    view.add_argument("--rerun-connect", metavar="URL", help="stream to a running viewer, e.g. "
-                      "rerun+http://127.0.0.1:9876/proxy")
-    view.add_argument("--rerun-serve", action="store_true",
-                      help="serve the recording on loopback over gRPC and print its URL (for rerun or a browser)")
+    add_sink_options(parser, "live view in Rerun (trial 1)")
     return parser
-
-
-def rerun_sink(arguments):
-    """The sink options for open_recording(), or None when no live view was asked for."""
-    if arguments.rerun_save:
-        return {"save": arguments.rerun_save}
-    if arguments.rerun_spawn:
-        return {"spawn": True}
-    if arguments.rerun_serve:
-        return {"serve": True}
-    return {"connect": arguments.rerun_connect} if arguments.rerun_connect else None
 
 
 def specs_from_arguments(arguments) -> list:
@@ -215,7 +202,7 @@ def specs_from_arguments(arguments) -> list:
                       map_seed=arguments.seed + k if arguments.map_per_trial else arguments.seed,
                       map=map_spec, model=model, training=training, iterations=arguments.iterations,
                       eval_steps=arguments.eval_steps, max_moves_per_collision=arguments.max_moves_per_collision,
-                      out=arguments.out, rerun=rerun_sink(arguments) if k == 0 else None)
+                      out=arguments.out, rerun=sink_of(arguments) if k == 0 else None)
             for k in range(arguments.trials)]
 
 

@@ -1,5 +1,6 @@
 """Events and their outcomes from the world's steps as seen from outside it: a reading and a pose per step,
-and collisions. The learner node labels the live run with it, and a recorded run replays through it.
+and collisions. The learner core labels every run with it, in process or over ROS, and a recorded run replays
+through it.
 
 A step glues onto the window only when it follows the previous one: the next step number, and a pose one
 action away. A gap (a lost message), a reset or a restarted simulator empties the window instead, so no
@@ -9,9 +10,10 @@ event mixes readings from before and after it.
 from dataclasses import dataclass
 from typing import Optional
 
-from collision_learner.events import COLLISION, SAFE, Event, ReadingWindow
+from collision_learner.events import COLLISION, SAFE, Event
 from collision_learner.memory import EventMemory
 from uav_grid_sim.motion import Pose, one_action_apart
+from uav_grid_sim.runs import ReadingWindow
 
 
 def follows(last_number: int, last_pose: Pose, number: int, pose: Pose) -> bool:

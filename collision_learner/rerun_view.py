@@ -3,7 +3,8 @@
 Entities (timelines ``step`` and ``iteration``):
   world/obstacles (static image, a pixel a cell), world/start, world/uav (point), world/heading (arrow),
   world/ray (to the first blocked cell), world/trail (the last ``TRAIL_STEPS`` steps of the current run),
-  world/collisions (every collision so far, coloured by speed); veto/probability per step; metrics/{precision,recall,accuracy}, errors/misclassified,
+  world/collisions (every collision so far, coloured by speed); veto/probability per step;
+  metrics/{precision,recall,accuracy}, errors/misclassified,
   training/{loss,seconds}, memory/{safe,collision}, movements/cumulative (Fig. 3) per collision learnt;
   log (collisions, training start and end, resets).
 Per-step entities are buffered and sent as columns (``send_columns``) at every collision, reset, close
@@ -44,27 +45,6 @@ def default_blueprint() -> rrb.Blueprint:
             rrb.TextLogView(origin="log", name="events"))),
         rrb.TimePanel(timeline="step", play_state="following"),   # show the latest step, live or from a file
         collapse_panels=True)
-
-
-def open_recording(save: str = None, spawn: bool = False, connect: str = None,
-                   serve: bool = False) -> rr.RecordingStream:
-    """A recording sent to one sink: an .rrd file, a spawned viewer, a running viewer's URL, or a gRPC server
-    on loopback with a web viewer for a browser (both addresses are printed)."""
-    if sum((save is not None, spawn, connect is not None, serve)) != 1:
-        raise ValueError("choose exactly one Rerun sink: save, spawn, connect or serve")
-    recording = rr.RecordingStream(APPLICATION_ID)
-    blueprint = default_blueprint()
-    if save is not None:
-        recording.save(save, default_blueprint=blueprint)
-    elif spawn:
-        recording.spawn(default_blueprint=blueprint)
-    elif connect is not None:
-        recording.connect_grpc(connect, default_blueprint=blueprint)
-    else:
-        url = recording.serve_grpc(default_blueprint=blueprint)
-        rr.serve_web_viewer(open_browser=False, connect_to=url)     # loopback; prints the page's address
-        print(f"rerun: serving {url} (rerun {url}) and a web viewer on http://127.0.0.1:9090", flush=True)
-    return recording
 
 
 def centre(x: int, y: int) -> tuple:

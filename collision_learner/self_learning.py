@@ -1,4 +1,4 @@
-"""The paper's self-learning loop: gather events by random walk, learn from every collision.
+"""The paper's self-learning loop in one process: gather events by random walk, learn from every collision.
 
 One step: the window of readings and the speed form an event -> the veto judges it (only known events
 while gathering) -> an action is drawn among the allowed ones -> the world steps -> a forward move
@@ -12,14 +12,13 @@ from typing import Optional
 import numpy as np
 
 from collision_learner.classifier import CollisionClassifier
-from collision_learner.events import COLLISION, SAFE, ReadingWindow, all_events, true_labels
+from collision_learner.learner import LearnerCore
 from collision_learner.memory import EventMemory
-from collision_learner.metrics import Metrics
 from collision_learner.model import ModelConfig
 from collision_learner.policy import SafetyVeto, choose_action
-from collision_learner.schedule import iteration_of, speed_for_run, start_run
-from collision_learner.training import Trainer, TrainingConfig
-from uav_grid_sim.motion import Action
+from collision_learner.training import TrainingConfig
+from uav_grid_sim.motion import HEADING_COUNT, Action
+from uav_grid_sim.runs import ReadingWindow, start_run
 from uav_grid_sim.world import World
 
 DEFAULT_MAX_MOVES_PER_COLLISION = 500_000
@@ -42,68 +41,76 @@ class CollisionRecord:
         return asdict(self)
 
 
-class SelfLearner:
+class SelfLearner(LearnerCore):
+    """The learner core walking a ``World`` in this process. Each step reaches the core as it reaches the
+    learner node (a step number, the reading, the pose), so both label and judge through the same code."""
+
     def __init__(self, world: World, model_config: ModelConfig = ModelConfig(),
                  training_config: TrainingConfig = TrainingConfig(), seed: int = 0,
                  max_moves_per_collision: int = DEFAULT_MAX_MOVES_PER_COLLISION):
         if world.max_range != model_config.max_range:
             raise ValueError(f"the world's max_range ({world.max_range}) differs from the model's "
                              f"({model_config.max_range})")
+        super().__init__(model_config, training_config, seed)
         self.world = world
         self.rng = np.random.default_rng(seed)
-        self.classifier = CollisionClassifier(model_config, seed)
-        self.trainer = Trainer(self.classifier.network, training_config, seed)
-        self.memory = EventMemory()
-        self.veto = SafetyVeto(self.classifier, self.memory)
-        self.window = ReadingWindow(model_config.window_length)
         self.max_moves_per_collision = max_moves_per_collision
-        self.test_events = all_events(model_config.window_length, model_config.max_range)
-        self.test_labels = true_labels(self.test_events)
-        self.moves = 0
-        self.collisions = 0
-        self.view = None     # a rerun_view.RunView, or anything with its methods, to watch the run
+        self.moves = 0           # actions taken, as Fig. 3 counts them
+        self.step = 0            # the world's step counter, as grid_sim's: every action and every reset
+        self.view = None         # a rerun_view.RunView, or anything with its methods, to watch the run
 
-    def evaluate(self) -> Metrics:
-        return Metrics.of(self.classifier.predict(self.test_events), self.test_labels)
+    def run_state(self) -> dict:
+        return {**super().run_state(), "moves": self.moves, "step": self.step, "rng": self.rng.bit_generator.state}
+
+    def restore_run(self, run: dict) -> None:
+        super().restore_run(run)
+        self.moves, self.step, self.rng.bit_generator.state = run["moves"], run["step"], run["rng"]
+
+    def _observe(self):
+        self.step += 1
+        return self.observe(self.step, self.world.reading(), self.world.pose)
 
     def learn_next_collision(self) -> Optional[CollisionRecord]:
-        """Walk until a collision, learn it; None if none came within max_moves_per_collision moves."""
-        speed = speed_for_run(self.collisions)
+        """Walk until a collision, learn it; None if none came within max_moves_per_collision moves. Each run
+        starts with a reset and a full turn (``uav_grid_sim.runs.start_run`` in steps the core sees)."""
+        speed = self.speed
         view, first_step = self.view, self.moves
         if view is not None:
             view.reset(first_step)
-        run_moves = start_run(self.world, self.window, speed,
-                              (lambda k, r: view.step(first_step + k, r.pose, r.reading)) if view else None)
+        self.world.reset()
+        self.world.set_speed(speed)
+        decision = self._observe()          # the start: it follows no step, so a new window begins
+        run_moves = 0
         while run_moves < self.max_moves_per_collision:
-            event = self.window.event(speed)
-            decision = self.veto.decide(event)
-            action = choose_action(decision.veto, self.rng)
+            if run_moves < HEADING_COUNT:
+                action = Action.ROTATE_LEFT
+            else:                           # no decision (a window not yet full) forbids forward
+                action = choose_action(decision is None or decision.veto, self.rng)
             result = self.world.step(action)
             run_moves += 1
-            if view is not None and not result.collided:
-                view.step(first_step + run_moves, result.pose, result.reading, decision.probability)
-            if action == Action.FORWARD and (result.collided or event not in self.memory):
-                self.memory.store(event, COLLISION if result.collided else SAFE)
             if result.collided:
+                self.step += 1
+                event = self.collided(self.step)
                 self.moves += run_moves
                 if view is not None:
                     view.collision(self.moves, result.pose, speed, event)
                 return self._learn(event, result.pose, speed)
-            self.window.push(result.reading)
+            decision = self._observe()
+            if view is not None:
+                view.step(first_step + run_moves, result.pose, result.reading,
+                          decision.probability if decision is not None else float("nan"))
         self.moves += run_moves
         return None
 
     def _learn(self, event, pose, speed) -> CollisionRecord:
-        self.collisions += 1
         if self.view is not None:
             self.view.training(self.moves, started=True)
-        report = self.trainer.train(*self.memory.arrays())
-        self.veto.model_changed()
+        report = self.learn()
         record = CollisionRecord(
-            collision=self.collisions, iteration=iteration_of(self.collisions), speed=speed, moves=self.moves,
+            collision=self.collisions, iteration=self.iteration, speed=speed, moves=self.moves,
             event=event, pose=(pose.x, pose.y, pose.heading), safe_events=self.memory.safe_count,
             collision_events=self.memory.collision_count, training=asdict(report),
-            metrics=self.evaluate().summary())
+            metrics=self.metrics.summary())
         if self.view is not None:
             self.view.training(self.moves, started=False, summary=f"{report.epochs} epochs, loss {report.loss:.4f}")
             self.view.learnt(record.iteration, self.moves, record.metrics, report.loss, report.seconds,

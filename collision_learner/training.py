@@ -78,7 +78,8 @@ class Adam:
 
     def load_state_dict(self, state: dict) -> None:
         self.steps = int(state["steps"])
-        for mine, saved in ((self.first_moments, state["first_moments"]), (self.second_moments, state["second_moments"])):
+        for mine, saved in ((self.first_moments, state["first_moments"]),
+                            (self.second_moments, state["second_moments"])):
             for moment, value in zip(mine, saved, strict=True):
                 moment.copy_(value)
 

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy
 
-BUILD_MACHINE_PATHS = re.compile(r"/opt/python/cp\d+-cp\d+/(include/python[\d.]+|lib/python[\d.]+/site-packages/numpy/_core/include)")
+BUILD_MACHINE_PATHS = re.compile(
+    r"/opt/python/cp\d+-cp\d+/(include/python[\d.]+|lib/python[\d.]+/site-packages/numpy/_core/include)")
 
 
 def local_path(match: re.Match) -> str:

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from collision_learner.events import COLLISION, SAFE, ReadingWindow, all_events, true_labels
+from collision_learner.events import COLLISION, SAFE, all_events, true_labels
+from uav_grid_sim.runs import ReadingWindow
 from collision_learner.memory import EventMemory
 from collision_learner.metrics import Metrics
 from uav_grid_sim.motion import Action
@@ -56,7 +57,8 @@ def test_metrics_follow_the_papers_equation():
     predicted = np.array([1, 1, 1, 0, 0, 0, 0, 1], dtype=bool)
     actual = np.array([1, 1, 0, 0, 0, 0, 1, 1], dtype=bool)
     metrics = Metrics.of(predicted, actual)
-    assert (metrics.true_positives, metrics.false_positives, metrics.true_negatives, metrics.false_negatives) == (3, 1, 3, 1)
+    counts = (metrics.true_positives, metrics.false_positives, metrics.true_negatives, metrics.false_negatives)
+    assert counts == (3, 1, 3, 1)
     assert metrics.precision == pytest.approx(3 / 4)
     assert metrics.recall == pytest.approx(3 / 4)
     assert metrics.accuracy == pytest.approx(6 / 8)

@@ -15,10 +15,10 @@ from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # 
 from collision_learner.checkpoint import read_checkpoint  # noqa: E402
 from collision_learner.events import true_labels  # noqa: E402
 from ros_processes import NodeProcess, spin_until  # noqa: E402
-from uav_grid_sim.commands import step_stamp  # noqa: E402
+from uav_grid_sim.ros.wire import step_stamp  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
-from uav_grid_sim.node_main import sensor_qos  # noqa: E402
+from uav_grid_sim.ros.node_main import sensor_qos  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
 WINDOW = 3

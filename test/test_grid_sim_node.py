@@ -13,10 +13,10 @@ from std_srvs.srv import Trigger  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent  # noqa: E402
 
 from ros_processes import EXECUTABLES, NodeProcess, call_service, join_domain, ros_environment, spin_until  # noqa: E402
-from uav_grid_sim.commands import Command, fill_twist, message_step  # noqa: E402
+from uav_grid_sim.ros.wire import Command, fill_twist, message_step  # noqa: E402
 from uav_grid_sim.grid import parse_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
-from uav_grid_sim.node_main import latched_qos  # noqa: E402
+from uav_grid_sim.ros.node_main import latched_qos  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
 MAP = "..#....\n.......\n.......\n.S.....\n.......\n"   # 7 x 5, start (1, 1) facing east, one block at (2, 4)
@@ -203,8 +203,9 @@ def test_install_layout_is_what_ros2_run_expects(ros):
     ("grid_sim", ["height:=-5"], "Parameter height out of range. Min: 3, Max: 1000, value: -5"),
     ("grid_sim", ["obstacle_count:=10000"], "could place only"),
     ("grid_sim", ["max_range:=0"], "Parameter max_range out of range. Min: 1, Max: 1000, value: 0"),
-    ("learner", ["window_length:=0"], "window_length n must be at least 1, got 0"),
-    ("learner", ["max_range:=0"], "max_range must be at least 1 cell, got 0"),
+    ("learner", ["window_length:=0"], "Parameter window_length out of range. Min: 1, Max: 20, value: 0"),
+    ("learner", ["max_range:=0"], "Parameter max_range out of range. Min: 1, Max: 1000, value: 0"),
+    ("learner", ["threshold:=1.0"], "threshold must lie strictly between 0 and 1, got 1.0"),
 ])
 def test_a_bad_parameter_stops_the_node_with_a_clear_error(ros, tmp_path, executable, parameters, message):
     (tmp_path / "no_start.txt").write_text("....\n.#..\n")

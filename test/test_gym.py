@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from collision_learner.events import ReadingWindow
-from collision_learner.schedule import start_run
+from uav_grid_sim.runs import ReadingWindow, start_run
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.gym import COLOURS, CELL_PIXELS, ENV_ID, UavGridEnv
 from uav_grid_sim.motion import Action

@@ -8,7 +8,8 @@ from collision_learner.events import COLLISION
 from collision_learner.experiment import main
 from collision_learner.memory import EventMemory, load_memory
 from collision_learner.policy import ALL_ACTIONS, SafetyVeto, choose_action
-from collision_learner.schedule import iteration_of, speed_for_run
+from collision_learner.learner import iteration_of
+from uav_grid_sim.runs import speed_for_run
 from collision_learner.self_learning import SelfLearner, evaluation_walk
 from collision_learner.training import Trainer, TrainingConfig
 from uav_grid_sim.grid import generate_map
@@ -77,7 +78,8 @@ def test_step_budget_ends_the_minimum_before_min_epochs():
     assert fit_first.train(events, labels).fitted
     budget = Trainer(learner.classifier.network, TrainingConfig(min_epochs=40, min_steps=3, fit_margin=0.0), seed=1)
     assert budget.train(events, labels).epochs == 1             # 3 steps done and still fitted: stop
-    epochs_only = Trainer(learner.classifier.network, TrainingConfig(min_epochs=40, min_steps=0, fit_margin=0.0), seed=1)
+    epochs_only = Trainer(learner.classifier.network, TrainingConfig(min_epochs=40, min_steps=0, fit_margin=0.0),
+                          seed=1)
     assert epochs_only.train(events, labels).epochs == 40
 
 
@@ -141,8 +143,11 @@ def test_parallel_trials_give_the_same_numbers_as_sequential(tmp_path):
     arguments = ["--trials", "2", "--iterations", "1", "--eval-steps", "0"]
     main(arguments + ["--jobs", "1", "--out", str(tmp_path / "a")])
     main(arguments + ["--jobs", "2", "--out", str(tmp_path / "b")])
-    strip = lambda trials: [[{k: v for k, v in c.items() if k != "training"} | {"loss": c["training"]["loss"]}
-                             for c in t["collisions"]] for t in trials]
+
+    def strip(trials):
+        return [[{k: v for k, v in c.items() if k != "training"} | {"loss": c["training"]["loss"]}
+                 for c in t["collisions"]] for t in trials]
+
     a = json.loads((tmp_path / "a" / "results.json").read_text())["trials"]
     b = json.loads((tmp_path / "b" / "results.json").read_text())["trials"]
     assert strip(a) == strip(b)

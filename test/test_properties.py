@@ -4,7 +4,7 @@ import numpy as np
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from uav_grid_sim.commands import Command, CommandError, decode_twist, encode_twist
+from uav_grid_sim.ros.wire import Command, CommandError, decode_twist, encode_twist
 from uav_grid_sim.grid import GridMap, MapError, parse_map
 from uav_grid_sim.motion import SPEEDS, Action, Pose
 

@@ -12,15 +12,15 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 from sensor_msgs.msg import Range  # noqa: E402
 
-from collision_learner.recording import RecordingError, read_bag, salvage_bag, salvage_main  # noqa: E402
+from collision_learner.ros.recording import RecordingError, read_bag, salvage_bag, salvage_main  # noqa: E402
 from ros_processes import NodeProcess, spin_until  # noqa: E402
-from uav_grid_sim.node_main import BACKLOG  # noqa: E402
+from uav_grid_sim.ros.interface import BACKLOG  # noqa: E402
 
 WRITER = textwrap.dedent("""
     import sys, time
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import Range
-    from collision_learner.recording import BagWriter
+    from collision_learner.ros.recording import BagWriter
     bag, stamp = BagWriter(sys.argv[1]), 0
     for count in (int(sys.argv[2]), int(sys.argv[3])):
         for reading in range(count):

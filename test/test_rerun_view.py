@@ -6,7 +6,8 @@ from collections import Counter
 import pytest
 
 from collision_learner.experiment import main
-from collision_learner.rerun_view import SERIES, open_recording
+from collision_learner.rerun_sink import RerunSink
+from collision_learner.rerun_view import SERIES
 
 rerun_chunk = pytest.importorskip("rerun.chunk")
 
@@ -35,6 +36,6 @@ def test_experiment_records_every_step_collision_and_phase(tmp_path):
 
 def test_exactly_one_sink_is_required():
     with pytest.raises(ValueError, match="exactly one Rerun sink"):
-        open_recording()
+        RerunSink()
     with pytest.raises(ValueError, match="exactly one Rerun sink"):
-        open_recording(save="x.rrd", spawn=True)
+        RerunSink(save="x.rrd", spawn=True)

@@ -22,11 +22,12 @@ from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # 
 from collision_learner.checkpoint import read_checkpoint  # noqa: E402
 from collision_learner.classifier import load_classifier  # noqa: E402
 from collision_learner.memory import load_memory  # noqa: E402
-from collision_learner.recording import TOPICS, read_bag, replay_memory  # noqa: E402
+from collision_learner.ros.recording import read_bag, replay_memory  # noqa: E402
+from uav_grid_sim.ros.interface import TOPICS  # noqa: E402
 from collision_learner.self_learning import SelfLearner  # noqa: E402
 from ros_processes import EXECUTABLES, NodeProcess, call_service, ros_environment, spin_until  # noqa: E402
 from test_rerun_view import rows_per_entity  # noqa: E402
-from uav_grid_sim.commands import message_step, step_stamp  # noqa: E402
+from uav_grid_sim.ros.wire import message_step, step_stamp  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import SPEEDS  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
@@ -124,7 +125,8 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path, d
         odom = Odometry()
         odom.header.stamp = message.header.stamp
         odom.pose.pose.position.x = odom.pose.pose.position.y = 12.5
-        odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = math.sin(heading * math.pi / 8), math.cos(heading * math.pi / 8)
+        orientation = odom.pose.pose.orientation
+        orientation.z, orientation.w = math.sin(heading * math.pi / 8), math.cos(heading * math.pi / 8)
         ranges.publish(message)
         odoms.publish(odom)
         assert spin_until(node, lambda: step in answers), learner.output()
@@ -213,7 +215,8 @@ def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_g
         learner = NodeProcess("learner", environment, *learner_arguments)
         learner.wait_for_output("resumed from", timeout=30)
         assert f"{saved['run']['collisions']} collisions learnt" in learner.output()
-        assert spin_until(node, lambda: statuses[-1].collisions == 6 and statuses[-1].phase == LearnerStatus.PHASE_GATHERING)
+        assert spin_until(node, lambda: statuses[-1].collisions == 6
+                          and statuses[-1].phase == LearnerStatus.PHASE_GATHERING)
         final = read_checkpoint(folder)
         assert final["run"]["collisions"] == 6
         kept = dict(zip(map(tuple, final["events"].tolist()), final["labels"].tolist()))
@@ -229,7 +232,8 @@ def test_ctrl_c_to_every_node_at_once_mid_training_stops_each_cleanly(tmp_path, 
     environment, node = domain_node
     statuses = []
     node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
-    nodes = [NodeProcess("grid_sim", environment), NodeProcess("record", environment, "-p", f"path:={tmp_path / 'bag'}"),
+    nodes = [NodeProcess("grid_sim", environment),
+             NodeProcess("record", environment, "-p", f"path:={tmp_path / 'bag'}"),
              NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}"),
              NodeProcess("random_walk", environment)]
     try:
@@ -256,7 +260,8 @@ def test_a_signalled_stack_stops_its_nodes_and_prints_its_table(tmp_path, stop):
     output = tmp_path / "stack.txt"
     with output.open("w") as sink:
         stack = subprocess.Popen([str(EXECUTABLES / "stack"), "--checkpoint-dir", str(tmp_path / "checkpoint"),
-                                  "--rerun-save", str(tmp_path / "run.rrd")], env=environment, stdout=sink, stderr=subprocess.STDOUT,
+                                  "--rerun-save", str(tmp_path / "run.rrd")], env=environment, stdout=sink,
+                                 stderr=subprocess.STDOUT,
                                  start_new_session=True)
     try:
         deadline = time.monotonic() + 60
@@ -281,7 +286,7 @@ def test_a_signalled_stack_stops_its_nodes_and_prints_its_table(tmp_path, stop):
     (["--no-rerun", "--rerun-spawn"], "not allowed with argument"),
 ])
 def test_bad_stack_options_are_named_before_any_node_starts(arguments, message, capsys):
-    from collision_learner.stack import main
+    from collision_learner.ros.stack import main
     with pytest.raises(SystemExit) as exit_:
         main(arguments)
     assert exit_.value.code == 2
@@ -290,7 +295,7 @@ def test_bad_stack_options_are_named_before_any_node_starts(arguments, message, 
 
 
 def test_a_bag_that_is_not_one_is_named(tmp_path):
-    from collision_learner.recording import RecordingError
+    from collision_learner.ros.recording import RecordingError
     (tmp_path / "bag").mkdir()
     with pytest.raises(RecordingError, match=f"cannot read the bag {tmp_path / 'bag'}"):
         list(read_bag(tmp_path / "bag"))

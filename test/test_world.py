@@ -125,7 +125,7 @@ def test_map_file_round_trips_and_unreadable_file_is_named(tmp_path):
 
 
 def test_step_halves_pair_reading_and_odometry_and_drop_orphans():
-    from uav_grid_sim.commands import StepHalves
+    from uav_grid_sim.ros.wire import StepHalves
     halves = StepHalves()
     assert halves.add(5, reading="r5") == []
     assert halves.add(6, odometry="o6") == []
@@ -136,7 +136,7 @@ def test_step_halves_pair_reading_and_odometry_and_drop_orphans():
 
 
 def test_step_halves_start_over_with_a_restarted_simulator_clock():
-    from uav_grid_sim.commands import StepHalves
+    from uav_grid_sim.ros.wire import StepHalves
     halves = StepHalves()
     assert halves.add(9, reading="r9") == [] and halves.add(9, odometry="o9") == [(9, "r9", "o9")]
     assert halves.add(10, reading="old r10") == []                  # its odometry never came: the sim died

@@ -17,10 +17,9 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from collision_learner.events import ReadingWindow
-from collision_learner.schedule import speed_for_run, start_run
 from uav_grid_sim.grid import GridMap, generate_map
 from uav_grid_sim.motion import HEADING_VECTORS, SPEEDS, Action, check_speed
+from uav_grid_sim.runs import ReadingWindow, speed_for_run, start_run
 from uav_grid_sim.world import DEFAULT_MAX_RANGE, World
 
 ENV_ID = "UavGrid-v0"

@@ -19,20 +19,9 @@ from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 
 from collision_learner.labelling import EventLabeller
 from collision_learner.memory import EventMemory
-from collision_learner.schedule import speed_for_run
-from uav_grid_sim.commands import StepHalves, cells_of, message_step, pose_of
-
-INTERFACES = "uav_collision_msgs"
-TOPICS = {           # the stack's topics (relative names, as the nodes use them) and their types
-    "map": "nav_msgs/msg/OccupancyGrid",
-    "range": "sensor_msgs/msg/Range",
-    "odom": "nav_msgs/msg/Odometry",
-    "cmd_vel": "geometry_msgs/msg/Twist",
-    "collision": f"{INTERFACES}/msg/CollisionEvent",
-    "veto": f"{INTERFACES}/msg/SafetyVeto",
-    "learner/status": f"{INTERFACES}/msg/LearnerStatus",
-}
-
+from uav_grid_sim.ros.interface import INTERFACES, TOPICS
+from uav_grid_sim.ros.wire import StepHalves, cells_of, message_step, pose_of
+from uav_grid_sim.runs import speed_for_run
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
@@ -68,8 +57,8 @@ class BagWriter:
             self._writer.open()
         except OSError as error:
             raise RecordingError(f"cannot create the bag {self.path}: {error.strerror}") from None
-        self._connections = {topic: self._writer.add_connection(f"/{topic}", msgtype, typestore=store)
-                             for topic, msgtype in TOPICS.items()}
+        self._connections = {name: self._writer.add_connection(f"/{name}", topic.type, typestore=store)
+                             for name, topic in TOPICS.items()}
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
         self._writer.write(self._connections[topic], stamp_ns, data)

@@ -3,7 +3,7 @@
 Publishes ``range`` (sensor_msgs/Range, metres, frame ``range_sensor``), ``odom`` (nav_msgs/Odometry in
 frame ``map``: the cell centre, the heading as yaw, and in twist.linear.x the speed the UAV moves at, in
 metres per step), ``collision`` (uav_collision_msgs/CollisionEvent) and ``map`` (nav_msgs/OccupancyGrid,
-transient local). Subscribes ``cmd_vel`` (geometry_msgs/Twist, decoded by ``uav_grid_sim.commands``).
+transient local). Subscribes ``cmd_vel`` (geometry_msgs/Twist, decoded by ``uav_grid_sim.ros.wire``).
 Service ``reset`` (std_srvs/Trigger) puts the UAV back at the start. Every message of step k carries the
 simulated stamp k * 0.1 s.
 """
@@ -11,52 +11,39 @@ simulated stamp k * 0.1 s.
 import math
 import sys
 
-from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import Range
-from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import CollisionEvent
 
-from uav_grid_sim.commands import CommandError, decode_twist, step_stamp
 from uav_grid_sim.grid import generate_map, load_map
-from uav_grid_sim.motion import SPEEDS, Action
+from uav_grid_sim.motion import Action
+from uav_grid_sim.ros.node_main import declare, publisher, run_node, service, subscription
+from uav_grid_sim.ros.wire import CommandError, decode_twist, step_stamp
 from uav_grid_sim.world import World
-from uav_grid_sim.node_main import BACKLOG, latched_qos, run_node
 
 RANGE_FRAME, MAP_FRAME, BODY_FRAME = "range_sensor", "map", "base_link"
-
-
-def _integer(low: int, high: int, description: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description,
-                               integer_range=[IntegerRange(from_value=low, to_value=high, step=1)])
-
-
-def _real(low: float, high: float, description: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description,
-                               floating_point_range=[FloatingPointRange(from_value=low, to_value=high, step=0.0)])
 
 
 class GridSimNode(Node):
     def __init__(self):
         super().__init__("grid_sim")
-        width = self.declare_parameter("width", 25, _integer(3, 1000, "grid width in cells")).value
-        height = self.declare_parameter("height", 25, _integer(3, 1000, "grid height in cells")).value
-        obstacles = self.declare_parameter("obstacle_count", 8, _integer(0, 10000, "rectangular obstacles")).value
-        min_size = self.declare_parameter("min_size", 1, _integer(1, 1000, "smallest obstacle side, cells")).value
-        max_size = self.declare_parameter("max_size", 4, _integer(1, 1000, "largest obstacle side, cells")).value
-        seed = self.declare_parameter("seed", 0, ParameterDescriptor(description="seed of the random map")).value
-        map_file = self.declare_parameter("map_file", "", ParameterDescriptor(
-            description="text map ('#' obstacle, '.' free, 'S' start, first line north); overrides the random map"
-        )).value
-        max_range = self.declare_parameter("max_range", 20, _integer(1, 1000, "sensor range in cells")).value
-        self.cell_size = self.declare_parameter("cell_size", 1.0, _real(0.001, 1000.0, "metres per cell")).value
-        step_rate = self.declare_parameter("step_rate", 0.0, _real(0.0, 1000.0, (
+        width = declare(self, "width", 25, "grid width in cells", low=3, high=1000)
+        height = declare(self, "height", 25, "grid height in cells", low=3, high=1000)
+        obstacles = declare(self, "obstacle_count", 8, "rectangular obstacles", low=0, high=10000)
+        min_size = declare(self, "min_size", 1, "smallest obstacle side, cells", low=1, high=1000)
+        max_size = declare(self, "max_size", 4, "largest obstacle side, cells", low=1, high=1000)
+        seed = declare(self, "seed", 0, "seed of the random map")
+        map_file = declare(self, "map_file", "", (
+            "text map ('#' obstacle, '.' free, 'S' start, first line north); overrides the random map"))
+        max_range = declare(self, "max_range", 20, "sensor range in cells", low=1, high=1000)
+        self.cell_size = declare(self, "cell_size", 1.0, "metres per cell", low=0.001, high=1000.0)
+        step_rate = declare(self, "step_rate", 0.0, (
             "0: lockstep, each command steps the world at once; > 0: steps per second, the latest command "
-            "received since the last step is applied"))).value
-        speed = self.declare_parameter("speed", 1, _integer(1, 3, (
-            "cells per forward move; a forward cmd_vel also sets it"))).value
+            "received since the last step is applied"), low=0.0, high=1000.0)
+        speed = declare(self, "speed", 1, "cells per forward move; a forward cmd_vel also sets it",
+                        low=1, high=3, read_only=False)
         grid = load_map(map_file) if map_file else generate_map(width, height, obstacles, min_size, max_size, seed)
         self.world = World(grid, max_range, speed)
         self.step = 0
@@ -64,12 +51,12 @@ class GridSimNode(Node):
         self._pending = None
         self.add_on_set_parameters_callback(self._on_parameters)
 
-        self.range_publisher = self.create_publisher(Range, "range", BACKLOG)
-        self.odom_publisher = self.create_publisher(Odometry, "odom", BACKLOG)
-        self.collision_publisher = self.create_publisher(CollisionEvent, "collision", BACKLOG)
-        self.map_publisher = self.create_publisher(OccupancyGrid, "map", latched_qos(1))
-        self.create_subscription(Twist, "cmd_vel", self._on_command, 10)
-        self.create_service(Trigger, "reset", self._on_reset)
+        self.range_publisher = publisher(self, "range")
+        self.odom_publisher = publisher(self, "odom")
+        self.collision_publisher = publisher(self, "collision")
+        self.map_publisher = publisher(self, "map")
+        subscription(self, "cmd_vel", self._on_command)
+        service(self, "reset", self._on_reset)
         if self._timer_driven:
             self.create_timer(1.0 / step_rate, self._on_tick)
         self.map_publisher.publish(self._map_message())
@@ -78,16 +65,13 @@ class GridSimNode(Node):
                                f"{'lockstep' if step_rate == 0 else f'{step_rate} steps/s'}")
 
     def _on_parameters(self, parameters) -> SetParametersResult:
+        """Only ``speed`` is writable (its range is checked by its descriptor); the others are read-only."""
         for parameter in parameters:
             if parameter.name == "speed":
-                if parameter.value not in SPEEDS:
-                    return SetParametersResult(successful=False, reason=f"speed must be 1, 2 or 3, got {parameter.value}")
                 self.world.set_speed(parameter.value)
-            elif parameter.name != "use_sim_time":
-                return SetParametersResult(successful=False, reason=f"{parameter.name} is read-only after start")
         return SetParametersResult(successful=True)
 
-    def _on_command(self, twist: Twist) -> None:
+    def _on_command(self, twist) -> None:
         try:
             command = decode_twist((twist.linear.x, twist.linear.y, twist.linear.z),
                                    (twist.angular.x, twist.angular.y, twist.angular.z), self.cell_size)

@@ -19,8 +19,10 @@ from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import LearnerStatus
 
 from collision_learner.report import table_one, table_one_markdown
+from collision_learner.rerun_sink import add_sink_options, sink_of
 from uav_grid_sim.motion import SPEEDS
-from uav_grid_sim.node_main import stop_requests
+from uav_grid_sim.ros.interface import TOPICS
+from uav_grid_sim.ros.node_main import client, stop_requests, subscription
 
 PACKAGE = "uav_collision_learning"
 LISTEN_TIMEOUT_SECONDS = 60
@@ -38,30 +40,11 @@ def build_parser() -> argparse.ArgumentParser:
                              "it), model.pt and memory.npz at the end")
     parser.add_argument("--fresh", action="store_true",
                         help="start over; an existing checkpoint.pt is moved aside, never deleted")
-    view = parser.add_argument_group("live view in Rerun (a fourth node, rerun_viz)").add_mutually_exclusive_group()
-    view.add_argument("--rerun-save", metavar="PATH", default="rerun_run.rrd",
-                      help="record the run to this .rrd file; open it with: rerun PATH")
-    view.add_argument("--rerun-spawn", action="store_true", help="spawn a Rerun viewer instead")
-    view.add_argument("--rerun-connect", metavar="URL", help="stream to a running viewer instead")
-    view.add_argument("--rerun-serve", action="store_true", help="serve on loopback instead (the URL is printed)")
-    view.add_argument("--no-rerun", action="store_true", help="no live view")
+    add_sink_options(parser, "live view in Rerun (a fourth node, rerun_viz)", default_save="rerun_run.rrd")
     parser.add_argument("--record", metavar="PATH", help=(
         "record every topic to a rosbag2 MCAP bag in this new folder (a fifth node, record); read it with "
         "rosbags, or open it in Rerun: rerun mcap convert PATH/PATH.mcap -o run.rrd"))
     return parser
-
-
-def viz_parameters(arguments) -> list:
-    """rerun_viz's -p options for the chosen sink, or None for no view."""
-    if arguments.no_rerun:
-        return None
-    if arguments.rerun_spawn:
-        return ["-p", "spawn:=true"]
-    if arguments.rerun_connect:
-        return ["-p", f"connect:={arguments.rerun_connect}"]
-    if arguments.rerun_serve:
-        return ["-p", "serve:=true"]
-    return ["-p", f"save:={Path(arguments.rerun_save).resolve()}"]
 
 
 def start_node(name: str, params_file: str, *parameters: str) -> subprocess.Popen:
@@ -69,11 +52,10 @@ def start_node(name: str, params_file: str, *parameters: str) -> subprocess.Pope
     return subprocess.Popen([str(executable), "--ros-args", "--params-file", params_file, *parameters])
 
 
-def start_world(params_file: str, checkpoint_dir: str, iterations: int, fresh: bool, viz: list,
-                record: str) -> list:
+def start_world(params_file: str, checkpoint_dir: str, iterations: int, fresh: bool, sink, record: str) -> list:
     """[controller (started later), simulator and learner, viewer and recorder]: the groups in the order
     they stop."""
-    watchers = [start_node("rerun_viz", params_file, *viz)] if viz is not None else []
+    watchers = [start_node("rerun_viz", params_file, *sink.parameters())] if sink is not None else []
     if record:
         watchers.append(start_node("record", params_file, "-p", f"path:={Path(record).resolve()}"))
     return [[], [start_node("grid_sim", params_file),
@@ -129,20 +111,19 @@ def main(argv=None) -> int:
               f"{100 * status.accuracy:.2f}%  misclassified {status.misclassified}  "
               f"({time.monotonic() - started:.0f} s)", flush=True)
 
-    node.create_subscription(LearnerStatus, "learner/status", on_status, 10)
-    save_client = node.create_client(Trigger, "learner/save")
-    viz = viz_parameters(arguments)
-    groups = start_world(params_file, arguments.checkpoint_dir, arguments.iterations, arguments.fresh, viz,
+    subscription(node, "learner/status", on_status)
+    save_client = client(node, "learner/save")
+    sink = sink_of(arguments)
+    groups = start_world(params_file, arguments.checkpoint_dir, arguments.iterations, arguments.fresh, sink,
                          arguments.record)
     processes = [process for group in groups for process in group]
     target = arguments.iterations * len(SPEEDS)
     try:
         # The controller starts once the learner, the viewer and the recorder listen on every topic they
         # need: one discovered late (DDS discovery takes 2-3 s here) would miss the first steps or phases.
-        watchers, recorders = len(groups[2]), int(bool(arguments.record))
-        listeners = {"range": 1 + watchers, "odom": 1 + watchers, "collision": 1 + watchers, "veto": watchers,
-                     "learner/status": 1 + watchers,     # the learner or this monitor, and the watchers
-                     "cmd_vel": 1 + recorders}           # the simulator and the recorder
+        running = {"grid_sim", "learner", "stack", *(["rerun_viz"] if sink is not None else []),
+                   *(["record"] if arguments.record else [])}
+        listeners = {name: len(running.intersection(topic.subscribers)) for name, topic in TOPICS.items()}
         deadline = time.monotonic() + LISTEN_TIMEOUT_SECONDS
         while not interrupted.is_set() and any(node.count_subscribers(topic) < count
                                                for topic, count in listeners.items()):
@@ -178,8 +159,9 @@ def main(argv=None) -> int:
               f"{final['misclassified']} events of the all-events test set misclassified\n")
         iterations = min(arguments.iterations, 50)
         print(table_one_markdown(table_one([{"collisions": records}], iterations), iterations))
-    if viz is not None and viz[-1].startswith("save:="):
-        print(f"\nthe run in Rerun: {arguments.rerun_save} (open it with: scripts/ros-env rerun {arguments.rerun_save})")
+    if sink is not None and sink.save is not None:
+        print(f"\nthe run in Rerun: {arguments.rerun_save} "
+              f"(open it with: scripts/ros-env rerun {arguments.rerun_save})")
     if arguments.record:
         print(f"every topic of the run: the rosbag2 MCAP bag {arguments.record}")
     return 0

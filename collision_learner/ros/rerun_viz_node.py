@@ -3,7 +3,8 @@
 Subscribes ``map``, ``range``, ``odom``, ``veto``, ``collision`` and ``learner/status`` and logs them
 through ``collision_learner.rerun_view`` (the same entities as ``experiment --rerun-*``). A step is
 logged once its reading, odometry and veto are in (without a veto when the next step comes first); a
-step that does not follow the previous one (``labelling.follows``, the learner's rule) starts a new run. Sink parameters: ``spawn``, ``connect``
+step that does not follow the previous one (``labelling.follows``, the learner's rule) starts a new run. Sink
+parameters (``rerun_sink.RerunSink``): ``spawn``, ``connect``
 or ``serve`` if set, else ``save`` (an .rrd file, written as the run goes and closed on exit).
 """
 
@@ -11,17 +12,15 @@ import math
 import sys
 
 import numpy as np
-from nav_msgs.msg import OccupancyGrid, Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from sensor_msgs.msg import Range
-from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
+from uav_collision_msgs.msg import LearnerStatus
 
 from collision_learner.labelling import follows
-from collision_learner.rerun_view import RunView, open_recording
-from uav_grid_sim.commands import StepHalves, cells_of, message_step, pose_of
+from collision_learner.rerun_sink import RerunSink
+from collision_learner.rerun_view import RunView
 from uav_grid_sim.motion import Pose
-from uav_grid_sim.node_main import BACKLOG, latched_qos, run_node
+from uav_grid_sim.ros.node_main import declare, run_node, subscription
+from uav_grid_sim.ros.wire import StepHalves, cells_of, message_step, pose_of
 
 DEFAULT_RECORDING = "rerun_run.rrd"
 
@@ -29,22 +28,13 @@ DEFAULT_RECORDING = "rerun_run.rrd"
 class RerunVizNode(Node):
     def __init__(self):
         super().__init__("rerun_viz")
-
-        def parameter(name, default, description):
-            return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
-
-        save = parameter("save", DEFAULT_RECORDING, "the .rrd file to write (when no other sink is set)")
-        spawn = parameter("spawn", False, "spawn a Rerun viewer and stream to it")
-        connect = parameter("connect", "", "URL of a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
-        serve = parameter("serve", False, "serve the recording over gRPC on loopback (the URL is logged)")
-        self.cell_size = parameter("cell_size", 1.0, "metres per cell, as in grid_sim")
-        if spawn or connect or serve:
-            sink = {"spawn": spawn} if spawn else {"connect": connect} if connect else {"serve": True}
-        elif save:
-            sink = {"save": save}
-        else:
-            raise ValueError("rerun_viz: no sink: set save to a file path, or spawn, connect or serve")
-        self.view = RunView(open_recording(**sink))
+        sink = RerunSink.from_parameters(
+            save=declare(self, "save", DEFAULT_RECORDING, "the .rrd file to write (when no other sink is set)"),
+            spawn=declare(self, "spawn", False, "spawn a Rerun viewer and stream to it"),
+            connect=declare(self, "connect", "", "URL of a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy"),
+            serve=declare(self, "serve", False, "serve the recording over gRPC on loopback (the URL is logged)"))
+        self.cell_size = declare(self, "cell_size", 1.0, "metres per cell, as in grid_sim", low=0.001, high=1000.0)
+        self.view = RunView(sink.open())
         self.get_logger().info(f"logging the run to Rerun: {sink}")
         self._halves = StepHalves()
         self._early_veto = None                   # (step, probability) of a veto that beat its step
@@ -53,22 +43,22 @@ class RerunVizNode(Node):
         self._new_run = True                      # the next step starts a run: at start-up, after a collision
         self._steps_seen = 0
         self._started = self._learnt = 0          # collision counts of the phases logged as started / done
-        self.create_subscription(OccupancyGrid, "map", self._on_map, latched_qos(1))
-        self.create_subscription(Range, "range", self._on_range, BACKLOG)
-        self.create_subscription(Odometry, "odom", self._on_odom, BACKLOG)
-        self.create_subscription(SafetyVeto, "veto", self._on_veto, BACKLOG)
-        self.create_subscription(CollisionEvent, "collision", self._on_collision, BACKLOG)
+        subscription(self, "map", self._on_map, catch_up=True)
+        subscription(self, "range", self._on_range)
+        subscription(self, "odom", self._on_odom)
+        subscription(self, "veto", self._on_veto)
+        subscription(self, "collision", self._on_collision)
         # transient local, like the learner's publisher, to get the statuses published before it matched
-        self.create_subscription(LearnerStatus, "learner/status", self._on_status, latched_qos(10))
+        subscription(self, "learner/status", self._on_status, catch_up=True)
 
-    def _on_map(self, grid: OccupancyGrid) -> None:
+    def _on_map(self, grid) -> None:
         cells = np.array(grid.data, dtype=np.int16).reshape(grid.info.height, grid.info.width)
         self.view.map(cells >= 50)
 
-    def _on_range(self, reading: Range) -> None:
+    def _on_range(self, reading) -> None:
         self._take_steps(self._halves.add(message_step(reading), reading=reading))
 
-    def _on_odom(self, odom: Odometry) -> None:
+    def _on_odom(self, odom) -> None:
         self._take_steps(self._halves.add(message_step(odom), odometry=odom))
 
     def _take_steps(self, steps: list) -> None:
@@ -90,18 +80,18 @@ class RerunVizNode(Node):
             self.view.step(step, pose, reading, probability)
             self._waiting = None
 
-    def _on_veto(self, veto: SafetyVeto) -> None:
+    def _on_veto(self, veto) -> None:
         if self._waiting is not None and self._waiting[0] == veto.step:
             self._log_waiting(veto.collision_probability)
         else:
             self._early_veto = (veto.step, veto.collision_probability)
 
-    def _on_collision(self, collision: CollisionEvent) -> None:
+    def _on_collision(self, collision) -> None:
         self._log_waiting(math.nan)
         self.view.collision(collision.step, Pose(collision.x, collision.y, collision.heading), collision.speed)
         self._last_step, self._new_run = collision.step, True
 
-    def _on_status(self, status: LearnerStatus) -> None:
+    def _on_status(self, status) -> None:
         step = self._last_step or 0
         # The learner publishes from two threads, so a periodic status may arrive after a newer one: each
         # phase is logged once, by the collision count it is for, not by phase changes.

@@ -15,29 +15,25 @@ import sys
 
 import numpy as np
 from geometry_msgs.msg import Twist
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from sensor_msgs.msg import Range
 from std_srvs.srv import Trigger
-from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
 from collision_learner.policy import choose_action
-from uav_grid_sim.commands import Command, fill_twist, message_step
 from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Action
-from uav_grid_sim.node_main import BACKLOG, run_node
+from uav_grid_sim.ros.node_main import client, declare, publisher, run_node, subscription
+from uav_grid_sim.ros.wire import Command, fill_twist, message_step
 
 
 class RandomWalkNode(Node):
     def __init__(self):
         super().__init__("random_walk")
-        seed = self.declare_parameter("seed", 0, ParameterDescriptor(description="seed of the walk")).value
-        self.cell_size = self.declare_parameter("cell_size", 1.0, ParameterDescriptor(
-            description="metres per cell, as in grid_sim")).value
-        self.veto_timeout = self.declare_parameter("veto_timeout", 1.0, ParameterDescriptor(
-            description="seconds to wait for the veto of a reading before treating it as a veto")).value
-        self.world_timeout = self.declare_parameter("world_timeout", 5.0, ParameterDescriptor(description=(
+        seed = declare(self, "seed", 0, "seed of the walk")
+        self.cell_size = declare(self, "cell_size", 1.0, "metres per cell, as in grid_sim", low=0.001, high=1000.0)
+        self.veto_timeout = declare(self, "veto_timeout", 1.0, (
+            "seconds to wait for the veto of a reading before treating it as a veto"), low=0.001, high=3600.0)
+        self.world_timeout = declare(self, "world_timeout", 5.0, (
             "seconds without a reading after a command or a reset before the simulator counts as gone and a "
-            "new run starts (more than a step period of grid_sim's step_rate)"))).value
+            "new run starts (more than a step period of grid_sim's step_rate)"), low=0.001, high=3600.0)
         self.rng = np.random.default_rng(seed)
         self.run_start_step = None      # readings before this step belong to an earlier run
         self.turns_left = 0
@@ -46,18 +42,18 @@ class RandomWalkNode(Node):
         self.acted_step = None
         self.learner_seen = False
         self.vetoes = {}
-        self.commands = self.create_publisher(Twist, "cmd_vel", BACKLOG)
-        self.create_subscription(Range, "range", self._on_range, 10)
-        self.create_subscription(SafetyVeto, "veto", self._on_veto, 10)
-        self.create_subscription(CollisionEvent, "collision", self._on_collision, 10)
-        self.create_subscription(LearnerStatus, "learner/status", self._on_status, 10)
-        self.reset_client = self.create_client(Trigger, "reset")
+        self.commands = publisher(self, "cmd_vel")
+        subscription(self, "range", self._on_range)
+        subscription(self, "veto", self._on_veto)
+        subscription(self, "collision", self._on_collision)
+        subscription(self, "learner/status", self._on_status)
+        self.reset_client = client(self, "reset")
         self._reset_future = None
         self._start_timer = self.create_timer(0.1, self._start_when_learner_listens)
         self._timeout_timer = self.create_timer(self.veto_timeout, self._on_veto_timeout, autostart=False)
         self._world_timer = self.create_timer(self.world_timeout, self._on_world_silent, autostart=False)
 
-    def _on_status(self, status: LearnerStatus) -> None:
+    def _on_status(self, status) -> None:
         self.learner_seen = True
 
     def _start_when_learner_listens(self) -> None:
@@ -93,7 +89,7 @@ class RandomWalkNode(Node):
         self.run_start_step, self.turns_left = first_step, HEADING_COUNT
         self.vetoes = {step: veto for step, veto in self.vetoes.items() if step >= first_step}
 
-    def _on_range(self, reading: Range) -> None:
+    def _on_range(self, reading) -> None:
         step = message_step(reading)
         if self.latest_step is not None and step < self.latest_step and self.run_start_step is not None:
             self.get_logger().warning(f"the simulator's clock went back from step {self.latest_step} to {step}: "
@@ -105,11 +101,11 @@ class RandomWalkNode(Node):
             self.current_step = step
             self._decide()
 
-    def _on_veto(self, veto: SafetyVeto) -> None:
+    def _on_veto(self, veto) -> None:
         self.vetoes[veto.step] = veto
         self._decide()
 
-    def _on_collision(self, collision: CollisionEvent) -> None:
+    def _on_collision(self, collision) -> None:
         self._world_timer.cancel()            # the learner resets the world once it has trained
         self._begin_run(collision.step + 1)   # the learner's reset after training starts the next run
         self.current_step = None

@@ -1,9 +1,11 @@
-"""How one discrete action travels in a ``geometry_msgs/Twist`` on ``cmd_vel``, how a reading, a pose and a
-step read from grid_sim's messages, and the simulated clock.
+"""The wire format of the stack's messages: one discrete action in a ``geometry_msgs/Twist`` on ``cmd_vel``,
+a reading, a pose and a step read back from grid_sim's ``Range`` and ``Odometry``, the simulated clock, and
+``StepHalves``, which pairs a step's reading with its odometry.
 
-Plain numbers only (no ROS import), so the simulator, the controller and the tests share one decoder.
+Plain numbers and duck-typed messages (no ROS import), so the simulator, the nodes, the recorder and the tests
+share one codec, and it is tested without rclpy.
 
-A message is exactly one action, all other components zero:
+A cmd_vel message is exactly one action, all other components zero:
   rotate left   angular.z = +pi/4 (one 45-degree turn counter-clockwise)
   rotate right  angular.z = -pi/4
   forward       linear.x  = speed * cell_size, speed 1, 2 or 3 cells (metres per step); it also sets the speed

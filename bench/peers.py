@@ -15,7 +15,7 @@ also gives "drives into": the collision events on which the policy would move fo
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
 Run: .venv/bin/python bench/peers.py [--seeds 10] [--jobs 2] [--max-rl-steps 200000]
-Writes bench/out/peers.json after every finished run, then docs/peers.md and docs/peers.png.
+Writes bench/out/peers.json after every finished run, then docs/peers_table.md and docs/peers.png.
 """
 
 import argparse
@@ -272,9 +272,9 @@ def main() -> None:
                 write_json(results, results_path)
     summary = summarise(results, options.seeds)
     write_json({"runs": results, "summary": summary}, results_path)
-    write_table(summary, perfect_veto_shares(options.seeds), ROOT / "docs" / "peers.md")
+    write_table(summary, perfect_veto_shares(options.seeds), ROOT / "docs" / "peers_table.md")
     plot(results, ROOT / "docs" / "peers.png")
-    print((ROOT / "docs" / "peers.md").read_text())
+    print((ROOT / "docs" / "peers_table.md").read_text())
 
 
 if __name__ == "__main__":

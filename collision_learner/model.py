@@ -13,9 +13,8 @@ class ModelConfig:
     max_range: int = 20         # sensor cap in cells; readings are 1..max_range
     hidden_size: int = 10       # LSTM units
     threshold: float = 0.5      # probability at or above which an event is called a collision
-    # Cells per input unit, for readings and speed alike, so "reading <= speed" stays a straight line
-    # in input space. Larger inputs make the gates switch sharply between neighbouring cells; of
-    # 4, 2, 1, 0.5, 0.25 and 0.1 cells, 0.5 learnt fastest. See scale_events for the speed's sign.
+    # Cells per input unit, for readings and speed alike, so "reading <= speed" stays a straight line in
+    # input space; 0.5 learnt fastest of the scales tried (docs/design-notes.md).
     input_scale: float = 0.5
 
     def __post_init__(self):
@@ -61,9 +60,7 @@ def scale_events(events, config: ModelConfig) -> torch.Tensor:
             raise ValueError(f"speeds must be at least 1, got {speeds.min()}")
     scaled = torch.as_tensor(events, dtype=torch.float32) / config.input_scale
     # The speed enters negated: every time step shares the LSTM's input weights, and only the sign lets
-    # them tell the speed step from a reading step. With both positive the network must find the step
-    # from its history, and it learns spurious dependences on the older readings instead (measured:
-    # ~70 vs ~20 misclassified of 24,000 after 15 iterations, median of 6 seeds, networks trained to
-    # convergence on the same memories).
+    # them tell the speed step from a reading step (without it the network leans on the older readings;
+    # docs/design-notes.md).
     scaled[:, -1] = -scaled[:, -1]
     return scaled

@@ -8,7 +8,7 @@ Entities (timelines ``step`` and ``iteration``):
   training/{loss,seconds}, memory/{safe,collision}, movements/cumulative (Fig. 3) per collision learnt;
   log (collisions, training start and end, resets).
 Per-step entities are buffered and sent as columns (``send_columns``) at every collision, reset, close
-and every ``FLUSH_STEPS`` steps: one ``log`` call a step costs ~10x more.
+and every ``FLUSH_STEPS`` steps, because one ``log`` call a step is far slower (docs/design-notes.md).
 """
 
 import math

@@ -5,9 +5,7 @@ previous phase; train at least ``min_epochs`` epochs or ``min_steps`` mini-batch
 comes first; then stop at the first epoch after which every event in memory is classified correctly
 with ``fit_margin`` to spare (a collision at probability >= 0.5 + margin, a safe event <= 0.5 -
 margin), or at ``max_epochs``. Fitting memory alone stops too early to generalise at the paper's
-learning rate. Iteration of the first 100 % on the test set, median of 10 seeds: 19 with 25 epochs a
-phase, 14.5 with 40. The step budget of 160 only shortens phases once memory outgrows 4 mini-batches:
-the median stayed 14.5 (one seed moved from 37 to 43) and the 3 x 50 run fell from 79 s to 53 s.
+learning rate; the measurements behind the defaults are in docs/design-notes.md.
 """
 
 import math
@@ -62,8 +60,8 @@ class TrainingReport:
 class Adam:
     """Adam (Kingma and Ba, 2015; torch.optim's defaults) over a list of tensors.
 
-    Not torch.optim.Adam: building any torch.optim optimiser imports torch._dynamo, ~3 s of every
-    learner start. The foreach updates keep a step as cheap as torch's fused Adam on this small model."""
+    Not torch.optim.Adam: building any torch.optim optimiser imports torch._dynamo, which slows every learner
+    start (docs/design-notes.md); the foreach updates keep a step as cheap as torch's own."""
 
     def __init__(self, parameters, learning_rate: float, betas=(0.9, 0.999), eps: float = 1e-8):
         self.parameters = list(parameters)

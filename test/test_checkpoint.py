@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from collision_learner.checkpoint import (FILE_NAME, CheckpointError, move_aside, read_checkpoint, restore,
-                                          write_checkpoint)
+from collision_learner.checkpoint import FILE_NAME, CheckpointError, move_aside, read_checkpoint, write_checkpoint
 from collision_learner.memory import EventMemory
 from collision_learner.self_learning import SelfLearner
 from uav_grid_sim.grid import generate_map
@@ -17,7 +16,7 @@ def learner():
     return SelfLearner(World(generate_map(seed=0)), seed=0)
 
 
-def test_a_run_resumed_from_its_checkpoint_learns_what_the_uninterrupted_run_learns(tmp_path):
+def test_a_run_resumed_from_its_own_checkpoint_learns_what_the_uninterrupted_run_learns(tmp_path):
     straight = learner()
     for _ in range(6):
         straight.learn_next_collision()
@@ -25,18 +24,15 @@ def test_a_run_resumed_from_its_checkpoint_learns_what_the_uninterrupted_run_lea
     first = learner()
     for _ in range(4):
         first.learn_next_collision()
-    write_checkpoint(tmp_path, first.trainer, first.memory,
-                     {"collisions": first.collisions, "moves": first.moves, "rng": first.rng.bit_generator.state})
+    first.save_checkpoint(tmp_path)
     resumed = learner()
-    run = restore(read_checkpoint(tmp_path), resumed.trainer, resumed.memory)
-    resumed.collisions, resumed.moves, resumed.rng.bit_generator.state = run["collisions"], run["moves"], run["rng"]
-    resumed.veto.model_changed()
+    assert resumed.resume(tmp_path) and resumed.collisions == 4
     for _ in range(2):
         resumed.learn_next_collision()
 
     for events_a, events_b in zip(straight.memory.arrays(), resumed.memory.arrays()):
         assert np.array_equal(events_a, events_b)
-    assert resumed.moves == straight.moves
+    assert (resumed.moves, resumed.step, resumed.collisions) == (straight.moves, straight.step, straight.collisions)
     assert np.allclose(resumed.classifier.predict_proba(resumed.test_events),
                        straight.classifier.predict_proba(straight.test_events), atol=1e-6)
 

@@ -65,7 +65,7 @@ class BagWriter:
 
     def flush(self) -> None:
         """Writes what is buffered as a complete MCAP chunk and syncs the file, so a recorder killed after this
-        loses only what came later. rosbags (0.11.9) has no flush: it buffers chunks of 1 MiB."""
+        loses only what came later; rosbags has no flush of its own (docs/design-notes.md)."""
         storage = self._writer.storage
         if storage.chunk.bio.tell():
             storage.close_chunk()

@@ -120,7 +120,7 @@ def main(argv=None) -> int:
     target = arguments.iterations * len(SPEEDS)
     try:
         # The controller starts once the learner, the viewer and the recorder listen on every topic they
-        # need: one discovered late (DDS discovery takes 2-3 s here) would miss the first steps or phases.
+        # need: one discovered late would miss the first steps or phases.
         running = {"grid_sim", "learner", "stack", *(["rerun_viz"] if sink is not None else []),
                    *(["record"] if arguments.record else [])}
         listeners = {name: len(running.intersection(topic.subscribers)) for name, topic in TOPICS.items()}

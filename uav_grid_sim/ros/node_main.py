@@ -97,16 +97,13 @@ def run_node(name: str, make_node, args=None) -> int:
     shut down, after the slice: rclpy's own handlers would raise inside the executor and shut the context
     down under a training phase still to publish."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = stop_requests()       # before the node exists: a Ctrl-C while it starts ends it once it is whole
     try:
         node = make_node()
     except (ValueError, ParameterException) as error:   # MapError and CheckpointError are ValueErrors
         print(f"{name}: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    except KeyboardInterrupt:   # Ctrl-C while the node was still starting
-        rclpy.try_shutdown()
-        return 0
-    stop = stop_requests()
     executor = EventsExecutor()
     executor.add_node(node)
     try:

@@ -1,0 +1,66 @@
+"""Where ROS begins: the core imports no ROS, and the world never imports the learning."""
+
+import importlib.util
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+ROS_MODULES = ("rclpy", "rosbags", "ament_index_python", "rcl_interfaces", "std_msgs", "std_srvs", "sensor_msgs",
+               "nav_msgs", "geometry_msgs", "builtin_interfaces", "rosgraph_msgs", "tf2_msgs", "uav_collision_msgs",
+               "launch", "launch_ros")
+
+
+def modules(package: str, include_ros: bool) -> list:
+    names = []
+    for path in sorted((ROOT / package).rglob("*.py")):
+        parts = path.relative_to(ROOT).with_suffix("").parts
+        if "ros" in parts and not include_ros:
+            continue
+        names.append(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
+    return names
+
+
+def import_with_blocked(module_names: list, blocked: tuple) -> subprocess.CompletedProcess:
+    """Imports the modules in a fresh interpreter where importing any of ``blocked`` fails."""
+    script = textwrap.dedent(f"""
+        import importlib, importlib.abc, sys
+        BLOCKED = {blocked!r}
+        class Blocker(importlib.abc.MetaPathFinder):
+            def find_spec(self, name, path, target=None):
+                if name.split(".")[0] in BLOCKED:
+                    raise ImportError(f"{{name}} is blocked here")
+        sys.meta_path.insert(0, Blocker())
+        for name in {module_names!r}:
+            importlib.import_module(name)
+    """)
+    return subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+
+def test_every_core_module_imports_with_ros_unimportable():
+    core = modules("uav_grid_sim", include_ros=False) + modules("collision_learner", include_ros=False)
+    assert "collision_learner.learner" in core and "uav_grid_sim.world" in core
+    run = import_with_blocked(core, ROS_MODULES)
+    assert run.returncode == 0, run.stderr
+
+
+def test_the_world_and_its_ros_adapter_never_import_the_learning():
+    pytest.importorskip("rclpy")
+    run = import_with_blocked(modules("uav_grid_sim", include_ros=True), ("collision_learner",))
+    assert run.returncode == 0, run.stderr
+
+
+def test_the_blocker_fails_a_module_that_crosses_the_wall():
+    run = import_with_blocked(["collision_learner.ros.stack"], ROS_MODULES)
+    assert run.returncode != 0 and "rclpy is blocked here" in run.stderr
+
+
+def test_the_node_graph_in_the_docs_is_drawn_from_the_interface_table():
+    spec = importlib.util.spec_from_file_location("node_graph", ROOT / "scripts" / "node_graph.py")
+    node_graph = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(node_graph)
+    assert (ROOT / "docs" / "node_graph.svg").read_text() == node_graph.svg(), \
+        "docs/node_graph.svg is stale: run .venv/bin/python scripts/node_graph.py"

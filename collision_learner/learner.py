@@ -7,6 +7,7 @@ writes and resumes its checkpoint. ``self_learning.SelfLearner`` is this core pl
 """
 
 from contextlib import nullcontext
+from dataclasses import replace
 from pathlib import Path
 from typing import Optional
 
@@ -54,6 +55,12 @@ class LearnerCore:
 
     def evaluate(self) -> Metrics:
         return Metrics.of(self.classifier.predict(self.test_events), self.test_labels)
+
+    def set_threshold(self, threshold: float) -> None:
+        """A new decision threshold: the veto and the metrics follow it at once; the network is unchanged."""
+        self.classifier.config = replace(self.classifier.config, threshold=threshold)
+        if self.metrics is not None:
+            self.metrics = self.evaluate()
 
     def observe(self, number: int, reading: int, pose: Pose, judging: bool = True) -> Optional[VetoDecision]:
         """Step ``number`` of the world: labels the previous forward move if it arrived, and returns the veto's

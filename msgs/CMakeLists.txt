@@ -2,14 +2,15 @@ cmake_minimum_required(VERSION 3.8)
 project(uav_collision_msgs)
 
 find_package(ament_cmake REQUIRED)
-find_package(builtin_interfaces REQUIRED)
+find_package(std_msgs REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CollisionEvent.msg"
   "msg/SafetyVeto.msg"
   "msg/LearnerStatus.msg"
-  DEPENDENCIES builtin_interfaces
+  "srv/Reset.srv"
+  DEPENDENCIES std_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

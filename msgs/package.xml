@@ -4,13 +4,13 @@
   <name>uav_collision_msgs</name>
   <version>0.1.0</version>
   <description>Messages of uav_collision_learning that no standard package covers: collision events,
-    the learner's safety veto and its status.</description>
+    the learner's safety veto and its status, and the simulator's reset.</description>
   <maintainer email="maintainers@uav-collision-learning.invalid">uav_collision_learning maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
-  <depend>builtin_interfaces</depend>
+  <depend>std_msgs</depend>
   <exec_depend>rosidl_default_runtime</exec_depend>
   <member_of_group>rosidl_interface_packages</member_of_group>
 

@@ -14,10 +14,14 @@ sys.path.insert(0, str(ROOT))
 
 from uav_grid_sim.ros.interface import SERVICES, TOPICS, WATCHERS  # noqa: E402
 
-WIDTH, HEIGHT = 960, 540
-# Where each node sits: the learning loop across the top half, the watchers below it.
+WIDTH, HEIGHT = 960, 620
+# Where each node sits: the learning loop across the top half, the watchers below it, the safety filter and
+# a person's teleop on the right.
 NODE_PLACES = {"grid_sim": (130, 250), "learner": (480, 90), "random_walk": (830, 250),
-               "rerun_viz": (360, 470), "record": (600, 470), "stack": (830, 60)}
+               "rerun_viz": (330, 540), "record": (570, 540), "stack": (830, 60),
+               "safety_filter": (830, 420), "teleop_key": (830, 560)}
+# Where the boxes that link a node to nobody in the stack (its /clock, a service only users call) sit.
+LONELY = {"grid_sim": (0, -150), "learner": (-190, -45)}
 NODE_SIZE, TOPIC_SIZE = (130, 40), (150, 24)
 SPREAD = 30                   # pixels between topics that link the same two nodes
 COLOURS = {"node": "#dbe8f7", "edge": "#333333", "watch": "#9aa5b1", "service": "#7a4fa0"}
@@ -28,7 +32,7 @@ def anchor(item) -> tuple:
     service's server and its last client (its first is often a topic's too)."""
     if hasattr(item, "publishers"):
         actors = [name for name in item.subscribers if name not in WATCHERS] or list(item.subscribers)
-        return item.publishers[0], actors[0]
+        return (item.publishers[0], *actors[:1])
     return item.servers[0], (item.clients or item.servers)[-1]
 
 
@@ -40,8 +44,9 @@ def box_places() -> dict:
     places = {}
     for pair, items in groups.items():
         ends = [NODE_PLACES[name] for name in sorted(pair)]
-        if len(ends) == 1:         # a service nobody in the stack calls: up and to the left of its server
-            middle = (ends[0][0] - 190, ends[0][1] - 45)
+        if len(ends) == 1:
+            offset = LONELY[next(iter(pair))]
+            middle = (ends[0][0] + offset[0], ends[0][1] + offset[1])
         else:
             middle = ((ends[0][0] + ends[1][0]) / 2, (ends[0][1] + ends[1][1]) / 2)
         for k, item in enumerate(items):

@@ -1,15 +1,18 @@
 #!/usr/bin/env bash
 # Sets up a project-local venv (.venv) with the pinned packages (PyTorch CPU, ROS 2 Jazzy from PyPI,
-# colcon), installs this package editable, and builds colcon_ws (the interface package and this
-# package, installed where `ros2 run` looks). Idempotent: when nothing changed it only checks.
+# colcon), installs this package editable, the real `ros2` command line and launch when their sources are
+# beside the project (../shared/ros2cli: a full ROS install has them already), and builds colcon_ws (the
+# interface package and this package, installed where `ros2 run` looks). Idempotent: when nothing changed
+# it only checks.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 venv="$PWD/.venv"
 stamp="$venv/.setup-stamp"
-want="$(cat requirements.txt setup.py setup.cfg package.xml msgs/package.xml msgs/CMakeLists.txt msgs/msg/*.msg \
+ros2cli="$PWD/../shared/ros2cli/install.sh"
+want="$(cat requirements.txt setup.py setup.cfg package.xml msgs/package.xml msgs/CMakeLists.txt msgs/msg/*.msg msgs/srv/*.srv \
         scripts/setup.sh | sha256sum | cut -d' ' -f1)"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/experiment" ] \
-   && [ -f colcon_ws/install/setup.bash ]; then
+   && [ -f colcon_ws/install/setup.bash ] && { [ ! -f "$ros2cli" ] || [ -x "$venv/bin/ros2" ]; }; then
     exit 0
 fi
 # pip here warns about every configured local index folder that lacks a package; keep real errors only.
@@ -20,6 +23,9 @@ python3 -m venv "$venv"
 quiet_pip -r requirements.txt
 quiet_pip --no-deps --editable .
 "$venv/bin/python" scripts/fix_ros_wheel_cmake.py
+if [ -f "$ros2cli" ]; then
+    bash "$ros2cli" "$venv"          # ros2, launch, launch_ros, launch_testing, tf2_msgs (about a minute)
+fi
 (
     cd colcon_ws
     export PATH="$venv/bin:$PATH" AMENT_PREFIX_PATH="$venv" CMAKE_PREFIX_PATH="$venv"

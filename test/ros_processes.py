@@ -73,6 +73,16 @@ class NodeProcess:
         return self.process.returncode
 
 
+def range_reading(cells: int, heading: int, step: int, max_cells: int = 20):
+    """A sensor_msgs/Range as grid_sim publishes it for a reading of ``cells`` along ``heading`` at ``step``."""
+    from sensor_msgs.msg import Range
+    from uav_grid_sim.ros.wire import range_limits, range_metres, step_stamp
+    min_range, max_range = range_limits(heading, 1.0, max_cells)
+    reading = Range(range=range_metres(cells, heading, 1.0, max_cells), min_range=min_range, max_range=max_range)
+    reading.header.stamp.sec, reading.header.stamp.nanosec = step_stamp(step)
+    return reading
+
+
 def spin_until(node, condition, timeout: float = 20.0) -> bool:
     """Spins ``node`` until ``condition()`` holds or ``timeout`` seconds pass; returns ``condition()``."""
     import rclpy

@@ -9,13 +9,12 @@ rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
+from uav_collision_msgs.srv import Reset  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # noqa: E402
 
 from collision_learner.checkpoint import read_checkpoint  # noqa: E402
 from collision_learner.events import true_labels  # noqa: E402
-from ros_processes import NodeProcess, spin_until  # noqa: E402
-from uav_grid_sim.ros.wire import step_stamp  # noqa: E402
+from ros_processes import NodeProcess, range_reading, spin_until  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
 from uav_grid_sim.ros.node_main import sensor_qos  # noqa: E402
@@ -56,16 +55,15 @@ def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabell
         world.reset()
         clock["step"] += 1
         runs.append([])
-        response.success = True
+        response.success, response.step = True, clock["step"]
         return response
 
-    node.create_service(Trigger, "reset", on_reset)
+    node.create_service(Reset, "reset", on_reset)
     learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={folder}")
 
     def publish_step():
         step, lost = clock["step"], rng.random() < 0.10
-        reading = Range(range=float(world.reading()))
-        reading.header.stamp.sec, reading.header.stamp.nanosec = step_stamp(step)
+        reading = range_reading(world.reading(), world.pose.heading, step)
         odom = Odometry()
         odom.header.stamp = reading.header.stamp
         odom.pose.pose.position.x, odom.pose.pose.position.y = world.pose.x + 0.5, world.pose.y + 0.5

@@ -9,11 +9,12 @@ rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Odometry  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent  # noqa: E402
+from uav_collision_msgs.srv import Reset  # noqa: E402
 
 from ros_processes import EXECUTABLES, NodeProcess, call_service, join_domain, ros_environment, spin_until  # noqa: E402
-from uav_grid_sim.ros.wire import Command, fill_twist, message_step  # noqa: E402
+from uav_grid_sim.ros.wire import (Command, fill_twist, message_step, range_limits, range_metres,  # noqa: E402
+                                   step_motion)
 from uav_grid_sim.grid import parse_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
 from uav_grid_sim.ros.node_main import latched_qos  # noqa: E402
@@ -38,7 +39,7 @@ class Probe:
         self.node.create_subscription(CollisionEvent, "collision", self.collisions.append, 10)
         self.node.create_subscription(OccupancyGrid, "map", self.maps.append, latched_qos(1))
         self.commands = self.node.create_publisher(Twist, "cmd_vel", 10)
-        self.reset_client = self.node.create_client(Trigger, "reset")
+        self.reset_client = self.node.create_client(Reset, "reset")
 
     def spin_until(self, condition, timeout=5.0) -> bool:
         return spin_until(self.node, condition, timeout)
@@ -59,7 +60,7 @@ class Probe:
         return self.ranges[-1], self.odoms[-1]
 
     def reset(self):
-        return call_service(self.node, self.reset_client, Trigger.Request())
+        return call_service(self.node, self.reset_client, Reset.Request())
 
     def first_reading(self, process) -> None:
         """Resets until the reading and odometry of the reset arrive: grid_sim may match this node's
@@ -102,19 +103,25 @@ def test_twists_move_the_uav_and_range_and_odom_agree_with_the_core(sim):
     world = World(parse_map(MAP))
     last_step = message_step(probe.ranges[-1])
     for command in [LEFT, forward(2), RIGHT, RIGHT, forward(1), RIGHT, RIGHT, forward(2), LEFT]:
+        before = world.pose
         expected = world.step(command.action) if command.action != Action.FORWARD else (
             world.set_speed(command.speed) or world.step(command.action))
         reading, odom = probe.step(command)
+        heading = expected.pose.heading
         assert not expected.collided
-        assert reading.range == pytest.approx(expected.reading)
+        # REP 117: metres along the ray, a diagonal cell sqrt(2) away; the farthest detection is 19 cells
+        assert reading.range == pytest.approx(range_metres(expected.reading, heading, 1.0, 20))
+        assert (reading.min_range, reading.max_range) == pytest.approx(range_limits(heading, 1.0, 20))
         assert (odom.pose.pose.position.x, odom.pose.pose.position.y) == pytest.approx(
             (expected.pose.x + 0.5, expected.pose.y + 0.5))
-        assert yaw(odom) == pytest.approx(expected.pose.heading * math.pi / 4)
-        assert odom.twist.twist.linear.x == pytest.approx(world.speed)
+        assert yaw(odom) == pytest.approx(heading * math.pi / 4)
+        # the motion of the step, in metres and radians per second of simulated time (a step is 0.1 s)
+        assert (odom.twist.twist.linear.x, odom.twist.twist.angular.z) == pytest.approx(
+            step_motion(before, expected.pose, 1.0))
         step = message_step(reading)
         assert step == last_step + 1 and odom.header.stamp == reading.header.stamp
         last_step = step
-    assert reading.header.frame_id == "range_sensor" and reading.max_range == pytest.approx(20)
+    assert (reading.header.frame_id, odom.header.frame_id, odom.child_frame_id) == ("range_sensor", "odom", "base_link")
 
 
 def test_forward_into_a_wall_collides_and_freezes_the_world_until_reset(sim):
@@ -134,7 +141,7 @@ def test_forward_into_a_wall_collides_and_freezes_the_world_until_reset(sim):
     assert probe.spin_until(lambda: len(probe.ranges) > seen)
     assert probe.ranges[-1].range == pytest.approx(6)     # back at the start, facing east
     reading, odom = probe.step(LEFT)
-    assert reading.range == pytest.approx(4) and yaw(odom) == pytest.approx(math.pi / 4)
+    assert reading.range == pytest.approx(4 * math.sqrt(2)) and yaw(odom) == pytest.approx(math.pi / 4)
 
 
 @pytest.mark.parametrize("fields, logged", [
@@ -155,7 +162,7 @@ def test_a_bad_cmd_vel_is_rejected_and_the_world_does_not_step(sim, fields, logg
     assert not probe.spin_until(lambda: probe.ranges[-1] is not before, timeout=0.3)
     reading, odom = probe.step(LEFT)                # the next valid command is the very next step
     assert message_step(reading) == message_step(before) + 1
-    assert reading.range == pytest.approx(4) and yaw(odom) == pytest.approx(math.pi / 4)
+    assert reading.range == pytest.approx(4 * math.sqrt(2)) and yaw(odom) == pytest.approx(math.pi / 4)
 
 
 def test_at_a_fixed_step_rate_only_the_latest_command_of_a_tick_is_applied(ros, tmp_path):
@@ -166,12 +173,15 @@ def test_at_a_fixed_step_rate_only_the_latest_command_of_a_tick_is_applied(ros, 
     try:
         assert probe.spin_until(lambda: probe.reset_client.service_is_ready(), timeout=15), process.output()
         probe.first_reading(process)
-        seen = len(probe.odoms)
+        first = message_step(probe.odoms[-1])
         for command in (LEFT, LEFT, LEFT, RIGHT):    # one burst, well inside one 0.5 s tick
             probe.send(command)
-        assert probe.spin_until(lambda: len(probe.odoms) > seen, timeout=3)
-        assert not probe.spin_until(lambda: len(probe.odoms) > seen + 1, timeout=1.2)   # no command, no step
-        assert yaw(probe.odoms[-1]) == pytest.approx(7 * math.pi / 4)   # RIGHT, the latest, from facing east
+        assert probe.spin_until(lambda: message_step(probe.odoms[-1]) > first, timeout=3)
+        stepped, seen = probe.odoms[-1], len(probe.odoms)
+        assert yaw(stepped) == pytest.approx(7 * math.pi / 4)   # RIGHT, the latest, from facing east
+        # no command, no step: the stream goes on at the rate, the same step again (simulated time stands still)
+        assert probe.spin_until(lambda: len(probe.odoms) >= seen + 2, timeout=3)
+        assert {message_step(odom) for odom in probe.odoms[seen:]} == {message_step(stepped)}
     finally:
         probe.node.destroy_node()
         assert process.stop() == 0, process.output()

@@ -24,10 +24,12 @@ from collision_learner.classifier import load_classifier  # noqa: E402
 from collision_learner.memory import load_memory  # noqa: E402
 from collision_learner.ros.recording import read_bag, replay_memory  # noqa: E402
 from uav_grid_sim.ros.interface import TOPICS  # noqa: E402
+from uav_grid_sim.ros.node_main import available  # noqa: E402
 from collision_learner.self_learning import SelfLearner  # noqa: E402
-from ros_processes import EXECUTABLES, NodeProcess, call_service, ros_environment, spin_until  # noqa: E402
+from ros_processes import (EXECUTABLES, NodeProcess, call_service, range_reading, ros_environment,  # noqa: E402
+                           spin_until)
 from test_rerun_view import rows_per_entity  # noqa: E402
-from uav_grid_sim.ros.wire import message_step, step_stamp  # noqa: E402
+from uav_grid_sim.ros.wire import message_step  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import SPEEDS  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
@@ -66,7 +68,8 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path)
 
     # the bag holds every topic; its range/odom/collision replay to the memory the learner built live
     recorded = Counter(topic for topic, _, _ in read_bag(bag))
-    assert set(recorded) == set(TOPICS) and recorded["collision"] == 9
+    published = {name for name in TOPICS if name != "cmd_vel_in" and available(name)}    # no teleop here
+    assert set(recorded) == published and recorded["collision"] == 9
     assert recorded["range"] in (records[-1].moves, records[-1].moves + 1)        # step 0's reading, or not
     assert recorded["odom"] in (records[-1].moves, records[-1].moves + 1)
     replayed = replay_memory(bag, window_length=3).arrays()
@@ -75,7 +78,7 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path)
     subprocess.run([str(Path(sys.executable).parent / "rerun"), "mcap", "convert", str(bag / "bag.mcap"),
                     "-o", str(converted)], check=True, capture_output=True, timeout=60)
     rows = rows_per_entity(converted)                      # Rerun opens it: one entity per topic
-    assert all(rows[topic] >= count for topic, count in recorded.items())
+    assert all(rows[topic.lstrip("/")] >= count for topic, count in recorded.items())
 
 
 def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path, domain_node):
@@ -119,9 +122,7 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path, d
     learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}")
 
     def publish_step(step, reading, heading):
-        sec, nanosec = step_stamp(step)
-        message = Range(range=float(reading))
-        message.header.stamp.sec, message.header.stamp.nanosec = sec, nanosec
+        message = range_reading(reading, heading, step)
         odom = Odometry()
         odom.header.stamp = message.header.stamp
         odom.pose.pose.position.x = odom.pose.pose.position.y = 12.5

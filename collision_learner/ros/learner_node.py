@@ -1,12 +1,12 @@
-"""``learner``: the self-learning core behind ROS topics.
+"""``learner``: the learner core behind ROS topics.
 
 Subscribes ``range`` and ``odom`` (what the world did at each step) and ``collision``. For every reading it
-publishes ``veto`` (uav_collision_msgs/SafetyVeto, stamped with the reading's step); a forward move that
+publishes ``veto`` (uav_collision_msgs/SafetyVeto, with the reading's header and step); a forward move that
 arrived safely (odom shows the UAV advanced ``speed`` cells) labels the previous event safe, a collision
 labels it a collision and starts a training phase in a worker thread, after which the learner calls the
-simulator's ``reset``. ``learner/status`` reports phase, counts and test-set metrics. Services
-``learner/retrain`` and ``learner/save`` (std_srvs/Trigger). The speed schedule 1 -> 2 -> 3 follows the
-collisions learnt, as in the in-process loop.
+simulator's ``reset``. ``~/status`` reports phase, counts and test-set metrics. Services ``~/retrain`` and
+``~/save`` (std_srvs/Trigger). The speed schedule 1 -> 2 -> 3 follows the collisions learnt, as in the
+in-process loop.
 """
 
 import sys
@@ -15,16 +15,17 @@ import time
 from pathlib import Path
 
 import torch
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import LearnerStatus, SafetyVeto
+from uav_collision_msgs.srv import Reset
 
 from collision_learner.checkpoint import FILE_NAME, move_aside
 from collision_learner.learner import LearnerCore
 from collision_learner.model import ModelConfig
 from collision_learner.training import TrainingConfig
 from uav_grid_sim.motion import SPEEDS
-from uav_grid_sim.ros.node_main import client, declare, publisher, run_node, service, subscription
+from uav_grid_sim.ros.node_main import client, declare, publisher, run_node, service, steady_timer, subscription
 from uav_grid_sim.ros.wire import StepHalves, cells_of, message_step, pose_of
 
 RESET_RETRY_SECONDS = 2.0
@@ -39,8 +40,9 @@ class LearnerNode(Node):
                                   low=1, high=20),
             max_range=declare(self, "max_range", model_defaults.max_range, "sensor range in cells", low=1, high=1000),
             hidden_size=declare(self, "hidden_size", model_defaults.hidden_size, "LSTM units", low=1, high=1024),
-            threshold=declare(self, "threshold", model_defaults.threshold, "collision probability threshold",
-                              low=0.0, high=1.0),
+            threshold=declare(self, "threshold", model_defaults.threshold, (
+                "collision probability at or above which forward is vetoed; takes effect at once"),
+                low=0.0, high=1.0, read_only=False),
             input_scale=declare(self, "input_scale", model_defaults.input_scale, "cells per network input unit",
                                 low=0.001, high=1000.0))
         training = TrainingConfig(
@@ -61,7 +63,7 @@ class LearnerNode(Node):
         seed = declare(self, "seed", 0, "seed of the weight initialisation and batch order")
         self.iterations = declare(self, "iterations", 0, (
             "after this many iterations the learner stops resetting the world, so the run ends there (0: never)"),
-            low=0, high=1_000_000)
+            low=0, high=1_000_000, read_only=False)
         self.cell_size = declare(self, "cell_size", 1.0, "metres per cell, as in grid_sim", low=0.001, high=1000.0)
         self.checkpoint_dir = Path(declare(self, "checkpoint_dir", "learner_checkpoint", (
             "folder of checkpoint.pt (written after every training phase, resumed from at start) and of the "
@@ -84,11 +86,25 @@ class LearnerNode(Node):
         service(self, "learner/save", self._on_save)
         self.reset_client = client(self, "reset")
         self._reset_wanted, self._reset_sent = False, None      # sent: monotonic time, None if not yet
-        self.create_timer(0.1, self._retry_reset)
-        self.create_timer(0.5, self.publish_status)
+        steady_timer(self, 0.1, self._retry_reset)
+        steady_timer(self, 0.5, self.publish_status)
+        self.add_on_set_parameters_callback(self._on_parameters)
         self.publish_status()
         if resumed:      # the run it left may have ended in a collision that nobody will reset now
             self._reset_world()
+
+    def _on_parameters(self, parameters) -> SetParametersResult:
+        """``threshold`` and ``iterations`` take effect at once; the others are read-only."""
+        for parameter in parameters:
+            if parameter.name == "threshold":
+                if not 0.0 < parameter.value < 1.0:
+                    return SetParametersResult(
+                        successful=False, reason=f"threshold must lie strictly between 0 and 1, got {parameter.value}")
+                with self._lock:
+                    self.core.set_threshold(parameter.value)
+            elif parameter.name == "iterations":
+                self.iterations = parameter.value
+        return SetParametersResult(successful=True)
 
     def _resume(self, fresh: bool) -> bool:
         """Before any ROS entity exists: a checkpoint that cannot be read stops the node, never half-loaded."""
@@ -113,7 +129,7 @@ class LearnerNode(Node):
 
     def _send_reset(self) -> None:
         self._reset_sent = time.monotonic()
-        self.reset_client.call_async(Trigger.Request()).add_done_callback(self._on_reset_done)
+        self.reset_client.call_async(Reset.Request()).add_done_callback(self._on_reset_done)
 
     def _on_reset_done(self, future) -> None:
         self._reset_wanted = False
@@ -138,9 +154,10 @@ class LearnerNode(Node):
     def _on_step(self, step: int, reading, odom) -> None:
         with self._lock:
             speed = self.core.speed
-            decision = self.core.observe(step, cells_of(reading, self.cell_size), pose_of(odom, self.cell_size),
+            pose = pose_of(odom, self.cell_size)
+            decision = self.core.observe(step, cells_of(reading, pose.heading, self.cell_size), pose,
                                          judging=not self._training)
-        answer = SafetyVeto(stamp=reading.header.stamp, step=step, veto=True,
+        answer = SafetyVeto(header=reading.header, step=step, veto=True,
                             collision_probability=float("nan"), known=False, speed=speed)
         if decision is not None:       # no answer yet (window filling, training) forbids forward: fail-safe
             answer.veto, answer.known = decision.veto, decision.known
@@ -152,7 +169,7 @@ class LearnerNode(Node):
             learnt = not self._training and self.core.collided(collision.step) is not None
         if not learnt:       # its event is unknown (a lost reading, the window filling): the run goes on
             self.get_logger().warning(f"collision at step {collision.step} does not follow a known event; "
-                                      f"not learnt, resetting the world")
+                                      f"not learnt, resetting the world", throttle_duration_sec=5.0)
             self._reset_world()
             return
         self.get_logger().info(f"collision {self.core.collisions + 1} at speed {collision.speed}: training")
@@ -211,7 +228,7 @@ class LearnerNode(Node):
             if metrics:
                 status.precision, status.recall = metrics.precision, metrics.recall
                 status.accuracy, status.misclassified = metrics.accuracy, metrics.misclassified
-        status.stamp = self.get_clock().now().to_msg()
+        status.header.stamp = self.get_clock().now().to_msg()
         self.status_publisher.publish(status)
 
 

@@ -10,17 +10,17 @@ restarted: ``world_timeout``); after a collision it waits, publishing nothing, u
 trained and reset the world.
 """
 
-import re
 import sys
 
 import numpy as np
 from geometry_msgs.msg import Twist
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from std_srvs.srv import Trigger
+from uav_collision_msgs.srv import Reset
 
 from collision_learner.policy import choose_action
 from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Action
-from uav_grid_sim.ros.node_main import client, declare, publisher, run_node, subscription
+from uav_grid_sim.ros.node_main import client, declare, publisher, run_node, steady_timer, subscription
 from uav_grid_sim.ros.wire import Command, fill_twist, message_step
 
 
@@ -30,10 +30,12 @@ class RandomWalkNode(Node):
         seed = declare(self, "seed", 0, "seed of the walk")
         self.cell_size = declare(self, "cell_size", 1.0, "metres per cell, as in grid_sim", low=0.001, high=1000.0)
         self.veto_timeout = declare(self, "veto_timeout", 1.0, (
-            "seconds to wait for the veto of a reading before treating it as a veto"), low=0.001, high=3600.0)
+            "seconds to wait for the veto of a reading before treating it as a veto"), low=0.001, high=3600.0,
+            read_only=False)
         self.world_timeout = declare(self, "world_timeout", 5.0, (
             "seconds without a reading after a command or a reset before the simulator counts as gone and a "
-            "new run starts (more than a step period of grid_sim's step_rate)"), low=0.001, high=3600.0)
+            "new run starts (more than a step period of grid_sim's step_rate)"), low=0.001, high=3600.0,
+            read_only=False)
         self.rng = np.random.default_rng(seed)
         self.run_start_step = None      # readings before this step belong to an earlier run
         self.turns_left = 0
@@ -49,9 +51,21 @@ class RandomWalkNode(Node):
         subscription(self, "learner/status", self._on_status)
         self.reset_client = client(self, "reset")
         self._reset_future = None
-        self._start_timer = self.create_timer(0.1, self._start_when_learner_listens)
-        self._timeout_timer = self.create_timer(self.veto_timeout, self._on_veto_timeout, autostart=False)
-        self._world_timer = self.create_timer(self.world_timeout, self._on_world_silent, autostart=False)
+        self._start_timer = steady_timer(self, 0.1, self._start_when_learner_listens)
+        self._timeout_timer = steady_timer(self, self.veto_timeout, self._on_veto_timeout, autostart=False)
+        self._world_timer = steady_timer(self, self.world_timeout, self._on_world_silent, autostart=False)
+        self.add_on_set_parameters_callback(self._on_parameters)
+
+    def _on_parameters(self, parameters) -> SetParametersResult:
+        """The timeouts take effect at once (their ranges are in their descriptors); the others are read-only."""
+        for parameter in parameters:
+            if parameter.name == "veto_timeout":
+                self.veto_timeout = parameter.value
+                self._timeout_timer.timer_period_ns = parameter.value * 1e9
+            elif parameter.name == "world_timeout":
+                self.world_timeout = parameter.value
+                self._world_timer.timer_period_ns = parameter.value * 1e9
+        return SetParametersResult(successful=True)
 
     def _on_status(self, status) -> None:
         self.learner_seen = True
@@ -62,7 +76,7 @@ class RandomWalkNode(Node):
             return
         self._start_timer.cancel()
         self._world_timer.reset()
-        self._reset_future = self.reset_client.call_async(Trigger.Request())
+        self._reset_future = self.reset_client.call_async(Reset.Request())
         self._reset_future.add_done_callback(self._on_first_reset)
 
     def _on_world_silent(self) -> None:
@@ -79,8 +93,7 @@ class RandomWalkNode(Node):
         if future is not self._reset_future:
             return           # the answer to a reset given up on
         self._world_timer.cancel()
-        match = re.search(r"at step (\d+)", future.result().message)
-        self._begin_run(int(match.group(1)))
+        self._begin_run(future.result().step)
         if self.latest_step is not None and self.latest_step >= self.run_start_step:
             self.current_step = self.latest_step     # the reset's reading came before the reply
         self._decide()
@@ -91,6 +104,8 @@ class RandomWalkNode(Node):
 
     def _on_range(self, reading) -> None:
         step = message_step(reading)
+        if step == self.latest_step:
+            return           # a simulator at a step rate streams the same step again while nothing moves
         if self.latest_step is not None and step < self.latest_step and self.run_start_step is not None:
             self.get_logger().warning(f"the simulator's clock went back from step {self.latest_step} to {step}: "
                                       f"a restarted simulator, a new run")
@@ -130,7 +145,8 @@ class RandomWalkNode(Node):
     def _on_veto_timeout(self) -> None:
         self._timeout_timer.cancel()
         if self.current_step is not None and self.current_step != self.acted_step:
-            self.get_logger().warning(f"no veto for the reading of step {self.current_step}: not moving forward")
+            self.get_logger().warning(f"no veto for the reading of step {self.current_step}: not moving forward",
+                                      throttle_duration_sec=5.0)
             self._act(True, self.current_step)
 
     def _act(self, vetoed: bool, step: int, speed: int = None) -> None:

@@ -14,7 +14,7 @@ from rclpy.node import Node
 
 from collision_learner.ros.recording import BagWriter
 from uav_grid_sim.ros.interface import TOPICS
-from uav_grid_sim.ros.node_main import declare, run_node, subscription
+from uav_grid_sim.ros.node_main import available, declare, run_node, steady_timer, subscription
 
 FLUSH_SECONDS = 1.0       # a kill -9 loses at most this much of the run (salvage_bag copies the rest)
 
@@ -25,11 +25,12 @@ class RecordNode(Node):
         path = declare(self, "path", "", "folder of the rosbag2 MCAP bag to create; must not exist")
         if not path:
             raise ValueError("record: set path to the bag folder to create, e.g. -p path:=runs/run1")
-        self.bag = BagWriter(path)
-        for topic in TOPICS:
+        topics = [name for name in TOPICS if available(name)]
+        self.bag = BagWriter(path, topics)
+        for topic in topics:
             subscription(self, topic, self._writer_of(topic), catch_up=True, raw=True)
-        self.create_timer(FLUSH_SECONDS, self.bag.flush)
-        self.get_logger().info(f"recording {', '.join(TOPICS)} to {path}")
+        steady_timer(self, FLUSH_SECONDS, self.bag.flush)
+        self.get_logger().info(f"recording {', '.join(topics)} to {path}")
 
     def _writer_of(self, topic: str):
         return lambda data: self.bag.write(topic, self.get_clock().now().nanoseconds, data)

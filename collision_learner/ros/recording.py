@@ -44,10 +44,19 @@ def typestore():
     return store
 
 
-class BagWriter:
-    """Writes serialized CDR messages of ``TOPICS`` to a new MCAP bag folder ``path``."""
+def bag_topic(name: str) -> str:
+    """A table name as a bag names it: absolute."""
+    return name if name.startswith("/") else f"/{name}"
 
-    def __init__(self, path: Path):
+
+TABLE_NAMES = {bag_topic(name): name for name in TOPICS}
+
+
+class BagWriter:
+    """Writes serialized CDR messages of ``topics`` (names of the interface table, all by default) to a new
+    MCAP bag folder ``path``."""
+
+    def __init__(self, path: Path, topics=tuple(TOPICS)):
         self.path = Path(path)
         if self.path.exists():
             raise RecordingError(f"{self.path} exists already: give --record a new folder, bags are never overwritten")
@@ -57,8 +66,8 @@ class BagWriter:
             self._writer.open()
         except OSError as error:
             raise RecordingError(f"cannot create the bag {self.path}: {error.strerror}") from None
-        self._connections = {name: self._writer.add_connection(f"/{name}", topic.type, typestore=store)
-                             for name, topic in TOPICS.items()}
+        self._connections = {name: self._writer.add_connection(bag_topic(name), TOPICS[name].type, typestore=store)
+                             for name in topics}
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
         self._writer.write(self._connections[topic], stamp_ns, data)
@@ -121,13 +130,13 @@ def salvage_bag(path: Path) -> tuple:
             mcap.meta_scan()
             if not mcap.statistics.message_count:
                 raise RecordingError(f"{source} holds no flushed message: its recorder was killed within a second")
-            unknown = {c.topic for c in mcap.connections} - {f"/{topic}" for topic in TOPICS}
+            unknown = {c.topic for c in mcap.connections} - set(TABLE_NAMES)
             if unknown:
                 raise RecordingError(f"{path} has topics this stack does not record: {', '.join(sorted(unknown))}")
-            bag = BagWriter(target)
+            bag = BagWriter(target, sorted({TABLE_NAMES[c.topic] for c in mcap.connections}))
             try:
                 for connection, stamp_ns, data in mcap.messages_scan(mcap.connections):
-                    bag.write(connection.topic.lstrip("/"), stamp_ns, data)
+                    bag.write(TABLE_NAMES[connection.topic], stamp_ns, data)
                     copied += 1
             finally:
                 bag.close()
@@ -152,7 +161,7 @@ def salvage_main(argv=None) -> int:
 
 
 def read_bag(path: Path):
-    """Yields (topic without the leading /, receive time ns, message) in the order they were recorded."""
+    """Yields (topic as the interface table names it, receive time ns, message) in the order they were recorded."""
     if _unclosed_mcap(Path(path)) is not None:
         raise RecordingError(f"the bag {path} was never closed (its recorder was killed): "
                              f"salvage_bag {path} copies what it flushed into a closed bag")
@@ -160,7 +169,8 @@ def read_bag(path: Path):
     try:
         with Reader(Path(path)) as reader:
             for connection, stamp_ns, data in reader.messages():
-                yield connection.topic.lstrip("/"), stamp_ns, store.deserialize_cdr(data, connection.msgtype)
+                yield (TABLE_NAMES.get(connection.topic, connection.topic), stamp_ns,
+                       store.deserialize_cdr(data, connection.msgtype))
     except Exception as error:      # rosbags raises its own ReaderError and OSError kinds
         if isinstance(error, RecordingError):
             raise
@@ -178,5 +188,6 @@ def replay_memory(path: Path, window_length: int, cell_size: float = 1.0) -> Eve
         elif topic in ("range", "odom"):
             half = {"reading": message} if topic == "range" else {"odometry": message}
             for number, reading, odom in halves.add(message_step(message), **half):
-                labeller.step(number, cells_of(reading, cell_size), pose_of(odom, cell_size), speed_for_run(learnt))
+                pose = pose_of(odom, cell_size)
+                labeller.step(number, cells_of(reading, pose.heading, cell_size), pose, speed_for_run(learnt))
     return memory

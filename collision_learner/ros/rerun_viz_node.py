@@ -70,7 +70,7 @@ class RerunVizNode(Node):
                 self._new_run = False
             self._last_step, self._last_pose = step, pose
             self._steps_seen += 1
-            self._waiting = (step, pose, cells_of(reading, self.cell_size))
+            self._waiting = (step, pose, cells_of(reading, pose.heading, self.cell_size))
             if self._early_veto is not None and self._early_veto[0] == step:
                 self._log_waiting(self._early_veto[1])
 

@@ -6,6 +6,7 @@ and memory) and prints the best metrics next to the paper's Table I.
 """
 
 import argparse
+import re
 import signal
 import subprocess
 import sys
@@ -41,26 +42,38 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--fresh", action="store_true",
                         help="start over; an existing checkpoint.pt is moved aside, never deleted")
     add_sink_options(parser, "live view in Rerun (a fourth node, rerun_viz)", default_save="rerun_run.rrd")
+    parser.add_argument("--namespace", default="", help=(
+        "run the whole stack in this ROS namespace, e.g. /uav1: its topics, services, /clock and frames "
+        "(frame_prefix uav1/) move there, so stacks in different namespaces share a domain without meeting"))
     parser.add_argument("--record", metavar="PATH", help=(
         "record every topic to a rosbag2 MCAP bag in this new folder (a fifth node, record); read it with "
         "rosbags, or open it in Rerun: rerun mcap convert PATH/PATH.mcap -o run.rrd"))
     return parser
 
 
-def start_node(name: str, params_file: str, *parameters: str) -> subprocess.Popen:
+def namespace_arguments(namespace: str) -> list:
+    """ROS arguments that move a node into ``namespace``, with its simulated clock (``/clock`` -> ``clock``)."""
+    return ["-r", f"__ns:={namespace}", "-r", "/clock:=clock"] if namespace else []
+
+
+def start_node(name: str, params_file: str, namespace: str, *parameters: str) -> subprocess.Popen:
     executable = Path(get_package_prefix(PACKAGE)) / "lib" / PACKAGE / name
-    return subprocess.Popen([str(executable), "--ros-args", "--params-file", params_file, *parameters])
+    return subprocess.Popen([str(executable), "--ros-args", "--params-file", params_file,
+                             *namespace_arguments(namespace), *parameters])
 
 
-def start_world(params_file: str, checkpoint_dir: str, iterations: int, fresh: bool, sink, record: str) -> list:
+def start_world(arguments, params_file: str, sink) -> list:
     """[controller (started later), simulator and learner, viewer and recorder]: the groups in the order
     they stop."""
-    watchers = [start_node("rerun_viz", params_file, *sink.parameters())] if sink is not None else []
-    if record:
-        watchers.append(start_node("record", params_file, "-p", f"path:={Path(record).resolve()}"))
-    return [[], [start_node("grid_sim", params_file),
-                 start_node("learner", params_file, "-p", f"checkpoint_dir:={checkpoint_dir}",
-                            "-p", f"iterations:={iterations}", "-p", f"fresh:={str(fresh).lower()}")], watchers]
+    namespace = arguments.namespace
+    watchers = [start_node("rerun_viz", params_file, namespace, *sink.parameters())] if sink is not None else []
+    if arguments.record:
+        watchers.append(start_node("record", params_file, namespace, "-p",
+                                   f"path:={Path(arguments.record).resolve()}"))
+    frames = ["-p", f"frame_prefix:={namespace.strip('/')}/"] if namespace else []
+    learner = start_node("learner", params_file, namespace, "-p", f"checkpoint_dir:={arguments.checkpoint_dir}",
+                         "-p", f"iterations:={arguments.iterations}", "-p", f"fresh:={str(arguments.fresh).lower()}")
+    return [[], [start_node("grid_sim", params_file, namespace, *frames), learner], watchers]
 
 
 def stop_nodes(groups: list) -> None:
@@ -91,9 +104,11 @@ def main(argv=None) -> int:
     if arguments.record and Path(arguments.record).exists():
         parser.error(f"argument --record: {arguments.record!r} exists already; bags are never overwritten, "
                      f"give a new folder")
+    if arguments.namespace and not re.fullmatch(r"(/[A-Za-z][A-Za-z0-9_]*)+", arguments.namespace):
+        parser.error(f"argument --namespace: {arguments.namespace!r} is not an absolute ROS namespace such as /uav1")
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)   # see node_main.run_node: Ctrl-C only asks
     interrupted = stop_requests()
-    node = rclpy.create_node("stack_monitor")
+    node = rclpy.create_node("stack_monitor", namespace=arguments.namespace or None)
     started, records, learnt = time.monotonic(), [], 0
 
     def on_status(status: LearnerStatus) -> None:
@@ -114,8 +129,7 @@ def main(argv=None) -> int:
     subscription(node, "learner/status", on_status)
     save_client = client(node, "learner/save")
     sink = sink_of(arguments)
-    groups = start_world(params_file, arguments.checkpoint_dir, arguments.iterations, arguments.fresh, sink,
-                         arguments.record)
+    groups = start_world(arguments, params_file, sink)
     processes = [process for group in groups for process in group]
     target = arguments.iterations * len(SPEEDS)
     try:
@@ -134,7 +148,7 @@ def main(argv=None) -> int:
                       f"stopping", file=sys.stderr)
                 return 1
         if not interrupted.is_set():
-            groups[0].append(start_node("random_walk", params_file))
+            groups[0].append(start_node("random_walk", params_file, arguments.namespace))
             processes.append(groups[0][0])
         while not interrupted.is_set() and learnt < target:
             rclpy.spin_once(node, timeout_sec=0.1)

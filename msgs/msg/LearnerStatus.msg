@@ -1,7 +1,7 @@
 uint8 PHASE_GATHERING=0
 uint8 PHASE_TRAINING=1
 
-builtin_interfaces/Time stamp
+std_msgs/Header header          # stamp: the learner's clock (simulated time under use_sim_time)
 uint8 phase
 uint32 iteration                # iteration of the last collision learnt (one collision at each speed)
 uint32 collisions               # collisions learnt

@@ -1,5 +1,5 @@
 # The learner's answer to one range reading: may the UAV move forward from here?
-builtin_interfaces/Time stamp   # stamp of the reading answered
+std_msgs/Header header          # stamp and frame of the reading answered
 uint64 step                     # step of the reading answered
 bool veto                       # true: forward is forbidden
 float32 collision_probability   # the model's probability; NaN when the model was not asked

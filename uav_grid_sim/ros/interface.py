@@ -15,11 +15,12 @@ INTERFACES = "uav_collision_msgs"
 
 @dataclass(frozen=True)
 class Topic:
-    name: str                    # relative, so a namespace moves the whole stack
+    name: str                    # relative, so a namespace moves the whole stack ("/" first: global by ROS custom)
     type: str                    # package/msg/Name
     publishers: tuple            # node names
     subscribers: tuple
     latched: int = 0             # > 0: transient local, a late subscriber gets the last this many messages
+    private: bool = False        # "<node>/<topic>": the publisher's own name, ~/<topic>, so renaming it moves it
     what: str = ""
 
     @property
@@ -33,7 +34,13 @@ class Service:
     type: str                    # package/srv/Name
     servers: tuple
     clients: tuple
+    private: bool = False        # "<node>/<service>": the server's own name, ~/<service>
     what: str = ""
+
+
+def own_name(name: str) -> str:
+    """What the owner of a private name calls it: ``learner/status`` -> ``~/status``."""
+    return "~/" + name.split("/", 1)[1]
 
 
 WATCHERS = ("rerun_viz", "record")
@@ -41,28 +48,35 @@ WATCHERS = ("rerun_viz", "record")
 TOPICS = {topic.name: topic for topic in (
     Topic("map", "nav_msgs/msg/OccupancyGrid", ("grid_sim",), WATCHERS, latched=1,
           what="the static map: 100 obstacle, 0 free"),
-    Topic("range", "sensor_msgs/msg/Range", ("grid_sim",), ("learner", "random_walk", *WATCHERS),
+    Topic("range", "sensor_msgs/msg/Range", ("grid_sim",), ("learner", "random_walk", "safety_filter", *WATCHERS),
           what="the forward reading of every step"),
     Topic("odom", "nav_msgs/msg/Odometry", ("grid_sim",), ("learner", *WATCHERS),
           what="the pose of every step"),
     Topic("collision", f"{INTERFACES}/msg/CollisionEvent", ("grid_sim",), ("learner", "random_walk", *WATCHERS),
           what="a forward move that hit an obstacle or the edge"),
-    Topic("veto", f"{INTERFACES}/msg/SafetyVeto", ("learner",), ("random_walk", "rerun_viz", "record"),
+    Topic("veto", f"{INTERFACES}/msg/SafetyVeto", ("learner",), ("random_walk", "safety_filter", *WATCHERS),
           what="the learner's answer to each reading: may the UAV move forward?"),
     Topic("learner/status", f"{INTERFACES}/msg/LearnerStatus", ("learner",),
-          ("random_walk", *WATCHERS, "stack"), latched=10,
+          ("random_walk", *WATCHERS, "stack"), latched=10, private=True,
           what="phase, counts and test-set metrics"),
-    Topic("cmd_vel", "geometry_msgs/msg/Twist", ("random_walk",), ("grid_sim", "record"),
+    Topic("cmd_vel", "geometry_msgs/msg/Twist", ("random_walk", "safety_filter"), ("grid_sim", "record"),
           what="one discrete action per message"),
+    Topic("cmd_vel_in", "geometry_msgs/msg/Twist", ("teleop_key",), ("safety_filter", "record"),
+          what="any controller's commands, for the safety filter to pass or drop"),
+    Topic("/clock", "rosgraph_msgs/msg/Clock", ("grid_sim",), (),
+          what="simulated time: the stamp of the last step, for use_sim_time"),
+    Topic("/tf", "tf2_msgs/msg/TFMessage", ("grid_sim",), (), what="odom -> base_link at every step"),
+    Topic("/tf_static", "tf2_msgs/msg/TFMessage", ("grid_sim",), (), latched=1,
+          what="map -> odom and base_link -> range_sensor"),
 )}
+# Published only where their message package is installed (a full ROS install; the ../shared/ros2cli bundle).
+OPTIONAL_PACKAGES = ("tf2_msgs",)
 
 SERVICES = {service.name: service for service in (
-    Service("reset", "std_srvs/srv/Trigger", ("grid_sim",), ("learner", "random_walk"),
-            what="back to the start pose; the only way out of a collision"),
-    Service("learner/retrain", "std_srvs/srv/Trigger", ("learner",), (),
+    Service("reset", f"{INTERFACES}/srv/Reset", ("grid_sim",), ("learner", "random_walk"),
+            what="back to the start pose; the only way out of a collision; replies with the run's first step"),
+    Service("learner/retrain", "std_srvs/srv/Trigger", ("learner",), (), private=True,
             what="retrain on the whole memory now"),
-    Service("learner/save", "std_srvs/srv/Trigger", ("learner",), ("stack",),
+    Service("learner/save", "std_srvs/srv/Trigger", ("learner",), ("stack",), private=True,
             what="write model.pt and memory.npz"),
 )}
-
-NODES = ("grid_sim", "learner", "random_walk", "rerun_viz", "record", "stack")

@@ -2,19 +2,21 @@
 endpoints made from the interface table, QoS profiles and declared parameters with descriptors."""
 
 import importlib
+import importlib.util
 import signal
 import sys
 import threading
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from uav_grid_sim.ros.interface import SERVICES, TOPICS
+from uav_grid_sim.ros.interface import OPTIONAL_PACKAGES, SERVICES, TOPICS, own_name
 
 WAIT_SLICE_SECONDS = 1.0
 
@@ -37,11 +39,17 @@ def interface_class(type_name: str):
     return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
+def available(name: str) -> bool:
+    """Whether topic ``name``'s message package is installed (tf2_msgs is not on PyPI)."""
+    package = TOPICS[name].type.split("/")[0]
+    return package not in OPTIONAL_PACKAGES or importlib.util.find_spec(package) is not None
+
+
 def publisher(node, name: str):
-    """The publisher of topic ``name`` with the table's type and QoS."""
+    """The publisher of topic ``name`` with the table's type and QoS; a private topic under the node's name."""
     topic = TOPICS[name]
     qos = latched_qos(topic.latched) if topic.latched else topic.depth
-    return node.create_publisher(interface_class(topic.type), name, qos)
+    return node.create_publisher(interface_class(topic.type), own_name(name) if topic.private else name, qos)
 
 
 def subscription(node, name: str, callback, *, best_effort: bool = False, catch_up: bool = False, raw: bool = False):
@@ -59,11 +67,19 @@ def subscription(node, name: str, callback, *, best_effort: bool = False, catch_
 
 
 def service(node, name: str, callback):
-    return node.create_service(interface_class(SERVICES[name].type), name, callback)
+    """The server of service ``name``; a private one under the node's name."""
+    entry = SERVICES[name]
+    return node.create_service(interface_class(entry.type), own_name(name) if entry.private else name, callback)
 
 
 def client(node, name: str):
     return node.create_client(interface_class(SERVICES[name].type), name)
+
+
+def steady_timer(node, seconds: float, callback, autostart: bool = True):
+    """A timer on the steady clock: watchdogs and retries must run while simulated time stands still (the
+    world waits after a collision, and nothing steps it)."""
+    return node.create_timer(seconds, callback, clock=Clock(clock_type=ClockType.STEADY_TIME), autostart=autostart)
 
 
 def declare(node, name: str, default, description: str, *, low=None, high=None, read_only: bool = True):

@@ -1,29 +1,35 @@
 """``grid_sim``: the grid world as a ROS 2 node. It owns the world; everything else sees it through topics.
 
-Publishes ``range`` (sensor_msgs/Range, metres, frame ``range_sensor``), ``odom`` (nav_msgs/Odometry in
-frame ``map``: the cell centre, the heading as yaw, and in twist.linear.x the speed the UAV moves at, in
-metres per step), ``collision`` (uav_collision_msgs/CollisionEvent) and ``map`` (nav_msgs/OccupancyGrid,
-transient local). Subscribes ``cmd_vel`` (geometry_msgs/Twist, decoded by ``uav_grid_sim.ros.wire``).
-Service ``reset`` (std_srvs/Trigger) puts the UAV back at the start. Every message of step k carries the
-simulated stamp k * 0.1 s.
+Publishes ``range`` (sensor_msgs/Range after REP 117: metres along the ray, +inf when nothing is in range),
+``odom`` (nav_msgs/Odometry: the cell centre, the heading as yaw, the motion of the step in metres and radians
+per second of simulated time), ``collision``, ``map`` (transient local), ``/clock`` (simulated time: step k
+is k * 0.1 s) and, where tf2_msgs is installed, ``/tf`` and ``/tf_static`` (map -> odom -> base_link ->
+range_sensor, REP 105 frames with ``frame_prefix``). Subscribes ``cmd_vel`` (one action per Twist, decoded by
+``uav_grid_sim.ros.wire``). Service ``reset`` (uav_collision_msgs/Reset) puts the UAV back at the start.
 """
 
 import math
 import sys
 
+from geometry_msgs.msg import TransformStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Range
 from uav_collision_msgs.msg import CollisionEvent
 
 from uav_grid_sim.grid import generate_map, load_map
 from uav_grid_sim.motion import Action
-from uav_grid_sim.ros.node_main import declare, publisher, run_node, service, subscription
-from uav_grid_sim.ros.wire import CommandError, decode_twist, step_stamp
+from uav_grid_sim.ros.node_main import available, declare, publisher, run_node, service, steady_timer, subscription
+from uav_grid_sim.ros.wire import (CommandError, decode_twist, range_limits, range_metres, step_motion,
+                                   step_stamp)
 from uav_grid_sim.world import World
 
-RANGE_FRAME, MAP_FRAME, BODY_FRAME = "range_sensor", "map", "base_link"
+MAP_FRAME = "map"
+LOG_EVERY_SECONDS = 5.0      # a repeated warning (every ignored or refused cmd_vel) at most this often
+FIELD_OF_VIEW = 0.01         # radians: the simulated sensor is a ray along the heading
 
 
 class GridSimNode(Node):
@@ -39,98 +45,165 @@ class GridSimNode(Node):
             "text map ('#' obstacle, '.' free, 'S' start, first line north); overrides the random map"))
         max_range = declare(self, "max_range", 20, "sensor range in cells", low=1, high=1000)
         self.cell_size = declare(self, "cell_size", 1.0, "metres per cell", low=0.001, high=1000.0)
+        prefix = declare(self, "frame_prefix", "", (
+            "prefix of this UAV's frames (odom, base_link, range_sensor), e.g. uav1/; map is shared"))
         step_rate = declare(self, "step_rate", 0.0, (
             "0: lockstep, each command steps the world at once; > 0: steps per second, the latest command "
-            "received since the last step is applied"), low=0.0, high=1000.0)
-        speed = declare(self, "speed", 1, "cells per forward move; a forward cmd_vel also sets it",
+            "received since the last step is applied, and the sensor stream is published at that rate"),
+            low=0.0, high=1000.0, read_only=False)
+        speed = declare(self, "speed", 1, "cells per forward move; a forward cmd_vel sets it too, and this shows it",
                         low=1, high=3, read_only=False)
         grid = load_map(map_file) if map_file else generate_map(width, height, obstacles, min_size, max_size, seed)
         self.world = World(grid, max_range, speed)
+        self.frames = {name: prefix + name for name in ("odom", "base_link", "range_sensor")}
         self.step = 0
-        self._timer_driven = step_rate > 0
+        self._motion = (0.0, 0.0)        # of the last step, for odometry
         self._pending = None
-        self.add_on_set_parameters_callback(self._on_parameters)
+        self._tick_timer = None
 
         self.range_publisher = publisher(self, "range")
         self.odom_publisher = publisher(self, "odom")
         self.collision_publisher = publisher(self, "collision")
         self.map_publisher = publisher(self, "map")
+        self.clock_publisher = publisher(self, "/clock")
+        self.tf_publisher = publisher(self, "/tf") if available("/tf") else None
         subscription(self, "cmd_vel", self._on_command)
         service(self, "reset", self._on_reset)
-        if self._timer_driven:
-            self.create_timer(1.0 / step_rate, self._on_tick)
+        self._set_step_rate(step_rate)
+        self.add_on_set_parameters_callback(self._on_parameters)
         self.map_publisher.publish(self._map_message())
+        if self.tf_publisher is not None:
+            publisher(self, "/tf_static").publish(self._static_transforms())
         self._publish_state()
         self.get_logger().info(f"{grid.width} x {grid.height} map, start {grid.start}, "
                                f"{'lockstep' if step_rate == 0 else f'{step_rate} steps/s'}")
 
     def _on_parameters(self, parameters) -> SetParametersResult:
-        """Only ``speed`` is writable (its range is checked by its descriptor); the others are read-only."""
+        """``speed`` and ``step_rate`` take effect at once (their ranges are in their descriptors); the others
+        are read-only."""
         for parameter in parameters:
             if parameter.name == "speed":
                 self.world.set_speed(parameter.value)
+            elif parameter.name == "step_rate":
+                self._set_step_rate(parameter.value)
         return SetParametersResult(successful=True)
+
+    def _set_step_rate(self, rate: float) -> None:
+        if self._tick_timer is not None:
+            self.destroy_timer(self._tick_timer)
+            self._tick_timer = None
+        if rate > 0:
+            self._tick_timer = steady_timer(self, 1.0 / rate, self._on_tick)
+        elif self._pending is not None:       # back to lockstep: what waited for a tick steps at once
+            self._tick_timer = steady_timer(self, 0.001, self._apply_pending)   # not inside this callback
+
+    def _apply_pending(self) -> None:
+        self.destroy_timer(self._tick_timer)
+        self._tick_timer = None
+        if self._pending is not None and not self.world.crashed:
+            command, self._pending = self._pending, None
+            self._apply(command)
 
     def _on_command(self, twist) -> None:
         try:
             command = decode_twist((twist.linear.x, twist.linear.y, twist.linear.z),
                                    (twist.angular.x, twist.angular.y, twist.angular.z), self.cell_size)
         except CommandError as error:
-            self.get_logger().error(f"rejected: {error}")
+            self.get_logger().error(f"rejected: {error}", throttle_duration_sec=LOG_EVERY_SECONDS)
             return
         if self.world.crashed:
-            self.get_logger().warning("ignored cmd_vel: the run ended in a collision; call reset")
+            self.get_logger().warning("ignored cmd_vel: the run ended in a collision; call reset",
+                                      throttle_duration_sec=LOG_EVERY_SECONDS)
             return
-        if self._timer_driven:
+        if self._tick_timer is not None:
             self._pending = command
         else:
             self._apply(command)
 
     def _on_tick(self) -> None:
+        """A step if a command waits, else the same step's state again: a sensor streams at its rate, and
+        simulated time stands still while nothing moves."""
         if self._pending is not None and not self.world.crashed:
             command, self._pending = self._pending, None
             self._apply(command)
+        else:
+            self._publish_state()
 
     def _apply(self, command) -> None:
-        if command.action == Action.FORWARD:
-            self.world.set_speed(command.speed)
+        if command.action == Action.FORWARD and command.speed != self.world.speed:
+            self.set_parameters([Parameter("speed", value=command.speed)])     # the parameter shows the speed
+        before = self.world.pose
         result = self.world.step(command.action)
         self.step += 1
         if result.collided:
             event = CollisionEvent(step=self.step, x=result.pose.x, y=result.pose.y,
                                    heading=result.pose.heading, speed=self.world.speed)
-            event.stamp.sec, event.stamp.nanosec = step_stamp(self.step)
+            event.header.stamp.sec, event.header.stamp.nanosec = step_stamp(self.step)
+            event.header.frame_id = self.frames["base_link"]
             self.collision_publisher.publish(event)
+            self._publish_clock()
             self.get_logger().info(f"collision at step {self.step}: ({result.pose.x}, {result.pose.y}), "
                                    f"heading {result.pose.heading}, speed {self.world.speed}")
         else:
+            self._motion = step_motion(before, result.pose, self.cell_size)
             self._publish_state()
 
     def _on_reset(self, request, response):
         self.world.reset()
         self._pending = None
         self.step += 1
+        self._motion = (0.0, 0.0)
         self._publish_state()
-        response.success, response.message = True, f"reset to the start at step {self.step}"
+        response.success, response.step = True, self.step
+        response.message = f"reset to the start at step {self.step}"
         return response
 
+    def _publish_clock(self) -> None:
+        clock = Clock()
+        clock.clock.sec, clock.clock.nanosec = step_stamp(self.step)
+        self.clock_publisher.publish(clock)
+
     def _publish_state(self) -> None:
-        """The reading and odometry of the current step, both with its simulated stamp."""
-        sec, nanosec = step_stamp(self.step)
+        """The reading and odometry of the current step, both with its simulated stamp, and the clock."""
         pose, cell = self.world.pose, self.cell_size
-        reading = Range(radiation_type=Range.INFRARED, field_of_view=0.01, min_range=cell,
-                        max_range=self.world.max_range * cell, range=self.world.reading() * cell)
-        reading.header.frame_id = RANGE_FRAME
-        reading.header.stamp.sec, reading.header.stamp.nanosec = sec, nanosec
-        odom = Odometry(child_frame_id=BODY_FRAME)
-        odom.header.frame_id = MAP_FRAME
+        max_cells = self.world.max_range
+        min_range, max_range = range_limits(pose.heading, cell, max_cells)
+        reading = Range(radiation_type=Range.INFRARED, field_of_view=FIELD_OF_VIEW, min_range=min_range,
+                        max_range=max_range, range=range_metres(self.world.reading(), pose.heading, cell, max_cells))
+        reading.header.frame_id = self.frames["range_sensor"]
+        reading.header.stamp.sec, reading.header.stamp.nanosec = step_stamp(self.step)
+        odom = Odometry(child_frame_id=self.frames["base_link"])
+        odom.header.frame_id = self.frames["odom"]
         odom.header.stamp = reading.header.stamp
         odom.pose.pose.position.x, odom.pose.pose.position.y = (pose.x + 0.5) * cell, (pose.y + 0.5) * cell
         yaw = pose.heading * math.pi / 4
         odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
-        odom.twist.twist.linear.x = self.world.speed * cell
+        odom.twist.twist.linear.x, odom.twist.twist.angular.z = self._motion
+        self._publish_clock()
         self.range_publisher.publish(reading)
         self.odom_publisher.publish(odom)
+        if self.tf_publisher is not None:
+            self.tf_publisher.publish(self._transforms(odom))
+
+    def _transforms(self, odom):
+        from tf2_msgs.msg import TFMessage
+        body = TransformStamped(header=odom.header, child_frame_id=odom.child_frame_id)
+        body.transform.translation.x = odom.pose.pose.position.x
+        body.transform.translation.y = odom.pose.pose.position.y
+        body.transform.rotation = odom.pose.pose.orientation
+        return TFMessage(transforms=[body])
+
+    def _static_transforms(self):
+        """map -> odom (odometry here is exact) and base_link -> range_sensor (the ray starts at the body)."""
+        from tf2_msgs.msg import TFMessage
+        links = [(MAP_FRAME, self.frames["odom"]), (self.frames["base_link"], self.frames["range_sensor"])]
+        transforms = []
+        for parent, child in links:
+            transform = TransformStamped(child_frame_id=child)
+            transform.header.frame_id = parent
+            transform.transform.rotation.w = 1.0
+            transforms.append(transform)
+        return TFMessage(transforms=transforms)
 
     def _map_message(self) -> OccupancyGrid:
         grid = self.world.grid

@@ -24,6 +24,7 @@ TOLERANCE = 1e-6
 # Simulated time: step k is stamped k * STEP_PERIOD_NS, whatever the wall-clock rate of stepping,
 # so a reading's stamp also names its step.
 STEP_PERIOD_NS = 100_000_000
+STEP_SECONDS = STEP_PERIOD_NS / 1e9
 
 
 class CommandError(ValueError):
@@ -85,9 +86,39 @@ def message_step(message) -> int:
     return stamp_step(message.header.stamp.sec, message.header.stamp.nanosec)
 
 
-def cells_of(reading, cell_size: float) -> int:
-    """The reading of a sensor_msgs/Range from grid_sim, in cells."""
-    return round(reading.range / cell_size)
+def ray_step(heading: int, cell_size: float) -> float:
+    """Metres between neighbouring cell centres along a heading: a diagonal step crosses sqrt(2) cells."""
+    return cell_size * (math.sqrt(2.0) if heading % 2 else 1.0)
+
+
+def range_metres(cells: int, heading: int, cell_size: float, max_cells: int) -> float:
+    """A reading as REP 117 reports it: the distance along the ray in metres, +inf when nothing is within
+    range (the sensor's cap, ``max_cells``)."""
+    return math.inf if cells >= max_cells else cells * ray_step(heading, cell_size)
+
+
+def range_limits(heading: int, cell_size: float, max_cells: int) -> tuple:
+    """(min_range, max_range) of a Range along ``heading``: one cell, and the farthest detection."""
+    step = ray_step(heading, cell_size)
+    return step, (max_cells - 1) * step
+
+
+def cells_of(reading, heading: int, cell_size: float) -> int:
+    """The reading of a sensor_msgs/Range from grid_sim in cells, along ``heading`` (from the step's odometry);
+    +inf is the sensor's cap, one cell past its ``max_range``."""
+    step = ray_step(heading, cell_size)
+    if math.isinf(reading.range):
+        return round(reading.max_range / step) + 1
+    return round(reading.range / step)
+
+
+def step_motion(before: Pose, after: Pose, cell_size: float) -> tuple:
+    """(linear x, angular z) of the body over one step, in metres and radians per second of simulated time."""
+    if after.heading != before.heading:
+        turn = TURN if (after.heading - before.heading) % HEADING_COUNT == 1 else -TURN
+        return 0.0, turn / STEP_SECONDS
+    cells = max(abs(after.x - before.x), abs(after.y - before.y))
+    return cells * ray_step(after.heading, cell_size) / STEP_SECONDS, 0.0
 
 
 def pose_of(odom, cell_size: float) -> Pose:

@@ -8,11 +8,29 @@
   <maintainer email="maintainers@uav-collision-learning.invalid">uav_collision_learning maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every ROS package the code imports (test/test_layout.py checks it), so rosdep and colcon's build
+       order work. The Python packages that have no rosdep key come from requirements.txt. -->
+  <depend>uav_collision_msgs</depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-torch</exec_depend>
 
+  <test_depend>ros2cli</test_depend>
+  <test_depend>ros2launch</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -28,8 +28,10 @@ setup(
             "random_walk = collision_learner.ros.random_walk_node:main",
             "record = collision_learner.ros.record_node:main",
             "rerun_viz = collision_learner.ros.rerun_viz_node:main",
+            "safety_filter = collision_learner.ros.safety_filter_node:main",
             "salvage_bag = collision_learner.ros.recording:salvage_main",
             "stack = collision_learner.ros.stack:main",
+            "teleop_key = collision_learner.ros.teleop_key_node:main",
         ],
     },
 )

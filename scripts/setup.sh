@@ -23,6 +23,9 @@ python3 -m venv "$venv"
 quiet_pip -r requirements.txt
 quiet_pip --no-deps --editable .
 "$venv/bin/python" scripts/fix_ros_wheel_cmake.py
+if ! command -v tmux >/dev/null && [ "$(id -u)" = 0 ]; then
+    apt-get update -qq && apt-get install -y -qq tmux >/dev/null    # teleop_key's test drives a real terminal
+fi
 if [ -f "$ros2cli" ]; then
     bash "$ros2cli" "$venv"          # ros2, launch, launch_ros, launch_testing, tf2_msgs (about a minute)
 fi

@@ -14,6 +14,27 @@ ROOT = Path(__file__).resolve().parents[1]
 EXECUTABLES = ROOT / "colcon_ws" / "install" / "uav_collision_learning" / "lib" / "uav_collision_learning"
 
 
+def require(present: bool, reason: str) -> None:
+    """A tool a test needs: where it is missing the test is skipped with one line, except in CI, which must
+    run every test and fails instead."""
+    if present:
+        return
+    if os.environ.get("CI"):
+        pytest.fail(f"{reason}; CI must not skip this test")
+    pytest.skip(reason)
+
+
+def ros2_cli() -> str:
+    """The real ``ros2`` command (with launch)."""
+    import importlib.util
+    import shutil
+    command = shutil.which("ros2")
+    require(command is not None and importlib.util.find_spec("launch_ros") is not None,
+            "the ros2 command line and launch are not installed: source a full ROS 2 install, or run "
+            "bash scripts/setup.sh with ../shared/ros2cli beside the project")
+    return command
+
+
 def ros_environment(log_dir: Path) -> dict:
     """This process's environment on a domain of its own, logs in ``log_dir``, discovery on loopback."""
     if "uav_collision_msgs" not in os.environ.get("AMENT_PREFIX_PATH", ""):

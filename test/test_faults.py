@@ -107,15 +107,17 @@ def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabell
 def test_the_stack_goes_on_after_the_controller_and_the_simulator_are_killed_and_restarted(tmp_path, domain_node):
     """A restarted node starts a new run with a reset: the controller then turns a full round, so no event
     could span the restart even if the learner glued readings (it does not, test above: a reset or a new
-    simulator clock is a step that does not follow)."""
+    simulator clock is a step that does not follow). Every node runs on simulated time, which stands still
+    while the world waits: the watchdogs and the learner's reset retries must not hang on it."""
     environment, node = domain_node
     folder = tmp_path / "checkpoint"
     statuses, commands = [], []
     node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
     node.create_subscription(Twist, "cmd_vel", commands.append, 1000)
-    walker_arguments = ("-p", "world_timeout:=2.0")
-    sim = NodeProcess("grid_sim", environment)
-    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={folder}")
+    sim_time = ("-p", "use_sim_time:=true")
+    walker_arguments = ("-p", "world_timeout:=2.0", *sim_time)
+    sim = NodeProcess("grid_sim", environment, *sim_time)
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={folder}", *sim_time)
     walker = NodeProcess("random_walk", environment, *walker_arguments)
 
     def learnt_two_more(moves=200):
@@ -143,7 +145,13 @@ def test_the_stack_goes_on_after_the_controller_and_the_simulator_are_killed_and
         spin_until(node, lambda: len(commands) > sent)       # mid-run: the command just sent gets no reading
         sim.process.kill()
         sim.process.wait()
-        sim = NodeProcess("grid_sim", environment)
+        sim = NodeProcess("grid_sim", environment, *sim_time)
+        learnt_two_more()
+        # killed while the learner trains: its reset after the phase is lost, and asked again of the new one
+        assert spin_until(node, lambda: statuses[-1].phase == LearnerStatus.PHASE_TRAINING)
+        sim.process.kill()
+        sim.process.wait()
+        sim = NodeProcess("grid_sim", environment, *sim_time)
         learnt_two_more()
         # the controller notices either way: the command got no reading, or (when the simulator died while
         # the learner trained) the reset after training came from a clock that started over

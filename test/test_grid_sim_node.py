@@ -12,7 +12,7 @@ from sensor_msgs.msg import Range  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent  # noqa: E402
 from uav_collision_msgs.srv import Reset  # noqa: E402
 
-from ros_processes import EXECUTABLES, NodeProcess, call_service, join_domain, ros_environment, spin_until  # noqa: E402
+from ros_processes import EXECUTABLES, ROOT, NodeProcess, call_service, join_domain, ros_environment, spin_until  # noqa: E402
 from uav_grid_sim.ros.wire import (Command, fill_twist, message_step, range_limits, range_metres,  # noqa: E402
                                    step_motion)
 from uav_grid_sim.grid import parse_map  # noqa: E402
@@ -197,6 +197,24 @@ def test_map_is_a_latched_occupancy_grid(sim):
     late.node.destroy_node()
 
 
+def test_the_stack_parameters_file_applies_in_any_namespace(ros, tmp_path):
+    """config/stack.yaml's keys match a node in any namespace (a plain ``grid_sim:`` key would be ignored)."""
+    text = (ROOT / "config" / "stack.yaml").read_text()
+    assert "    width: 25\n" in text
+    params = tmp_path / "stack.yaml"
+    params.write_text(text.replace("    width: 25\n", "    width: 9\n"))
+    process = NodeProcess("grid_sim", ros, "--params-file", str(params), "-r", "__ns:=/uav7")
+    node = rclpy.create_node("namespace_probe")
+    maps = []
+    node.create_subscription(OccupancyGrid, "/uav7/map", maps.append, latched_qos(1))
+    try:
+        assert spin_until(node, lambda: maps, timeout=15), process.output()
+        assert maps[-1].info.width == 9
+    finally:
+        node.destroy_node()
+        assert process.stop() == 0, process.output()
+
+
 def test_install_layout_is_what_ros2_run_expects(ros):
     from ament_index_python.packages import get_package_prefix, get_package_share_directory
     prefix = get_package_prefix("uav_collision_learning")
@@ -216,6 +234,9 @@ def test_install_layout_is_what_ros2_run_expects(ros):
     ("learner", ["window_length:=0"], "Parameter window_length out of range. Min: 1, Max: 20, value: 0"),
     ("learner", ["max_range:=0"], "Parameter max_range out of range. Min: 1, Max: 1000, value: 0"),
     ("learner", ["threshold:=1.0"], "threshold must lie strictly between 0 and 1, got 1.0"),
+    ("learner", ["batch_size:=0"], "Parameter batch_size out of range. Min: 1"),
+    ("random_walk", ["veto_timeout:=-1.0"], "Parameter veto_timeout out of range. Min: 0.001, Max: 3600.0"),
+    ("random_walk", ["world_timeout:=0.0"], "Parameter world_timeout out of range. Min: 0.001"),
 ])
 def test_a_bad_parameter_stops_the_node_with_a_clear_error(ros, tmp_path, executable, parameters, message):
     (tmp_path / "no_start.txt").write_text("....\n.#..\n")

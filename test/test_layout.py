@@ -1,10 +1,12 @@
 """Where ROS begins: the core imports no ROS, and the world never imports the learning."""
 
+import ast
 import importlib.util
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from xml.etree import ElementTree
 
 import pytest
 
@@ -64,3 +66,27 @@ def test_the_node_graph_in_the_docs_is_drawn_from_the_interface_table():
     spec.loader.exec_module(node_graph)
     assert (ROOT / "docs" / "node_graph.svg").read_text() == node_graph.svg(), \
         "docs/node_graph.svg is stale: run .venv/bin/python scripts/node_graph.py"
+
+
+def imported_top_level(folders: tuple) -> set:
+    names = set()
+    for folder in folders:
+        for path in (ROOT / folder).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.Import):
+                    names.update(alias.name.split(".")[0] for alias in node.names)
+                elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                    names.add(node.module.split(".")[0])
+    return names
+
+
+def test_every_ros_package_the_code_imports_is_declared_in_package_xml():
+    packages = pytest.importorskip("ament_index_python.packages")
+    ros_packages = set(packages.get_packages_with_prefixes())
+    manifest = ElementTree.parse(ROOT / "package.xml").getroot()
+    declared = {element.text for tag in ("depend", "exec_depend", "build_depend") for element in manifest.iter(tag)}
+    tests = {element.text for element in manifest.iter("test_depend")} | declared
+    imported = imported_top_level(("uav_grid_sim", "collision_learner", "launch")) & ros_packages
+    assert "rclpy" in imported and imported <= declared, f"not declared: {sorted(imported - declared)}"
+    imported_by_tests = imported_top_level(("test",)) & ros_packages
+    assert imported_by_tests <= tests, f"not declared for the tests: {sorted(imported_by_tests - tests)}"

@@ -60,7 +60,7 @@ class LearnerNode(Node):
                                "margin that counts memory as fitted", low=0.0, high=0.5),
             balance_classes=declare(self, "balance_classes", training_defaults.balance_classes,
                                     "weigh collisions by the safe/collision ratio of memory"))
-        seed = declare(self, "seed", 0, "seed of the weight initialisation and batch order")
+        seed = declare(self, "seed", 0, "seed of the weight initialisation and batch order", low=0, high=2**31 - 1)
         self.iterations = declare(self, "iterations", 0, (
             "after this many iterations the learner stops resetting the world, so the run ends there (0: never)"),
             low=0, high=1_000_000, read_only=False)

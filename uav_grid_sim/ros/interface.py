@@ -54,7 +54,8 @@ TOPICS = {topic.name: topic for topic in (
           what="the pose of every step"),
     Topic("collision", f"{INTERFACES}/msg/CollisionEvent", ("grid_sim",), ("learner", "random_walk", *WATCHERS),
           what="a forward move that hit an obstacle or the edge"),
-    Topic("veto", f"{INTERFACES}/msg/SafetyVeto", ("learner",), ("random_walk", "safety_filter", *WATCHERS),
+    Topic("veto", f"{INTERFACES}/msg/SafetyVeto", ("learner",),
+          ("random_walk", "safety_filter", "teleop_key", *WATCHERS),
           what="the learner's answer to each reading: may the UAV move forward?"),
     Topic("learner/status", f"{INTERFACES}/msg/LearnerStatus", ("learner",),
           ("random_walk", *WATCHERS, "stack"), latched=10, private=True,
@@ -73,7 +74,7 @@ TOPICS = {topic.name: topic for topic in (
 OPTIONAL_PACKAGES = ("tf2_msgs",)
 
 SERVICES = {service.name: service for service in (
-    Service("reset", f"{INTERFACES}/srv/Reset", ("grid_sim",), ("learner", "random_walk"),
+    Service("reset", f"{INTERFACES}/srv/Reset", ("grid_sim",), ("learner", "teleop_key", "random_walk"),
             what="back to the start pose; the only way out of a collision; replies with the run's first step"),
     Service("learner/retrain", "std_srvs/srv/Trigger", ("learner",), (), private=True,
             what="retrain on the whole memory now"),

@@ -40,7 +40,7 @@ class GridSimNode(Node):
         obstacles = declare(self, "obstacle_count", 8, "rectangular obstacles", low=0, high=10000)
         min_size = declare(self, "min_size", 1, "smallest obstacle side, cells", low=1, high=1000)
         max_size = declare(self, "max_size", 4, "largest obstacle side, cells", low=1, high=1000)
-        seed = declare(self, "seed", 0, "seed of the random map")
+        seed = declare(self, "seed", 0, "seed of the random map", low=0, high=2**31 - 1)
         map_file = declare(self, "map_file", "", (
             "text map ('#' obstacle, '.' free, 'S' start, first line north); overrides the random map"))
         max_range = declare(self, "max_range", 20, "sensor range in cells", low=1, high=1000)
@@ -73,7 +73,8 @@ class GridSimNode(Node):
         self.add_on_set_parameters_callback(self._on_parameters)
         self.map_publisher.publish(self._map_message())
         if self.tf_publisher is not None:
-            publisher(self, "/tf_static").publish(self._static_transforms())
+            self.tf_static_publisher = publisher(self, "/tf_static")     # kept: it serves late subscribers
+            self.tf_static_publisher.publish(self._static_transforms())
         self._publish_state()
         self.get_logger().info(f"{grid.width} x {grid.height} map, start {grid.start}, "
                                f"{'lockstep' if step_rate == 0 else f'{step_rate} steps/s'}")

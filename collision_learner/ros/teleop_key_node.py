@@ -1,0 +1,83 @@
+"""``teleop_key``: drive the UAV from the keyboard, one discrete action per key, like turtlesim's
+turtle_teleop_key. Publishes ``cmd_vel_in`` so that ``safety_filter`` passes it on to ``cmd_vel`` unless the
+learner vetoes the forward move (drive without the filter: ``-r cmd_vel_in:=cmd_vel``).
+
+Keys: left arrow or a: turn left; right arrow or d: turn right; up arrow or w: forward at the run's speed (the
+speed of the learner's latest veto, 1 before any); r: reset the world; q: quit.
+"""
+
+import os
+import select
+import signal
+import sys
+import termios
+import threading
+import tty
+
+from geometry_msgs.msg import Twist
+from rclpy.node import Node
+from uav_collision_msgs.srv import Reset
+
+from uav_grid_sim.motion import Action
+from uav_grid_sim.ros.node_main import client, declare, publisher, run_node, subscription
+from uav_grid_sim.ros.wire import Command, fill_twist
+
+KEYS = {"\x1b[D": "left", "a": "left", "\x1b[C": "right", "d": "right", "\x1b[A": "forward", "w": "forward",
+        "r": "reset", "q": "quit"}
+HELP = "teleop_key: arrows (or a, w, d) turn left, go forward, turn right; r resets the world; q quits"
+
+
+class TeleopKeyNode(Node):
+    def __init__(self):
+        super().__init__("teleop_key")
+        if not os.isatty(sys.stdin.fileno()):
+            raise ValueError("teleop_key reads the keyboard: run it in a terminal (ros2 run, not ros2 launch)")
+        self.cell_size = declare(self, "cell_size", 1.0, "metres per cell, as in grid_sim", low=0.001, high=1000.0)
+        self.speed = 1
+        self.commands = publisher(self, "cmd_vel_in")
+        self.reset_client = client(self, "reset")
+        subscription(self, "veto", self._on_veto)
+        self._terminal = termios.tcgetattr(sys.stdin.fileno())
+        self._done = threading.Event()
+        self._reader = threading.Thread(target=self._read_keys, daemon=True)
+        print(HELP, flush=True)
+        tty.setcbreak(sys.stdin.fileno())
+        self._reader.start()
+
+    def _on_veto(self, veto) -> None:
+        self.speed = veto.speed or self.speed
+
+    def _read_keys(self) -> None:
+        """The keyboard thread: publishing and calling a service are thread-safe in rclpy."""
+        stream = sys.stdin.fileno()
+        while not self._done.is_set():
+            if not select.select([stream], [], [], 0.2)[0]:
+                continue
+            key = os.read(stream, 8).decode(errors="replace")
+            self.act(KEYS.get(key) or KEYS.get(key[:1]))
+
+    def act(self, what) -> None:
+        if what == "quit":
+            os.kill(os.getpid(), signal.SIGINT)      # the node stops as on Ctrl-C
+        elif what == "reset":
+            self.reset_client.call_async(Reset.Request())
+            print("reset", flush=True)
+        elif what is not None:
+            command = {"left": Command(Action.ROTATE_LEFT), "right": Command(Action.ROTATE_RIGHT),
+                       "forward": Command(Action.FORWARD, self.speed)}[what]
+            self.commands.publish(fill_twist(Twist(), command, self.cell_size))
+            print(what if what != "forward" else f"forward at speed {self.speed}", flush=True)
+
+    def destroy_node(self) -> None:
+        self._done.set()
+        self._reader.join(timeout=1)
+        termios.tcsetattr(sys.stdin.fileno(), termios.TCSADRAIN, self._terminal)
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run_node("teleop_key", TeleopKeyNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -8,6 +8,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Odometry  # noqa: E402
+from rcl_interfaces.srv import GetParameters  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent  # noqa: E402
 from uav_collision_msgs.srv import Reset  # noqa: E402
@@ -185,6 +186,18 @@ def test_at_a_fixed_step_rate_only_the_latest_command_of_a_tick_is_applied(ros, 
     finally:
         probe.node.destroy_node()
         assert process.stop() == 0, process.output()
+
+
+def test_repeated_refusals_are_logged_once_per_interval_and_speed_shows_the_world_s_speed(sim):
+    probe, process = sim
+    for _ in range(20):
+        probe.send(linear_x=float("nan"))
+    process.wait_for_output("linear.x=nan is not a finite number")
+    probe.step(forward(2))                          # a forward move at speed 2 sets the world's speed
+    assert sum("linear.x=nan" in line for line in process.lines) == 1      # throttled: one line in 5 s
+    parameters = probe.node.create_client(GetParameters, "grid_sim/get_parameters")
+    reply = call_service(probe.node, parameters, GetParameters.Request(names=["speed"]))
+    assert reply.values[0].integer_value == 2
 
 
 def test_map_is_a_latched_occupancy_grid(sim):

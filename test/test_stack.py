@@ -169,6 +169,19 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path, d
         learner.stop()
 
 
+def test_the_learner_s_own_topic_and_services_move_with_its_name(tmp_path, domain_node):
+    environment, node = domain_node
+    statuses = []
+    node.create_subscription(LearnerStatus, "brain/status", statuses.append, 10)
+    renamed = NodeProcess("learner", environment, "-r", "__node:=brain", "-p", f"checkpoint_dir:={tmp_path}")
+    try:
+        assert spin_until(node, lambda: statuses, timeout=30), renamed.output()
+        services = dict(node.get_service_names_and_types())
+        assert {"/brain/retrain", "/brain/save"} <= set(services) and "/learner/retrain" not in services
+    finally:
+        assert renamed.stop() == 0, renamed.output()
+
+
 def test_learner_refuses_a_corrupted_checkpoint_and_a_fresh_start_moves_it_aside(tmp_path):
     environment = ros_environment(tmp_path / "log")
     folder = tmp_path / "checkpoint"

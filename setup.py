@@ -23,15 +23,15 @@ setup(
     entry_points={
         "console_scripts": [
             "experiment = collision_learner.experiment:main",
-            "grid_sim = uav_grid_sim.ros.sim_node:main",
-            "learner = collision_learner.ros.learner_node:main",
-            "random_walk = collision_learner.ros.random_walk_node:main",
-            "record = collision_learner.ros.record_node:main",
-            "rerun_viz = collision_learner.ros.rerun_viz_node:main",
-            "safety_filter = collision_learner.ros.safety_filter_node:main",
+            "grid_sim = uav_grid_sim.ros.entry:grid_sim",
+            "learner = collision_learner.ros.entry:learner",
+            "random_walk = collision_learner.ros.entry:random_walk",
+            "record = collision_learner.ros.entry:record",
+            "rerun_viz = collision_learner.ros.entry:rerun_viz",
+            "safety_filter = collision_learner.ros.entry:safety_filter",
             "salvage_bag = collision_learner.ros.recording:salvage_main",
-            "stack = collision_learner.ros.stack:main",
-            "teleop_key = collision_learner.ros.teleop_key_node:main",
+            "stack = collision_learner.ros.entry:stack",
+            "teleop_key = collision_learner.ros.entry:teleop_key",
         ],
     },
 )

@@ -74,10 +74,15 @@ def restore(state: dict, trainer: Trainer, memory: EventMemory) -> dict:
 
 
 def move_aside(folder):
-    """Renames an existing checkpoint to checkpoint.pt.old-<unix time>; returns the new path or None."""
+    """Renames an existing checkpoint to checkpoint.pt.old-<unix time> (-2, -3 ... after it when that name is
+    taken: never over an earlier one); returns the new path or None."""
     path = Path(folder) / FILE_NAME
     if not path.exists():
         return None
-    aside = path.with_name(f"{FILE_NAME}.old-{int(time.time())}")
+    stem = f"{FILE_NAME}.old-{int(time.time())}"
+    aside, count = path.with_name(stem), 1
+    while aside.exists():
+        count += 1
+        aside = path.with_name(f"{stem}-{count}")
     path.rename(aside)
     return aside

@@ -64,7 +64,12 @@ class LearnerCore:
 
     def observe(self, number: int, reading: int, pose: Pose, judging: bool = True) -> Optional[VetoDecision]:
         """Step ``number`` of the world: labels the previous forward move if it arrived, and returns the veto's
-        decision on this step's event (None while the window fills, or when not ``judging``)."""
+        decision on this step's event (None while the window fills, or when not ``judging``). A reading the
+        model cannot take is refused with a ValueError, and nothing of it is stored."""
+        max_range = self.classifier.config.max_range
+        if not 1 <= reading <= max_range:
+            raise ValueError(f"a reading of {reading} cells is outside 1..{max_range}: does the sensor's max_range "
+                             f"match the learner's?")
         event = self.labeller.step(number, reading, pose, self.speed, judging)
         return self.veto.decide(event) if event is not None else None
 

@@ -6,6 +6,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from uav_grid_sim.motion import SPEEDS
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -53,11 +55,16 @@ def scale_events(events, config: ModelConfig) -> torch.Tensor:
     if events.ndim != 2 or events.shape[1] != width:
         raise ValueError(f"events must have shape (N, {width}) = (N, n readings + speed), got {events.shape}")
     if events.size:
+        if not np.issubdtype(events.dtype, np.number) or np.issubdtype(events.dtype, np.complexfloating):
+            raise ValueError(f"events must be integer readings and speeds, got an array of {events.dtype}")
+        bad = ~np.isfinite(events) | (events != np.round(events))
+        if bad.any():
+            raise ValueError(f"events must be whole numbers, got {events[bad.any(axis=1)][0].tolist()}")
         readings, speeds = events[:, :-1], events[:, -1]
         if readings.min() < 1 or readings.max() > config.max_range:
             raise ValueError(f"readings must lie in 1..{config.max_range}, got {readings.min()}..{readings.max()}")
-        if speeds.min() < 1:
-            raise ValueError(f"speeds must be at least 1, got {speeds.min()}")
+        if speeds.min() < min(SPEEDS) or speeds.max() > max(SPEEDS):
+            raise ValueError(f"speeds must lie in {min(SPEEDS)}..{max(SPEEDS)}, got {speeds.min()}..{speeds.max()}")
     scaled = torch.as_tensor(events, dtype=torch.float32) / config.input_scale
     # The speed enters negated: every time step shares the LSTM's input weights, and only the sign lets
     # them tell the speed step from a reading step (without it the network leans on the older readings;

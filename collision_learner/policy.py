@@ -61,10 +61,14 @@ class SafetyVeto:
         return probability
 
     def decide(self, event: Event) -> VetoDecision:
+        """An event the model cannot judge (readings out of range, a speed it does not know) is vetoed."""
         known = event in self.memory
         if not (known or self.judge_all):
             return VetoDecision(False, float("nan"), False)
-        probability = self.probability(event)
+        try:
+            probability = self.probability(event)
+        except ValueError:
+            return VetoDecision(True, float("nan"), known)
         return VetoDecision(probability >= self.classifier.config.threshold, probability, known)
 
 

@@ -27,7 +27,8 @@ if ! command -v tmux >/dev/null && [ "$(id -u)" = 0 ]; then
     apt-get update -qq && apt-get install -y -qq tmux >/dev/null    # teleop_key's test drives a real terminal
 fi
 if [ -f "$ros2cli" ]; then
-    bash "$ros2cli" "$venv"          # ros2, launch, launch_ros, launch_testing, tf2_msgs (about a minute)
+    # ros2, launch, launch_ros, launch_testing, tf2_msgs (about a minute)
+    bash "$ros2cli" "$venv" 2> >(grep -v "is ignored: it is neither a file nor a directory" >&2)
 fi
 (
     cd colcon_ws

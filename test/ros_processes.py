@@ -52,9 +52,10 @@ def join_domain(environment: dict) -> None:
 class NodeProcess:
     """An executable from the workspace install (where `ros2 run` finds it), stopped with SIGINT."""
 
-    def __init__(self, executable: str, environment: dict, *ros_arguments: str):
+    def __init__(self, executable: str, environment: dict, *ros_arguments: str, options=()):
+        """``options`` go before the ROS arguments (the ``stack`` command's own)."""
         self.path = EXECUTABLES / executable
-        command = [str(self.path)] + (["--ros-args", *ros_arguments] if ros_arguments else [])
+        command = [str(self.path), *options] + (["--ros-args", *ros_arguments] if ros_arguments else [])
         self.process = subprocess.Popen(command, env=environment, stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True)
         self.lines = []

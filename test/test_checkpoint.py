@@ -42,6 +42,12 @@ def test_no_checkpoint_reads_as_none_and_a_fresh_start_moves_the_old_one_aside(t
     write_checkpoint(tmp_path, learner().trainer, EventMemory(), {"collisions": 0})
     aside = move_aside(tmp_path)
     assert aside.name.startswith(f"{FILE_NAME}.old-") and read_checkpoint(aside.parent) is None
+    asides = [aside]
+    for collisions in (1, 2):          # within the same second: each keeps a name of its own
+        write_checkpoint(tmp_path, learner().trainer, EventMemory(), {"collisions": collisions})
+        asides.append(move_aside(tmp_path))
+    assert len(set(asides)) == 3 and all(path.is_file() for path in asides)
+    assert sorted(torch.load(path, weights_only=True)["run"]["collisions"] for path in asides) == [0, 1, 2]
 
 
 @pytest.mark.parametrize("damage, message", [

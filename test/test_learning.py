@@ -7,13 +7,13 @@ from collision_learner.classifier import load_classifier
 from collision_learner.events import COLLISION
 from collision_learner.experiment import main
 from collision_learner.memory import EventMemory, load_memory
-from collision_learner.policy import ALL_ACTIONS, SafetyVeto, choose_action
 from collision_learner.learner import iteration_of
-from uav_grid_sim.runs import speed_for_run
+from collision_learner.policy import ALL_ACTIONS, SafetyVeto, choose_action
 from collision_learner.self_learning import SelfLearner, evaluation_walk
 from collision_learner.training import Trainer, TrainingConfig
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.motion import ROTATIONS
+from uav_grid_sim.runs import speed_for_run
 from uav_grid_sim.world import World
 
 
@@ -97,6 +97,17 @@ def test_veto_judges_only_known_events_while_gathering():
     assert {choose_action(False, rng) for _ in range(200)} == set(ALL_ACTIONS)
 
 
+def test_the_core_refuses_a_reading_its_model_cannot_take_and_stores_nothing_of_it():
+    from collision_learner.learner import LearnerCore
+    from uav_grid_sim.motion import Pose
+    core = LearnerCore()
+    for number, reading in enumerate([9, 8, 7, 6], start=1):
+        core.observe(number, reading, Pose(1, 1, number % 8))
+    with pytest.raises(ValueError, match="a reading of 30 cells is outside 1..20"):
+        core.observe(5, 30, Pose(2, 1, 5 % 8))
+    assert len(core.memory) == 0
+
+
 def test_evaluation_walk_counts_steps_forwards_and_collisions():
     learner, _ = learn(3)
     walk = evaluation_walk(World(learner.world.grid), learner.classifier, 2000, speed=3, seed=0)
@@ -114,6 +125,16 @@ def test_load_classifier_reproduces_predictions(tmp_path):
         loaded.predict_proba(np.array([[1, 2, 3]]))
     with pytest.raises(ValueError, match="readings must lie in 1..20, got 0..21"):
         loaded.predict_proba(np.array([[0, 21, 3, 1]]))
+    with pytest.raises(ValueError, match=r"events must be whole numbers, got \[5.0, nan, 3.0, 1.0\]"):
+        loaded.predict_proba(np.array([[4, 4, 4, 1], [5, np.nan, 3, 1]]))
+    with pytest.raises(ValueError, match=r"events must be whole numbers, got \[5.5, 4.0, 3.0, 1.0\]"):
+        loaded.predict_proba(np.array([[5.5, 4, 3, 1]]))
+    with pytest.raises(ValueError, match="speeds must lie in 1..3, got 1..4"):
+        loaded.predict_proba(np.array([[5, 4, 3, 1], [5, 4, 3, 4]]))
+    with pytest.raises(ValueError, match="events must be integer readings and speeds, got an array of <U1"):
+        loaded.predict_proba(np.array([["a", "b", "c", "d"]]))
+    veto = SafetyVeto(loaded, EventMemory(), judge_all=True)     # what it cannot judge, it forbids
+    assert all(veto.decide(event).veto for event in [(5, 4, 3, 4), (5, 4, 99, 1), (5, float("nan"), 3, 1)])
     (tmp_path / "junk.pt").write_bytes(b"not a model")
     with pytest.raises(ValueError, match="cannot load classifier from .*junk.pt"):
         load_classifier(tmp_path / "junk.pt")

@@ -161,6 +161,14 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path, d
         assert statuses[-1].collision_events == 3 and statuses[-1].safe_events == 0
         again = [publish_step(step, reading, step % 8) for step, reading in enumerate([9, 6, 4, 1], start=50)]
         assert again[-1].known and again[-1].veto and again[-1].collision_probability >= 0.5
+        # a sensor whose range is not the learner's: refused with a logged error, answered with a veto
+        far = range_reading(30, 0, 60, max_cells=40)
+        odom = Odometry()
+        odom.header.stamp = far.header.stamp
+        ranges.publish(far)
+        odoms.publish(odom)
+        assert spin_until(node, lambda: 60 in answers) and answers[60].veto, learner.output()
+        learner.wait_for_output("step 60 refused: a reading of 30 cells is outside 1..20")
         (started, _), refused = retrain_twice()
         assert started and refused == (False, "already training")
         assert spin_until(node, lambda: statuses[-1].phase == LearnerStatus.PHASE_GATHERING)
@@ -180,6 +188,19 @@ def test_the_learner_s_own_topic_and_services_move_with_its_name(tmp_path, domai
         assert {"/brain/retrain", "/brain/save"} <= set(services) and "/learner/retrain" not in services
     finally:
         assert renamed.stop() == 0, renamed.output()
+
+
+@pytest.mark.parametrize("executable", ["learner", "stack"])
+def test_ctrl_c_while_a_node_still_imports_ends_it_cleanly(tmp_path, executable):
+    """The learner and the stack import torch and rclpy for a second or two: a Ctrl-C then is no traceback."""
+    folder = str(tmp_path / "checkpoint")
+    process = NodeProcess("learner", ros_environment(tmp_path / "log"), "-p", f"checkpoint_dir:={folder}") \
+        if executable == "learner" else \
+        NodeProcess("stack", ros_environment(tmp_path / "log"), options=["--no-rerun", "--checkpoint-dir", folder])
+    time.sleep(0.6)                 # past the wheels' bootstrap, inside the imports
+    process.process.send_signal(signal.SIGINT)
+    assert process.wait(timeout=60) == 0, process.output()
+    assert "Traceback" not in process.output() and "KeyboardInterrupt" not in process.output(), process.output()
 
 
 def test_learner_refuses_a_corrupted_checkpoint_and_a_fresh_start_moves_it_aside(tmp_path):
@@ -291,6 +312,21 @@ def test_a_signalled_stack_stops_its_nodes_and_prints_its_table(tmp_path, stop):
     assert "stack: interrupted" in printed and "The paper's Table I, for comparison" in printed, printed
     assert "Traceback" not in printed and "ERROR" not in printed, printed
     assert read_checkpoint(tmp_path / "checkpoint")["run"]["collisions"] >= 4
+
+
+def test_a_stack_resumed_past_its_iterations_says_so_in_one_line(tmp_path):
+    import torch
+    torch.set_num_threads(1)
+    ahead = SelfLearner(World(generate_map(seed=0)), seed=0)
+    for _ in range(4):
+        ahead.learn_next_collision()
+    ahead.save_checkpoint(tmp_path / "checkpoint")
+    run = subprocess.run([str(EXECUTABLES / "stack"), "--iterations", "1", "--no-rerun",
+                          "--checkpoint-dir", str(tmp_path / "checkpoint")],
+                         env=ros_environment(tmp_path / "log"), capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2, run.stdout + run.stderr
+    assert "is at iteration 2 (4 collisions learnt), past --iterations 1; give more iterations, or --fresh" \
+        in run.stderr and "n/a" not in run.stdout and "Traceback" not in run.stderr, run.stdout + run.stderr
 
 
 @pytest.mark.parametrize("arguments, message", [

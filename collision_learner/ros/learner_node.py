@@ -155,8 +155,12 @@ class LearnerNode(Node):
         with self._lock:
             speed = self.core.speed
             pose = pose_of(odom, self.cell_size)
-            decision = self.core.observe(step, cells_of(reading, pose.heading, self.cell_size), pose,
-                                         judging=not self._training)
+            try:
+                decision = self.core.observe(step, cells_of(reading, pose.heading, self.cell_size), pose,
+                                             judging=not self._training)
+            except ValueError as error:          # the step is not stored; the next one starts a new window
+                self.get_logger().error(f"step {step} refused: {error}", throttle_duration_sec=5.0)
+                decision = None
         answer = SafetyVeto(header=reading.header, step=step, veto=True,
                             collision_probability=float("nan"), known=False, speed=speed)
         if decision is not None:       # no answer yet (window filling, training) forbids forward: fail-safe

@@ -118,7 +118,7 @@ def main(argv=None) -> int:
         if status.collisions <= learnt or status.phase != LearnerStatus.PHASE_GATHERING:
             return
         learnt = status.collisions
-        records.append({"iteration": status.iteration, "metrics": {
+        records.append({"iteration": status.iteration, "collisions": status.collisions, "metrics": {
             "precision": status.precision, "recall": status.recall, "accuracy": status.accuracy,
             "misclassified": status.misclassified}})
         print(f"iteration {status.iteration:3d}  collisions {status.collisions:4d}  memory "
@@ -155,6 +155,11 @@ def main(argv=None) -> int:
             if any(p.poll() is not None for p in processes) and not interrupted.is_set():
                 print("stack: a node exited; stopping", file=sys.stderr)
                 return 1
+        if records and records[0]["collisions"] > target:        # a resumed learner that is past the target
+            print(f"stack: the checkpoint in {arguments.checkpoint_dir} is at iteration {records[0]['iteration']} "
+                  f"({records[0]['collisions']} collisions learnt), past --iterations {arguments.iterations}; "
+                  f"give more iterations, or --fresh to start over", file=sys.stderr)
+            return 2
         if interrupted.is_set():     # Ctrl-C in a terminal reaches the nodes too: they stop by themselves
             print("\nstack: interrupted", file=sys.stderr)
         elif save_client.wait_for_service(timeout_sec=5):

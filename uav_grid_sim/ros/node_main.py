@@ -3,7 +3,6 @@ endpoints made from the interface table, QoS profiles and declared parameters wi
 
 import importlib
 import importlib.util
-import signal
 import sys
 import threading
 
@@ -16,6 +15,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from uav_grid_sim.ros.entry import catch_stop_signals
 from uav_grid_sim.ros.interface import OPTIONAL_PACKAGES, SERVICES, TOPICS, own_name
 
 WAIT_SLICE_SECONDS = 1.0
@@ -97,12 +97,10 @@ def declare(node, name: str, default, description: str, *, low=None, high=None, 
 
 
 def stop_requests() -> threading.Event:
-    """An event that Ctrl-C (SIGINT) and SIGTERM set, and nothing else: for a process that called
-    ``rclpy.init(signal_handler_options=SignalHandlerOptions.NO)`` and stops by itself when it sees it."""
-    stop = threading.Event()
-    for signal_number in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signal_number, lambda *_: stop.set())
-    return stop
+    """The event that Ctrl-C (SIGINT) and SIGTERM set, and nothing else (set already if one came while the
+    process imported): for a process that called ``rclpy.init(signal_handler_options=SignalHandlerOptions.NO)``
+    and stops by itself when it sees it."""
+    return catch_stop_signals()
 
 
 def run_node(name: str, make_node, args=None) -> int:

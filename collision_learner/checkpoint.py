@@ -28,15 +28,20 @@ class CheckpointError(ValueError):
 
 
 def write_checkpoint(folder, trainer: Trainer, memory: EventMemory, run: dict) -> Path:
+    """Writes ``folder/checkpoint.pt`` atomically; raises OSError (the previous file untouched) if it cannot."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     path, temporary = folder / FILE_NAME, folder / f".{FILE_NAME}.tmp"
     events, labels = memory.arrays()
-    with open(temporary, "wb") as file:
-        torch.save({"format": FORMAT, "version": VERSION, "trainer": trainer.state_dict(),
-                    "events": torch.as_tensor(events), "labels": torch.as_tensor(labels), "run": run}, file)
-        file.flush()
-        os.fsync(file.fileno())
+    try:
+        with open(temporary, "wb") as file:
+            torch.save({"format": FORMAT, "version": VERSION, "trainer": trainer.state_dict(),
+                        "events": torch.as_tensor(events), "labels": torch.as_tensor(labels), "run": run}, file)
+            file.flush()
+            os.fsync(file.fileno())
+    except BaseException:
+        temporary.unlink(missing_ok=True)        # a full disk leaves the previous checkpoint and nothing else
+        raise
     os.replace(temporary, path)
     directory = os.open(folder, os.O_RDONLY)
     try:

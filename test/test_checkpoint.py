@@ -63,3 +63,17 @@ def test_a_damaged_foreign_or_newer_checkpoint_is_refused_and_left_alone(tmp_pat
     with pytest.raises(CheckpointError, match=message) as refused:
         read_checkpoint(tmp_path)
     assert str(path) in str(refused.value) and path.read_bytes() == before
+
+
+def test_a_checkpoint_that_cannot_be_written_leaves_the_previous_one_and_no_temporary_file(tmp_path, monkeypatch):
+    first = write_checkpoint(tmp_path, learner().trainer, EventMemory(), {"collisions": 1})
+    before = first.read_bytes()
+
+    def disk_full(state, file):
+        file.write(b"partial")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(torch, "save", disk_full)
+    with pytest.raises(OSError, match="No space left"):
+        write_checkpoint(tmp_path, learner().trainer, EventMemory(), {"collisions": 2})
+    assert first.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == [FILE_NAME]

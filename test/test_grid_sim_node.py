@@ -248,8 +248,8 @@ def test_install_layout_is_what_ros2_run_expects(ros):
     ("learner", ["max_range:=0"], "Parameter max_range out of range. Min: 1, Max: 1000, value: 0"),
     ("learner", ["threshold:=1.0"], "threshold must lie strictly between 0 and 1, got 1.0"),
     ("learner", ["batch_size:=0"], "Parameter batch_size out of range. Min: 1"),
-    ("random_walk", ["veto_timeout:=-1.0"], "Parameter veto_timeout out of range. Min: 0.001, Max: 3600.0"),
-    ("random_walk", ["world_timeout:=0.0"], "Parameter world_timeout out of range. Min: 0.001"),
+    ("random_walk", ["veto_timeout:=-1.0"], "Parameter veto_timeout out of range Min: 0.001, Max: 3600.0, value: -1.0"),
+    ("random_walk", ["world_timeout:=0.0"], "Parameter world_timeout out of range Min: 0.001, Max: 3600.0, value: 0.0"),
 ])
 def test_a_bad_parameter_stops_the_node_with_a_clear_error(ros, tmp_path, executable, parameters, message):
     (tmp_path / "no_start.txt").write_text("....\n.#..\n")

@@ -26,7 +26,7 @@ from collision_learner.ros.recording import read_bag, replay_memory  # noqa: E40
 from uav_grid_sim.ros.interface import TOPICS  # noqa: E402
 from uav_grid_sim.ros.node_main import available  # noqa: E402
 from collision_learner.self_learning import SelfLearner  # noqa: E402
-from ros_processes import (EXECUTABLES, NodeProcess, call_service, range_reading, ros_environment,  # noqa: E402
+from ros_processes import (EXECUTABLES, ROOT, NodeProcess, call_service, range_reading, ros_environment,  # noqa: E402
                            spin_until)
 from test_rerun_view import rows_per_entity  # noqa: E402
 from uav_grid_sim.ros.wire import message_step  # noqa: E402
@@ -327,6 +327,32 @@ def test_a_stack_resumed_past_its_iterations_says_so_in_one_line(tmp_path):
     assert run.returncode == 2, run.stdout + run.stderr
     assert "is at iteration 2 (4 collisions learnt), past --iterations 1; give more iterations, or --fresh" \
         in run.stderr and "n/a" not in run.stdout and "Traceback" not in run.stderr, run.stdout + run.stderr
+
+
+def test_a_node_that_refuses_its_parameters_stops_the_stack_at_once_with_its_own_line(tmp_path):
+    params = tmp_path / "stack.yaml"
+    params.write_text((ROOT / "config" / "stack.yaml").read_text().replace(
+        "    width: 25\n", f"    map_file: {tmp_path / 'missing.txt'}\n"))
+    started = time.monotonic()
+    run = subprocess.run([str(EXECUTABLES / "stack"), "--no-rerun", "--params-file", str(params),
+                          "--checkpoint-dir", str(tmp_path / "checkpoint")],
+                         env=ros_environment(tmp_path / "log"), capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2, run.stdout + run.stderr
+    assert "grid_sim: cannot read map file" in run.stderr and "stack: grid_sim exited with code 2" in run.stderr
+    assert "Traceback" not in run.stderr and "did not come up" not in run.stderr, run.stderr
+    assert time.monotonic() - started < 30
+
+
+def test_a_checkpoint_that_cannot_be_written_stops_the_learner_and_the_stack_with_one_line(tmp_path):
+    blocker = tmp_path / "not_a_folder"
+    blocker.write_text("a file where the checkpoint folder should be")
+    run = subprocess.run([str(EXECUTABLES / "stack"), "--no-rerun", "--iterations", "2",
+                          "--checkpoint-dir", str(blocker)],
+                         env=ros_environment(tmp_path / "log"), capture_output=True, text=True, timeout=120)
+    assert run.returncode == 1, run.stdout + run.stderr
+    assert f"cannot write the checkpoint in {blocker}" in run.stderr, run.stderr
+    assert "stack: learner exited with code 1" in run.stderr and "Traceback" not in run.stderr, run.stderr
+    assert blocker.read_text() == "a file where the checkpoint folder should be"
 
 
 @pytest.mark.parametrize("arguments, message", [

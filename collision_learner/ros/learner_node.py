@@ -25,7 +25,8 @@ from collision_learner.learner import LearnerCore
 from collision_learner.model import ModelConfig
 from collision_learner.training import TrainingConfig
 from uav_grid_sim.motion import SPEEDS
-from uav_grid_sim.ros.node_main import client, declare, publisher, run_node, service, steady_timer, subscription
+from uav_grid_sim.ros.node_main import (client, declare, publisher, request_stop, run_node, service, steady_timer,
+                                        subscription)
 from uav_grid_sim.ros.wire import StepHalves, cells_of, message_step, pose_of
 
 RESET_RETRY_SECONDS = 2.0
@@ -191,7 +192,14 @@ class LearnerNode(Node):
         the end back to the executor thread, and publishing and calling a service are thread-safe."""
         self.core.learn(self._after_collision, self._lock)
         with self._lock:
-            self.core.save_checkpoint(self.checkpoint_dir)
+            try:
+                self.core.save_checkpoint(self.checkpoint_dir)
+            except OSError as error:     # what it learnt would be lost on a crash: stop, and say why
+                self.get_logger().fatal(f"cannot write the checkpoint in {self.checkpoint_dir}: "
+                                        f"{error.strerror or error}; stopping (the previous checkpoint is intact)")
+                self.exit_code = 1
+                request_stop()
+                return
             self._training = False
         self.publish_status()
         collisions = self.core.collisions

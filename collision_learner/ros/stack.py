@@ -76,6 +76,18 @@ def start_world(arguments, params_file: str, sink) -> list:
     return [[], [start_node("grid_sim", params_file, namespace, *frames), learner], watchers]
 
 
+def exited(processes: list) -> int:
+    """0 while every node runs; else, once it has said so on stderr, the stack's exit code: 2 when a node
+    refused its input (its own line above says which), 1 otherwise."""
+    for process in processes:
+        code = process.poll()
+        if code is not None:
+            name = Path(process.args[0]).name
+            print(f"stack: {name} exited with code {code}; stopping the others", file=sys.stderr)
+            return 2 if code == 2 else 1
+    return 0
+
+
 def stop_nodes(groups: list) -> None:
     """Group by group: the controller first, so no step is in flight while the others shut down, and the
     viewer last, so it sees everything."""
@@ -142,8 +154,10 @@ def main(argv=None) -> int:
         while not interrupted.is_set() and any(node.count_subscribers(topic) < count
                                                for topic, count in listeners.items()):
             rclpy.spin_once(node, timeout_sec=0.05)
-            if not interrupted.is_set() and (any(p.poll() is not None for p in processes)
-                                             or time.monotonic() > deadline):
+            code = 0 if interrupted.is_set() else exited(processes)
+            if code:
+                return code
+            if not interrupted.is_set() and time.monotonic() > deadline:
                 print(f"stack: the learner, viewer or recorder did not come up within {LISTEN_TIMEOUT_SECONDS} s; "
                       f"stopping", file=sys.stderr)
                 return 1
@@ -152,9 +166,9 @@ def main(argv=None) -> int:
             processes.append(groups[0][0])
         while not interrupted.is_set() and learnt < target:
             rclpy.spin_once(node, timeout_sec=0.1)
-            if any(p.poll() is not None for p in processes) and not interrupted.is_set():
-                print("stack: a node exited; stopping", file=sys.stderr)
-                return 1
+            code = 0 if interrupted.is_set() else exited(processes)
+            if code:
+                return code
         if records and records[0]["collisions"] > target:        # a resumed learner that is past the target
             print(f"stack: the checkpoint in {arguments.checkpoint_dir} is at iteration {records[0]['iteration']} "
                   f"({records[0]['collisions']} collisions learnt), past --iterations {arguments.iterations}; "

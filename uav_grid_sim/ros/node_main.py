@@ -15,7 +15,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from uav_grid_sim.ros.entry import catch_stop_signals
+from uav_grid_sim.ros.entry import STOP, catch_stop_signals
 from uav_grid_sim.ros.interface import OPTIONAL_PACKAGES, SERVICES, TOPICS, own_name
 
 WAIT_SLICE_SECONDS = 1.0
@@ -103,8 +103,14 @@ def stop_requests() -> threading.Event:
     return catch_stop_signals()
 
 
+def request_stop() -> None:
+    """Ends ``run_node``'s loop as a Ctrl-C would; from any thread."""
+    STOP.set()
+
+
 def run_node(name: str, make_node, args=None) -> int:
-    """Spin the node ``make_node()`` builds; a bad parameter or map is one line on stderr and exit code 2.
+    """Spin the node ``make_node()`` builds; a bad parameter or map is one line on stderr and exit code 2, and a
+    node that stops itself for a fault sets ``exit_code``.
 
     It spins rclpy's events executor in bounded slices (its unbounded spin never ran a timer; see
     docs/design-notes.md). Ctrl-C and SIGTERM only ask the loop to stop; the node is destroyed, then rclpy
@@ -128,4 +134,4 @@ def run_node(name: str, make_node, args=None) -> int:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return getattr(node, "exit_code", 0)

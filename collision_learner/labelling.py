@@ -48,11 +48,19 @@ class EventLabeller:
         self._last = _Step(number, pose, event)
         return event
 
-    def collision(self, number: int) -> Optional[Event]:
-        """Labels the previous step's event a collision if the collision is the step right after it; returns
-        it, or None when the collision follows no known event (nothing is stored)."""
-        last, self._last = self._last, None
-        if last is None or last.event is None or number != last.number + 1:
+    @property
+    def last_step(self) -> Optional[int]:
+        """The number of the last step seen, or None after a collision."""
+        return self._last.number if self._last is not None else None
+
+    def collision(self, number: int, pose: Pose = None, speed: int = None) -> Optional[Event]:
+        """Labels the previous step's event a collision if the collision fits it: the step right after it and,
+        when given, the pose the UAV stayed at and the speed of the event. Returns the event, or None when
+        the collision fits no known event (nothing is stored, and the run's window is kept)."""
+        last = self._last
+        if last is None or last.event is None or number != last.number + 1 \
+                or (pose is not None and pose != last.pose) or (speed is not None and speed != last.event[-1]):
             return None
+        self._last = None
         self.memory.store(last.event, COLLISION)
         return last.event

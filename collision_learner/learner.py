@@ -73,9 +73,10 @@ class LearnerCore:
         event = self.labeller.step(number, reading, pose, self.speed, judging)
         return self.veto.decide(event) if event is not None else None
 
-    def collided(self, number: int) -> Optional[Event]:
-        """A collision at step ``number``: the event it labels, or None if it follows no known event."""
-        return self.labeller.collision(number)
+    def collided(self, number: int, pose: Pose = None, speed: int = None) -> Optional[Event]:
+        """A collision at step ``number`` (where the UAV stayed, at which speed): the event it labels, or None
+        if it fits no known event."""
+        return self.labeller.collision(number, pose, speed)
 
     def learn(self, after_collision: bool = True, lock=None) -> TrainingReport:
         """A training phase on the whole memory, then the test-set metrics; a phase after a collision counts it.

@@ -90,7 +90,8 @@ def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabell
             clock["step"] += 1
             steps += 1
             if result.collided:
-                collisions.publish(CollisionEvent(step=clock["step"], x=result.pose.x, y=result.pose.y, speed=speed))
+                collisions.publish(CollisionEvent(step=clock["step"], x=result.pose.x, y=result.pose.y,
+                                                  heading=result.pose.heading, speed=speed))
                 assert spin_until(node, lambda: not world.crashed, timeout=30.0), learner.output()   # trained, reset
         saved = read_checkpoint(folder)
         events, labels = saved["events"], saved["labels"]
@@ -164,3 +165,25 @@ def test_the_stack_goes_on_after_the_controller_and_the_simulator_are_killed_and
     finally:
         for process in (walker, learner, sim):
             process.stop()
+
+
+def test_a_fake_collision_from_a_second_publisher_stalls_nothing(tmp_path, domain_node):
+    """One stray CollisionEvent (another node on the topic) used to stop the controller for good."""
+    environment, node = domain_node
+    statuses = []
+    node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
+    fakes = node.create_publisher(CollisionEvent, "collision", 10)
+    sim = NodeProcess("grid_sim", environment)
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}")
+    walker = NodeProcess("random_walk", environment)
+    try:
+        assert spin_until(node, lambda: statuses and statuses[-1].collisions >= 1), learner.output()
+        learnt = statuses[-1].collisions
+        for _ in range(3):
+            fakes.publish(CollisionEvent(step=10**9, x=0, y=0, heading=0, speed=1))
+        assert spin_until(node, lambda: statuses[-1].collisions >= learnt + 2, timeout=60), walker.output()
+        walker.wait_for_output("ignored a collision at step 1000000000")
+        learner.wait_for_output("ignored a collision at step 1000000000 that does not fit what the learner saw")
+    finally:
+        for process in (walker, learner, sim):
+            assert process.stop() == 0, process.output()

@@ -155,7 +155,8 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path, d
             if learnt > 1:
                 for step, reading in enumerate([9, 6, 4, speed], start=first):
                     publish_step(step, reading, step % 8)
-            collisions.publish(CollisionEvent(step=first + 4 if learnt > 1 else 5, x=12, y=12, speed=speed))
+            step = first + 4 if learnt > 1 else 5        # where the last reading's pose was: (12, 12), step - 1
+            collisions.publish(CollisionEvent(step=step, x=12, y=12, heading=(step - 1) % 8, speed=speed))
             assert spin_until(node, lambda: statuses[-1].collisions == learnt
                               and statuses[-1].phase == LearnerStatus.PHASE_GATHERING), learner.output()
         assert statuses[-1].collision_events == 3 and statuses[-1].safe_events == 0

@@ -24,12 +24,13 @@ from collision_learner.checkpoint import FILE_NAME, move_aside
 from collision_learner.learner import LearnerCore
 from collision_learner.model import ModelConfig
 from collision_learner.training import TrainingConfig
-from uav_grid_sim.motion import SPEEDS
+from uav_grid_sim.motion import SPEEDS, Pose
 from uav_grid_sim.ros.node_main import (client, declare, publisher, request_stop, run_node, service, steady_timer,
                                         subscription)
 from uav_grid_sim.ros.wire import StepHalves, cells_of, message_step, pose_of
 
 RESET_RETRY_SECONDS = 2.0
+LOST_STEPS = 10       # a collision this many steps after the last reading may be real: readings were lost
 
 
 class LearnerNode(Node):
@@ -170,9 +171,18 @@ class LearnerNode(Node):
         self.veto_publisher.publish(answer)
 
     def _on_collision(self, collision) -> None:
+        """Learnt if it fits what the learner saw (the step after the last reading, the pose the UAV stayed at,
+        the run's speed). One that cannot be learnt but may be real (a few steps after the last reading: lost
+        readings) still resets the world so the run goes on; any other is ignored: a second publisher."""
+        where = Pose(collision.x, collision.y, collision.heading)
         with self._lock:
-            learnt = not self._training and self.core.collided(collision.step) is not None
-        if not learnt:       # its event is unknown (a lost reading, the window filling): the run goes on
+            last_step = self.core.labeller.last_step
+            learnt = not self._training and self.core.collided(collision.step, where, collision.speed) is not None
+        if not learnt:
+            if self._training or last_step is None or not last_step < collision.step <= last_step + LOST_STEPS:
+                self.get_logger().warning(f"ignored a collision at step {collision.step} that does not fit what the "
+                                          f"learner saw (last step {last_step})", throttle_duration_sec=5.0)
+                return
             self.get_logger().warning(f"collision at step {collision.step} does not follow a known event; "
                                       f"not learnt, resetting the world", throttle_duration_sec=5.0)
             self._reset_world()

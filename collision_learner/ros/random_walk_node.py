@@ -121,6 +121,11 @@ class RandomWalkNode(Node):
         self._decide()
 
     def _on_collision(self, collision) -> None:
+        if self.acted_step is None or collision.step != self.acted_step + 1:
+            self.get_logger().warning(f"ignored a collision at step {collision.step}: it follows none of this "
+                                      f"controller's commands (the last was for step {self.acted_step})",
+                                      throttle_duration_sec=5.0)
+            return
         self._world_timer.cancel()            # the learner resets the world once it has trained
         self._begin_run(collision.step + 1)   # the learner's reset after training starts the next run
         self.current_step = None

@@ -84,10 +84,16 @@ def move_aside(folder):
     path = Path(folder) / FILE_NAME
     if not path.exists():
         return None
-    stem = f"{FILE_NAME}.old-{int(time.time())}"
+    aside = aside_name(path)
+    path.rename(aside)
+    return aside
+
+
+def aside_name(path: Path) -> Path:
+    """``<path>.old-<unix time>``, with -2, -3 ... after it when that name is taken: never an earlier one's."""
+    stem = f"{path.name}.old-{int(time.time())}"
     aside, count = path.with_name(stem), 1
     while aside.exists():
         count += 1
         aside = path.with_name(f"{stem}-{count}")
-    path.rename(aside)
     return aside

@@ -20,6 +20,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from collision_learner.checkpoint import aside_name
 from collision_learner.memory import save_memory
 from collision_learner.model import ModelConfig
 from collision_learner.plots import plot_map, plot_metrics, plot_movements
@@ -140,7 +141,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--iterations", type=_positive, default=50,
                      help="iterations per trial; one iteration = one collision learnt at each speed 1, 2, 3")
     run.add_argument("--seed", type=int, default=0, help="base seed; trial k (from 0) uses seed+k")
-    run.add_argument("--out", default="results", help="output folder (created; files in it are replaced)")
+    run.add_argument("--out", default="results", help=(
+        "output folder; the run is written beside it and moved into place once complete, so a failed run "
+        "never mixes with an earlier one"))
+    run.add_argument("--force", action="store_true",
+                     help="replace an --out that holds an earlier run (it is kept as OUT.old-<time>)")
     run.add_argument("--jobs", type=_non_negative, default=0,
                      help="processes running trials in parallel; the default %(default)s means one per trial, at "
                           "most twice the cores; results do not depend on it")
@@ -186,8 +191,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def specs_from_arguments(arguments) -> list:
-    """TrialSpecs for parsed arguments; raises ValueError (or MapError) naming any bad value."""
+def specs_from_arguments(arguments, out: str = None) -> list:
+    """TrialSpecs for parsed arguments, writing into ``out`` (default ``--out``); raises ValueError (or MapError)
+    naming any bad value."""
     map_spec = MapSpec(arguments.width, arguments.height, arguments.obstacles, arguments.min_size,
                        arguments.max_size, arguments.map_file)
     model = ModelConfig(window_length=arguments.window, max_range=arguments.max_range, hidden_size=arguments.hidden,
@@ -202,7 +208,7 @@ def specs_from_arguments(arguments) -> list:
                       map_seed=arguments.seed + k if arguments.map_per_trial else arguments.seed,
                       map=map_spec, model=model, training=training, iterations=arguments.iterations,
                       eval_steps=arguments.eval_steps, max_moves_per_collision=arguments.max_moves_per_collision,
-                      out=arguments.out, rerun=sink_of(arguments) if k == 0 else None)
+                      out=out or arguments.out, rerun=sink_of(arguments) if k == 0 else None)
             for k in range(arguments.trials)]
 
 
@@ -264,35 +270,51 @@ def summary_lines(trials: list) -> list:
 def main(argv=None) -> int:
     parser = build_parser()
     arguments = parser.parse_args(argv)
+    out = Path(arguments.out)
+    if out.exists() and not out.is_dir():
+        parser.error(f"argument --out: {out} is a file, not a folder")
+    if out.is_dir() and any(out.iterdir()) and not arguments.force:
+        parser.error(f"argument --out: {out} holds an earlier run; give a new folder, or --force to replace it "
+                     f"(the earlier run is kept as {out}.old-<time>)")
+    work = out.with_name(f".{out.name}.partial-{os.getpid()}")     # moved into place once the run is complete
     try:
-        specs = specs_from_arguments(arguments)
+        specs = specs_from_arguments(arguments, str(work))
     except (ValueError, MapError) as error:
         parser.error(str(error))
-    out = Path(arguments.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        work.mkdir(parents=True)
+    except OSError as error:
+        parser.error(f"argument --out: cannot write beside {out}: {error.strerror}")
     grid = specs[0].map.build(specs[0].map_seed)
-    (out / "map.txt").write_text(grid.to_text())
+    (work / "map.txt").write_text(grid.to_text())
     config = {"arguments": vars(arguments), "model": specs[0].model.to_dict(), "training": specs[0].training.to_dict(),
               "map": asdict(specs[0].map)}
 
     def save(trials):
-        write_json({"config": config, "trials": trials}, out / "results.json")
+        write_json({"config": config, "trials": trials}, work / "results.json")
 
     started = time.perf_counter()
     try:
         trials = run_trials(specs, arguments.jobs or min(len(specs), 2 * (os.cpu_count() or 1)), save)
     except KeyboardInterrupt:
-        print(f"\ninterrupted; finished trials are in {out / 'results.json'}", file=sys.stderr)
+        print(f"\ninterrupted; finished trials are in {work / 'results.json'}", file=sys.stderr)
         return 130
     table = table_one(trials, min(arguments.iterations, 50))
     markdown = table_one_markdown(table, min(arguments.iterations, 50))
     write_json({"config": config, "trials": trials,
                 "table1": {metric: [asdict(best) for best in bests] for metric, bests in table.items()},
-                "wall_seconds": time.perf_counter() - started}, out / "results.json")
-    (out / "table1.md").write_text(markdown)
-    plot_movements(trials, out / "fig3_movements.png")
-    plot_metrics(trials, out / "metrics.png")
-    plot_map(grid, out / "map.png", trials[0]["collisions"])
+                "wall_seconds": time.perf_counter() - started}, work / "results.json")
+    (work / "table1.md").write_text(markdown)
+    plot_movements(trials, work / "fig3_movements.png")
+    plot_metrics(trials, work / "metrics.png")
+    plot_map(grid, work / "map.png", trials[0]["collisions"])
+    if out.is_dir() and any(out.iterdir()):
+        aside = aside_name(out)
+        out.rename(aside)
+        print(f"the earlier run in {out} is now {aside}", file=sys.stderr)
+    elif out.is_dir():
+        out.rmdir()
+    work.rename(out)
     print(markdown)
     print("\n".join(summary_lines(trials)))
     print(f"\n{len(trials)} trials in {time.perf_counter() - started:.1f} s; outputs in {out}/")

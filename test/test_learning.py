@@ -198,3 +198,24 @@ def test_map_file_without_start_is_refused(tmp_path, capsys):
         main(["--map", str(tmp_path / "map.txt"), "--out", str(tmp_path / "out")])
     assert "found 0 start cells 'S', expected exactly one" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_run_never_mixes_with_an_earlier_one_in_its_out_folder(tmp_path, capsys):
+    out = tmp_path / "results"
+    arguments = ["--iterations", "1", "--eval-steps", "0", "--jobs", "1", "--out", str(out)]
+    assert main(["--trials", "2", *arguments]) == 0
+    earlier = (out / "results.json").read_text()
+    with pytest.raises(SystemExit) as refused:                 # not over an earlier run without --force
+        main(["--trials", "1", *arguments])
+    assert refused.value.code == 2 and "holds an earlier run; give a new folder, or --force" in capsys.readouterr().err
+    assert (out / "results.json").read_text() == earlier
+    assert main(["--trials", "1", "--force", *arguments]) == 0     # fewer trials: no stale trial_2 in it
+    assert sorted(p.name for p in out.glob("trial_*")) == ["trial_1"]
+    asides = list(tmp_path.glob("results.old-*"))
+    assert len(asides) == 1 and (asides[0] / "results.json").read_text() == earlier
+    assert (asides[0] / "trial_2" / "model.pt").is_file()
+    assert not list(tmp_path.glob(".results.partial-*"))
+    (tmp_path / "a_file").write_text("x")
+    with pytest.raises(SystemExit):
+        main(["--out", str(tmp_path / "a_file")])
+    assert "argument --out: " + str(tmp_path / "a_file") + " is a file, not a folder" in capsys.readouterr().err

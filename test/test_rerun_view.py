@@ -21,9 +21,9 @@ def rows_per_entity(path) -> Counter:
 
 def test_experiment_records_every_step_collision_and_phase(tmp_path):
     recording = tmp_path / "run.rrd"
-    assert main(["--trials", "1", "--iterations", "2", "--eval-steps", "0", "--out", str(tmp_path),
+    assert main(["--trials", "1", "--iterations", "2", "--eval-steps", "0", "--out", str(tmp_path / "out"),
                  "--rerun-save", str(recording)]) == 0
-    records = json.loads((tmp_path / "results.json").read_text())["trials"][0]["collisions"]
+    records = json.loads((tmp_path / "out" / "results.json").read_text())["trials"][0]["collisions"]
     collisions, moves = len(records), records[-1]["moves"]
     rows = rows_per_entity(recording)
     for entity in ("world/uav", "world/heading", "world/ray", "veto/probability"):

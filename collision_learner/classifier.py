@@ -42,6 +42,9 @@ def load_classifier(path) -> CollisionClassifier:
         raise ValueError(f"cannot load classifier from {str(path)!r}: {error}") from None
     if not isinstance(saved, dict) or saved.get("format_version") != FORMAT_VERSION:
         raise ValueError(f"{str(path)!r} is not a collision classifier of format version {FORMAT_VERSION}")
-    classifier = CollisionClassifier(ModelConfig(**saved["config"]))
-    classifier.network.load_state_dict(saved["state_dict"])
+    try:
+        classifier = CollisionClassifier(ModelConfig(**saved["config"]))
+        classifier.network.load_state_dict(saved["state_dict"])
+    except (KeyError, TypeError, ValueError, RuntimeError) as error:   # config and weights that do not agree
+        raise ValueError(f"{str(path)!r} is not a whole collision classifier: {str(error).splitlines()[0]}") from None
     return classifier

@@ -11,6 +11,7 @@ import json
 import multiprocessing
 import os
 import queue
+import signal
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -31,6 +32,9 @@ from collision_learner.training import TrainingConfig
 from uav_grid_sim.grid import GridMap, MapError, generate_map, load_map
 from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.world import World
+
+
+MAX_SEED = 2**32 - 1      # what every generator seeded from it (numpy, torch) takes
 
 
 @dataclass(frozen=True)
@@ -120,6 +124,13 @@ def _integer(text: str, lowest: int, expected: str) -> int:
     return value
 
 
+def _seed(text: str) -> int:
+    value = _integer(text, 0, f"an integer from 0 to {MAX_SEED}")
+    if value > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"expected an integer from 0 to {MAX_SEED}, got {text!r}")
+    return value
+
+
 def _number(text: str) -> float:
     try:
         value = float(text)
@@ -140,7 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--trials", type=_positive, default=3, help="independent trials (the paper ran 3)")
     run.add_argument("--iterations", type=_positive, default=50,
                      help="iterations per trial; one iteration = one collision learnt at each speed 1, 2, 3")
-    run.add_argument("--seed", type=int, default=0, help="base seed; trial k (from 0) uses seed+k")
+    run.add_argument("--seed", type=_seed, default=0, help="base seed; trial k (from 0) uses seed+k")
     run.add_argument("--out", default="results", help=(
         "output folder; the run is written beside it and moved into place once complete, so a failed run "
         "never mixes with an earlier one"))
@@ -204,6 +215,9 @@ def specs_from_arguments(arguments, out: str = None) -> list:
                               fit_margin=arguments.fit_margin, warm_start=not arguments.cold_start,
                               balance_classes=arguments.balance_classes)
     map_spec.build(arguments.seed)  # fail before any work on a map that cannot be built
+    if arguments.seed + arguments.trials - 1 > MAX_SEED:
+        raise ValueError(f"--seed {arguments.seed} with {arguments.trials} trials needs seeds up to "
+                         f"{arguments.seed + arguments.trials - 1}, past {MAX_SEED}")
     return [TrialSpec(trial=k + 1, seed=arguments.seed + k,
                       map_seed=arguments.seed + k if arguments.map_per_trial else arguments.seed,
                       map=map_spec, model=model, training=training, iterations=arguments.iterations,
@@ -241,6 +255,10 @@ def run_trials(specs: list, jobs: int, on_trial_done=lambda trials: None, show_p
             while not progress.empty():
                 bar.update(progress.get())
     return finished
+
+
+def _interrupt(*_) -> None:
+    raise KeyboardInterrupt
 
 
 def write_json(data, path: Path) -> None:
@@ -294,6 +312,7 @@ def main(argv=None) -> int:
         write_json({"config": config, "trials": trials}, work / "results.json")
 
     started = time.perf_counter()
+    signal.signal(signal.SIGTERM, _interrupt)      # kill, docker stop: its pool and manager end with it
     try:
         trials = run_trials(specs, arguments.jobs or min(len(specs), 2 * (os.cpu_count() or 1)), save)
     except KeyboardInterrupt:

@@ -11,7 +11,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Optional
 
-from collision_learner.checkpoint import read_checkpoint, restore, write_checkpoint
+from collision_learner.checkpoint import FILE_NAME, CheckpointError, read_checkpoint, restore, write_checkpoint
 from collision_learner.classifier import CollisionClassifier
 from collision_learner.events import Event, all_events, true_labels
 from collision_learner.labelling import EventLabeller
@@ -110,7 +110,13 @@ class LearnerCore:
         state = read_checkpoint(folder)
         if state is None:
             return False
-        self.restore_run(restore(state, self.trainer, self.memory))
+        try:
+            run = restore(state, self.trainer, self.memory)
+        except (RuntimeError, KeyError, ValueError) as error:      # weights of another shape, a foreign memory
+            raise CheckpointError(f"{Path(folder) / FILE_NAME} was written by a learner of other settings "
+                                  f"({str(error).splitlines()[0]}); start with those settings, or start over "
+                                  f"(fresh:=true, stack --fresh)") from None
+        self.restore_run(run)
         self.veto.model_changed()
         self.metrics = self.evaluate()
         return True

@@ -1,5 +1,7 @@
 """The dynamic dataset: every distinct event the agent experienced, once, with its label."""
 
+import zipfile
+
 import numpy as np
 
 from collision_learner.events import COLLISION, SAFE, Event
@@ -59,6 +61,13 @@ def save_memory(memory: EventMemory, path) -> None:
 
 
 def load_memory(path) -> EventMemory:
-    """A memory saved by ``save_memory`` (trial_<k>/memory.npz, the learner's checkpoint)."""
-    with np.load(path) as saved:
-        return EventMemory.from_arrays(saved["events"], saved["labels"])
+    """A memory saved by ``save_memory`` (trial_<k>/memory.npz, the learner's checkpoint); a file that is not
+    one is a ValueError naming it."""
+    try:
+        with np.load(path, allow_pickle=False) as saved:
+            events, labels = saved["events"], saved["labels"]
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as error:
+        raise ValueError(f"cannot load a memory from {str(path)!r}: {error}") from None
+    if len(events) != len(labels):
+        raise ValueError(f"{str(path)!r} holds {len(events)} events but {len(labels)} labels: not a whole memory")
+    return EventMemory.from_arrays(events, labels)

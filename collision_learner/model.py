@@ -9,6 +9,10 @@ from torch import nn
 from uav_grid_sim.motion import SPEEDS
 
 
+# Every phase evaluates the whole test set; past this size it would stall the loop (docs/design-notes.md).
+MAX_TEST_EVENTS = 1_000_000
+
+
 @dataclass(frozen=True)
 class ModelConfig:
     window_length: int = 3      # n readings per event (the paper's Fig. 1 draws n = 3)
@@ -30,6 +34,12 @@ class ModelConfig:
             raise ValueError(f"threshold must lie strictly between 0 and 1, got {self.threshold!r}")
         if not self.input_scale > 0:
             raise ValueError(f"input_scale must be positive, got {self.input_scale!r}")
+        size = self.max_range ** self.window_length * len(SPEEDS)
+        if size > MAX_TEST_EVENTS:
+            raise ValueError(f"the all-events test set of window_length {self.window_length} and max_range "
+                             f"{self.max_range} would hold {size:,} events ({self.max_range}^{self.window_length} "
+                             f"windows x {len(SPEEDS)} speeds), more than the {MAX_TEST_EVENTS:,} it can evaluate; "
+                             f"lower one of them")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -1,6 +1,8 @@
 """Where a Rerun recording goes, chosen one way for every front end: the ``--rerun-*`` options of ``experiment``
 and ``stack``, and the parameters of the ``rerun_viz`` node."""
 
+import argparse
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -55,11 +57,19 @@ class RerunSink:
         return recording
 
 
+def _new_file(text: str) -> str:
+    """A file path whose folder exists and can be written."""
+    folder = Path(text).resolve().parent
+    if not folder.is_dir() or not os.access(folder, os.W_OK):
+        raise argparse.ArgumentTypeError(f"cannot write {text!r}: no writable folder {str(folder)!r}")
+    return text
+
+
 def add_sink_options(parser, title: str, default_save: str = None) -> None:
     """``--rerun-save/--rerun-spawn/--rerun-connect/--rerun-serve``, one at most; with ``default_save`` the view
     is on by default, saving there, and ``--no-rerun`` turns it off."""
     group = parser.add_argument_group(title).add_mutually_exclusive_group()
-    group.add_argument("--rerun-save", metavar="PATH", default=default_save,
+    group.add_argument("--rerun-save", metavar="PATH", default=default_save, type=_new_file,
                        help="record the run to this .rrd file; open it with: rerun PATH")
     group.add_argument("--rerun-spawn", action="store_true", help="spawn a Rerun viewer and stream to it")
     group.add_argument("--rerun-connect", metavar="URL",

@@ -77,3 +77,11 @@ def test_a_checkpoint_that_cannot_be_written_leaves_the_previous_one_and_no_temp
     with pytest.raises(OSError, match="No space left"):
         write_checkpoint(tmp_path, learner().trainer, EventMemory(), {"collisions": 2})
     assert first.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == [FILE_NAME]
+
+
+def test_a_checkpoint_of_other_model_settings_is_refused_with_what_to_do(tmp_path):
+    from collision_learner.learner import LearnerCore
+    from collision_learner.model import ModelConfig
+    learner().save_checkpoint(tmp_path)
+    with pytest.raises(CheckpointError, match="was written by a learner of other settings .*fresh:=true"):
+        LearnerCore(ModelConfig(hidden_size=7)).resume(tmp_path)

@@ -1,12 +1,18 @@
 import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from collision_learner.classifier import load_classifier
 from collision_learner.events import COLLISION
 from collision_learner.experiment import main
-from collision_learner.memory import EventMemory, load_memory
+from collision_learner.memory import EventMemory, load_memory, save_memory
 from collision_learner.learner import iteration_of
 from collision_learner.policy import ALL_ACTIONS, SafetyVeto, choose_action
 from collision_learner.self_learning import SelfLearner, evaluation_walk
@@ -183,6 +189,12 @@ def test_parallel_trials_give_the_same_numbers_as_sequential(tmp_path):
     (["--learning-rate", "nan"], "argument --learning-rate: expected a finite number, got 'nan'"),
     (["--min-epochs", "9", "--max-epochs", "3"], "min_epochs=9, max_epochs=3"),
     (["--obstacles", "400"], "could place only"),
+    (["--window", "5"], "would hold 9,600,000 events (20^5 windows x 3 speeds), more than the 1,000,000"),
+    (["--seed", "-1"], "argument --seed: expected an integer from 0 to 4294967295, got '-1'"),
+    (["--seed", str(2**40)], f"argument --seed: expected an integer from 0 to 4294967295, got '{2**40}'"),
+    (["--seed", str(2**32 - 1), "--trials", "2"], "needs seeds up to 4294967296, past 4294967295"),
+    (["--rerun-save", "/nonexistent/run.rrd"],
+     "cannot write '/nonexistent/run.rrd': no writable folder '/nonexistent'"),
 ])
 def test_bad_options_are_named_without_a_traceback(arguments, message, capsys):
     with pytest.raises(SystemExit) as exit_:
@@ -219,3 +231,62 @@ def test_a_run_never_mixes_with_an_earlier_one_in_its_out_folder(tmp_path, capsy
     with pytest.raises(SystemExit):
         main(["--out", str(tmp_path / "a_file")])
     assert "argument --out: " + str(tmp_path / "a_file") + " is a file, not a folder" in capsys.readouterr().err
+
+
+def test_a_damaged_memory_or_model_file_is_named_in_one_error(tmp_path):
+    learner, _ = learn(3)
+    save_memory(learner.memory, tmp_path / "memory.npz")
+    events, labels = learner.memory.arrays()
+    (tmp_path / "corrupt.npz").write_bytes((tmp_path / "memory.npz").read_bytes()[:100])
+    np.savez(tmp_path / "short.npz", events=events, labels=labels[:-1])
+    with pytest.raises(ValueError, match="cannot load a memory from .*corrupt.npz"):
+        load_memory(tmp_path / "corrupt.npz")
+    with pytest.raises(ValueError, match=f"short.npz' holds {len(events)} events but {len(events) - 1} labels"):
+        load_memory(tmp_path / "short.npz")
+    learner.classifier.save(tmp_path / "model.pt")
+    saved = torch.load(tmp_path / "model.pt", weights_only=True)
+    saved["config"]["hidden_size"] = 7                        # a config its weights do not fit
+    torch.save(saved, tmp_path / "mismatch.pt")
+    with pytest.raises(ValueError, match="mismatch.pt' is not a whole collision classifier: Error"):
+        load_classifier(tmp_path / "mismatch.pt")
+
+
+def descendants(pid: int) -> set:
+    children = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    found, todo = set(), [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.add(child)
+            todo.append(child)
+    return found
+
+
+def test_sigterm_to_a_parallel_experiment_leaves_no_process_behind(tmp_path):
+    run = subprocess.Popen([sys.executable, "-m", "collision_learner.experiment", "--trials", "2", "--jobs", "2",
+                            "--iterations", "30", "--out", str(tmp_path / "out")],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while len(descendants(run.pid)) < 3 and time.monotonic() < deadline:     # the manager and two workers
+        time.sleep(0.2)
+    time.sleep(2)
+    helpers = descendants(run.pid)
+    assert len(helpers) >= 3, helpers
+    run.send_signal(signal.SIGTERM)
+    _, error = run.communicate(timeout=60)
+    assert "interrupted; finished trials are in" in error and "Traceback" not in error, error
+    def running(pid):          # a zombie has ended; only its parent's reaping is left
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return False
+
+    deadline = time.monotonic() + 15
+    while any(map(running, helpers)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not [pid for pid in helpers if running(pid)], error

@@ -35,8 +35,9 @@ def typestore():
     store = get_typestore(Stores.ROS2_JAZZY)
     try:
         folder = Path(get_package_share_directory(INTERFACES)) / "msg"
-    except PackageNotFoundError:
-        raise RecordingError(f"{INTERFACES} is not installed: source colcon_ws/install/setup.bash") from None
+    except (PackageNotFoundError, OSError):      # OSError: no AMENT_PREFIX_PATH at all
+        raise RecordingError(f"{INTERFACES} is not installed here: source colcon_ws/install/setup.bash, or run "
+                             f"through scripts/ros-env") from None
     types = {}
     for definition in sorted(folder.glob("*.msg")):
         types.update(get_types_from_msg(definition.read_text(), f"{INTERFACES}/msg/{definition.stem}"))

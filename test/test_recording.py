@@ -1,5 +1,6 @@
 """A killed recorder's bag: what it flushed is salvaged into a closed bag, nothing else is touched."""
 
+import math
 import shutil
 import signal
 import subprocess
@@ -104,3 +105,62 @@ def test_a_record_node_killed_with_sigkill_leaves_all_but_its_last_second(tmp_pa
         assert ranges(salvage_bag(tmp_path / "bag")[0]) == [float(r) for r in range(20)]
     finally:
         recorder.stop()
+
+
+def write_run(path, speed: int, actions: list, cell_size: float = 1.0):
+    """A bag of one run of the core world at ``speed`` (a resumed learner's run need not start at 1): the
+    readings, odometry and vetoes grid_sim and the learner publish, and the run's collision if it has one.
+    Returns the events a forward move labelled, in order, with their labels."""
+    from rclpy.serialization import serialize_message
+    from nav_msgs.msg import Odometry
+    from uav_collision_msgs.msg import CollisionEvent, SafetyVeto
+    from collision_learner.ros.recording import BagWriter
+    from uav_grid_sim.grid import generate_map
+    from uav_grid_sim.motion import Action
+    from uav_grid_sim.ros.wire import range_limits, range_metres, step_stamp
+    from uav_grid_sim.runs import ReadingWindow
+    from uav_grid_sim.world import World
+    world, bag, window, labelled = World(generate_map(seed=0), speed=speed), BagWriter(path), ReadingWindow(3), []
+
+    def publish(step):
+        pose, stamp = world.pose, step_stamp(step)
+        low, high = range_limits(pose.heading, cell_size, world.max_range)
+        reading = Range(range=range_metres(world.reading(), pose.heading, cell_size, world.max_range),
+                        min_range=low, max_range=high)
+        reading.header.stamp.sec, reading.header.stamp.nanosec = stamp
+        odom = Odometry()
+        odom.header.stamp = reading.header.stamp
+        odom.pose.pose.position.x, odom.pose.pose.position.y = (pose.x + 0.5) * cell_size, (pose.y + 0.5) * cell_size
+        odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = (math.sin(pose.heading * math.pi / 8),
+                                                                      math.cos(pose.heading * math.pi / 8))
+        for topic, message in (("range", reading), ("odom", odom), ("veto", SafetyVeto(step=step, speed=speed))):
+            bag.write(topic, step, serialize_message(message))
+        window.push(world.reading())
+
+    step = 1
+    publish(step)
+    for action in actions:
+        event = window.event(speed) if window.full else None
+        result = world.step(action)
+        step += 1
+        if action == Action.FORWARD and event is not None:
+            labelled.append((event, int(result.collided)))
+        if result.collided:
+            bag.write("collision", step, serialize_message(CollisionEvent(
+                step=step, x=result.pose.x, y=result.pose.y, heading=result.pose.heading, speed=speed)))
+            break
+        publish(step)
+    bag.close()
+    return labelled
+
+
+def test_replay_takes_each_run_s_speed_from_the_bag_and_checks_the_cell_size(tmp_path):
+    from collision_learner.ros.recording import replay_memory
+    from uav_grid_sim.motion import Action
+    actions = [Action.ROTATE_LEFT] * 8 + [Action.FORWARD] * 3 + [Action.ROTATE_LEFT] + [Action.FORWARD] * 20
+    labelled = write_run(tmp_path / "bag", speed=2, actions=actions)
+    assert labelled and labelled[-1][1] == 1          # safe moves, then the collision, all at speed 2
+    events, labels = replay_memory(tmp_path / "bag", window_length=3).arrays()
+    assert [(tuple(e), label) for e, label in zip(events.tolist(), labels.tolist())] == labelled
+    with pytest.raises(RecordingError, match="was recorded with cells of 1 m, not the cell_size 2"):
+        replay_memory(tmp_path / "bag", window_length=3, cell_size=2.0)

@@ -7,6 +7,7 @@ into a closed bag.
 """
 
 import argparse
+import math
 import os
 import struct
 import sys
@@ -20,8 +21,8 @@ from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 from collision_learner.labelling import EventLabeller
 from collision_learner.memory import EventMemory
 from uav_grid_sim.ros.interface import INTERFACES, TOPICS
-from uav_grid_sim.ros.wire import StepHalves, cells_of, message_step, pose_of
-from uav_grid_sim.runs import speed_for_run
+from uav_grid_sim.motion import Pose
+from uav_grid_sim.ros.wire import StepHalves, cells_of, message_step, pose_of, ray_step
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
@@ -178,17 +179,59 @@ def read_bag(path: Path):
         raise RecordingError(f"cannot read the bag {path}: {error}") from None
 
 
+class _Clocks:
+    """Numbers the simulator's clocks in a bag: a reading whose step goes back is a new (restarted) one."""
+
+    def __init__(self):
+        self.epoch, self._last = 0, None
+
+    def see(self, reading_step: int) -> int:
+        if self._last is not None and reading_step < self._last:
+            self.epoch += 1
+        self._last = reading_step
+        return self.epoch
+
+
+def run_speeds(path: Path) -> dict:
+    """{(clock, step): the speed the learner answered that step's reading for}, from the bag's ``veto``: the
+    speed of every run, a resumed learner's too."""
+    clocks, speeds = _Clocks(), {}
+    for topic, _, message in read_bag(path):
+        if topic == "range":
+            clocks.see(message_step(message))
+        elif topic == "veto":
+            speeds[(clocks.epoch, message.step)] = message.speed
+    return speeds
+
+
 def replay_memory(path: Path, window_length: int, cell_size: float = 1.0) -> EventMemory:
-    """The memory a learner builds from the bag's ``range``, ``odom`` and ``collision``, in bag order; the
-    speed follows the collisions learnt, as the learner's schedule does."""
+    """The memory a learner builds from the bag's ``range``, ``odom`` and ``collision``, in bag order, through
+    the learner's labelling, with the speed the learner itself used at each step (its ``veto``). A bag whose
+    readings were taken with another cell size, or that holds no veto, is a RecordingError."""
+    speeds = run_speeds(path)
+    if not speeds:
+        raise RecordingError(f"the bag {path} holds no veto: the speed of its runs is unknown (was the learner "
+                             f"running, and recorded?)")
     memory = EventMemory()
-    labeller, halves, learnt = EventLabeller(window_length, memory), StepHalves(), 0
+    labeller, halves, clocks, speed = EventLabeller(window_length, memory), StepHalves(), _Clocks(), None
     for topic, _, message in read_bag(path):
         if topic == "collision":
-            learnt += labeller.collision(message.step) is not None
+            labeller.collision(message.step, Pose(message.x, message.y, message.heading), message.speed)
         elif topic in ("range", "odom"):
+            epoch = clocks.see(message_step(message)) if topic == "range" else clocks.epoch
             half = {"reading": message} if topic == "range" else {"odometry": message}
             for number, reading, odom in halves.add(message_step(message), **half):
                 pose = pose_of(odom, cell_size)
-                labeller.step(number, cells_of(reading, pose.heading, cell_size), pose, speed_for_run(learnt))
+                check_cell_size(path, reading, pose.heading, cell_size)
+                speed = speeds.get((epoch, number), speed)
+                if speed is not None:
+                    labeller.step(number, cells_of(reading, pose.heading, cell_size), pose, speed)
     return memory
+
+
+def check_cell_size(path: Path, reading, heading: int, cell_size: float) -> None:
+    """A Range from grid_sim has a min_range of one cell along its heading."""
+    recorded = reading.min_range / ray_step(heading, 1.0)
+    if not math.isclose(recorded, cell_size, rel_tol=1e-4):
+        raise RecordingError(f"the bag {path} was recorded with cells of {recorded:g} m, not the cell_size "
+                             f"{cell_size:g} asked for")

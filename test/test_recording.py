@@ -107,10 +107,11 @@ def test_a_record_node_killed_with_sigkill_leaves_all_but_its_last_second(tmp_pa
         recorder.stop()
 
 
-def write_run(path, speed: int, actions: list, cell_size: float = 1.0):
+def write_run(path, speed: int, actions: list, cell_size: float = 1.0, first_veto: int = 0):
     """A bag of one run of the core world at ``speed`` (a resumed learner's run need not start at 1): the
-    readings, odometry and vetoes grid_sim and the learner publish, and the run's collision if it has one.
-    Returns the events a forward move labelled, in order, with their labels."""
+    readings, odometry and vetoes grid_sim and the learner publish (those before step ``first_veto`` not
+    recorded: a recorder the learner had not yet matched), and the run's collision if it has one. Returns the
+    events a forward move labelled, in order, with their labels."""
     from rclpy.serialization import serialize_message
     from nav_msgs.msg import Odometry
     from uav_collision_msgs.msg import CollisionEvent, SafetyVeto
@@ -134,7 +135,8 @@ def write_run(path, speed: int, actions: list, cell_size: float = 1.0):
         odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = (math.sin(pose.heading * math.pi / 8),
                                                                       math.cos(pose.heading * math.pi / 8))
         for topic, message in (("range", reading), ("odom", odom), ("veto", SafetyVeto(step=step, speed=speed))):
-            bag.write(topic, step, serialize_message(message))
+            if topic != "veto" or step >= first_veto:
+                bag.write(topic, step, serialize_message(message))
         window.push(world.reading())
 
     step = 1
@@ -158,7 +160,7 @@ def test_replay_takes_each_run_s_speed_from_the_bag_and_checks_the_cell_size(tmp
     from collision_learner.ros.recording import replay_memory
     from uav_grid_sim.motion import Action
     actions = [Action.ROTATE_LEFT] * 8 + [Action.FORWARD] * 3 + [Action.ROTATE_LEFT] + [Action.FORWARD] * 20
-    labelled = write_run(tmp_path / "bag", speed=2, actions=actions)
+    labelled = write_run(tmp_path / "bag", speed=2, actions=actions, first_veto=11)
     assert labelled and labelled[-1][1] == 1          # safe moves, then the collision, all at speed 2
     events, labels = replay_memory(tmp_path / "bag", window_length=3).arrays()
     assert [(tuple(e), label) for e, label in zip(events.tolist(), labels.tolist())] == labelled

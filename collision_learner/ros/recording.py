@@ -179,53 +179,41 @@ def read_bag(path: Path):
         raise RecordingError(f"cannot read the bag {path}: {error}") from None
 
 
-class _Clocks:
-    """Numbers the simulator's clocks in a bag: a reading whose step goes back is a new (restarted) one."""
-
-    def __init__(self):
-        self.epoch, self._last = 0, None
-
-    def see(self, reading_step: int) -> int:
-        if self._last is not None and reading_step < self._last:
-            self.epoch += 1
-        self._last = reading_step
-        return self.epoch
-
-
-def run_speeds(path: Path) -> dict:
-    """{(clock, step): the speed the learner answered that step's reading for}, from the bag's ``veto``: the
-    speed of every run, a resumed learner's too."""
-    clocks, speeds = _Clocks(), {}
+def run_speeds(path: Path) -> list:
+    """The speed of each stretch of the bag between two collisions, from the learner's ``veto`` in it (the
+    last one, as a veto of the run before may be received just after its collision); None where none was
+    recorded. The learner's speed changes only after a collision, so a resumed learner's runs come out right
+    even where the first vetoes of the run were not recorded."""
+    speeds = [None]
     for topic, _, message in read_bag(path):
-        if topic == "range":
-            clocks.see(message_step(message))
+        if topic == "collision":
+            speeds.append(None)
         elif topic == "veto":
-            speeds[(clocks.epoch, message.step)] = message.speed
+            speeds[-1] = message.speed
     return speeds
 
 
 def replay_memory(path: Path, window_length: int, cell_size: float = 1.0) -> EventMemory:
     """The memory a learner builds from the bag's ``range``, ``odom`` and ``collision``, in bag order, through
-    the learner's labelling, with the speed the learner itself used at each step (its ``veto``). A bag whose
-    readings were taken with another cell size, or that holds no veto, is a RecordingError."""
+    the learner's labelling, with the speed the learner itself used (its ``veto``). A bag whose readings were
+    taken with another cell size, or that holds no veto, is a RecordingError."""
     speeds = run_speeds(path)
-    if not speeds:
+    if not any(speeds):
         raise RecordingError(f"the bag {path} holds no veto: the speed of its runs is unknown (was the learner "
                              f"running, and recorded?)")
     memory = EventMemory()
-    labeller, halves, clocks, speed = EventLabeller(window_length, memory), StepHalves(), _Clocks(), None
+    labeller, halves, stretch = EventLabeller(window_length, memory), StepHalves(), 0
     for topic, _, message in read_bag(path):
         if topic == "collision":
             labeller.collision(message.step, Pose(message.x, message.y, message.heading), message.speed)
+            stretch += 1
         elif topic in ("range", "odom"):
-            epoch = clocks.see(message_step(message)) if topic == "range" else clocks.epoch
             half = {"reading": message} if topic == "range" else {"odometry": message}
             for number, reading, odom in halves.add(message_step(message), **half):
                 pose = pose_of(odom, cell_size)
                 check_cell_size(path, reading, pose.heading, cell_size)
-                speed = speeds.get((epoch, number), speed)
-                if speed is not None:
-                    labeller.step(number, cells_of(reading, pose.heading, cell_size), pose, speed)
+                if speeds[stretch] is not None:
+                    labeller.step(number, cells_of(reading, pose.heading, cell_size), pose, speeds[stretch])
     return memory
 
 

@@ -105,6 +105,13 @@ def range_reading(cells: int, heading: int, step: int, max_cells: int = 20):
     return reading
 
 
+def assert_nothing_lost(before: dict, after: dict) -> None:
+    """Every event of checkpoint ``before`` is in ``after``, with a label at least as adverse."""
+    kept = dict(zip(map(tuple, after["events"].tolist()), after["labels"].tolist()))
+    for event, label in zip(map(tuple, before["events"].tolist()), before["labels"].tolist()):
+        assert kept.get(event, -1) >= label, f"{event} (label {label}) was lost"
+
+
 def spin_until(node, condition, timeout: float = 20.0) -> bool:
     """Spins ``node`` until ``condition()`` holds or ``timeout`` seconds pass; returns ``condition()``."""
     import rclpy

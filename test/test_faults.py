@@ -14,7 +14,7 @@ from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # 
 
 from collision_learner.checkpoint import read_checkpoint  # noqa: E402
 from collision_learner.events import true_labels  # noqa: E402
-from ros_processes import NodeProcess, range_reading, spin_until  # noqa: E402
+from ros_processes import NodeProcess, assert_nothing_lost, range_reading, spin_until  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
 from uav_grid_sim.ros.node_main import sensor_qos  # noqa: E402
@@ -158,9 +158,7 @@ def test_the_stack_goes_on_after_the_controller_and_the_simulator_are_killed_and
         # the learner trained) the reset after training came from a clock that started over
         assert "no answer from the simulator" in walker.output() or "clock went back" in walker.output()
         after = read_checkpoint(folder)
-        kept = dict(zip(map(tuple, after["events"].tolist()), after["labels"].tolist()))
-        for event, label in zip(map(tuple, before["events"].tolist()), before["labels"].tolist()):
-            assert kept.get(event, -1) >= label              # nothing learnt is lost
+        assert_nothing_lost(before, after)
         assert np.array_equal(after["labels"], true_labels(after["events"]))
     finally:
         for process in (walker, learner, sim):

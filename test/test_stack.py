@@ -26,8 +26,8 @@ from collision_learner.ros.recording import read_bag, replay_memory  # noqa: E40
 from uav_grid_sim.ros.interface import TOPICS  # noqa: E402
 from uav_grid_sim.ros.node_main import available  # noqa: E402
 from collision_learner.self_learning import SelfLearner  # noqa: E402
-from ros_processes import (EXECUTABLES, ROOT, NodeProcess, call_service, range_reading, ros_environment,  # noqa: E402
-                           spin_until)
+from ros_processes import (EXECUTABLES, ROOT, NodeProcess, assert_nothing_lost, call_service,  # noqa: E402
+                           range_reading, ros_environment, spin_until)
 from test_rerun_view import rows_per_entity  # noqa: E402
 from uav_grid_sim.ros.wire import message_step  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
@@ -255,9 +255,7 @@ def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_g
                           and statuses[-1].phase == LearnerStatus.PHASE_GATHERING)
         final = read_checkpoint(folder)
         assert final["run"]["collisions"] == 6
-        kept = dict(zip(map(tuple, final["events"].tolist()), final["labels"].tolist()))
-        for event, label in zip(map(tuple, saved["events"].tolist()), saved["labels"].tolist()):
-            assert event in kept and kept[event] >= label        # nothing learnt before the kill is lost
+        assert_nothing_lost(saved, final)                  # nothing learnt before the kill is lost
     finally:
         for process in (walker, learner, sim):
             process.stop()

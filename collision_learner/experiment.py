@@ -22,7 +22,6 @@ import torch
 from tqdm import tqdm
 
 from collision_learner.checkpoint import aside_name
-from collision_learner.memory import save_memory
 from collision_learner.model import ModelConfig
 from collision_learner.plots import plot_map, plot_metrics, plot_movements
 from collision_learner.rerun_sink import RerunSink, add_sink_options, sink_of
@@ -90,10 +89,7 @@ def run_trial(spec: TrialSpec, progress=None) -> dict:
     finally:
         if learner.view is not None:
             learner.view.close()
-    folder = Path(spec.out) / f"trial_{spec.trial}"
-    folder.mkdir(parents=True, exist_ok=True)
-    learner.classifier.save(folder / "model.pt")
-    save_memory(learner.memory, folder / "memory.npz")
+    learner.export(Path(spec.out) / f"trial_{spec.trial}")
     learning_seconds = time.perf_counter() - started
     walks = [asdict(evaluation_walk(World(grid, spec.model.max_range), learner.classifier, spec.eval_steps,
                                     speed, spec.seed, learner.test_events))

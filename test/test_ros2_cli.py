@@ -146,3 +146,11 @@ def test_ros2_topic_echo_and_hz_of_the_sensor_topics(nodes):
         ros2(environment, "param", "set", "/grid_sim", "step_rate", "0.0")
     rates = [float(rate) for rate in re.findall(r"average rate: ([\d.]+)", output)]
     assert rates and 4.5 < rates[-1] < 5.5, output       # a step-rate simulator streams even with no command
+
+
+def test_a_threshold_out_of_its_open_range_is_refused_at_run_time_as_at_start(nodes):
+    environment, _ = nodes
+    before = ros2(environment, "param", "get", "/learner", "threshold")
+    refused = ros2(environment, "param", "set", "/learner", "threshold", "1.0")
+    assert "Setting parameter failed" in refused and "threshold must lie strictly between 0 and 1" in refused
+    assert ros2(environment, "param", "get", "/learner", "threshold") == before

@@ -99,11 +99,11 @@ class LearnerNode(Node):
         """``threshold`` and ``iterations`` take effect at once; the others are read-only."""
         for parameter in parameters:
             if parameter.name == "threshold":
-                if not 0.0 < parameter.value < 1.0:
-                    return SetParametersResult(
-                        successful=False, reason=f"threshold must lie strictly between 0 and 1, got {parameter.value}")
-                with self._lock:
-                    self.core.set_threshold(parameter.value)
+                try:
+                    with self._lock:
+                        self.core.set_threshold(parameter.value)     # ModelConfig checks it, as at start
+                except ValueError as error:
+                    return SetParametersResult(successful=False, reason=str(error))
             elif parameter.name == "iterations":
                 self.iterations = parameter.value
         return SetParametersResult(successful=True)

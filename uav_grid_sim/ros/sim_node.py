@@ -187,16 +187,14 @@ class GridSimNode(Node):
             self.tf_publisher.publish(self._transforms(odom))
 
     def _transforms(self, odom):
-        from tf2_msgs.msg import TFMessage
         body = TransformStamped(header=odom.header, child_frame_id=odom.child_frame_id)
         body.transform.translation.x = odom.pose.pose.position.x
         body.transform.translation.y = odom.pose.pose.position.y
         body.transform.rotation = odom.pose.pose.orientation
-        return TFMessage(transforms=[body])
+        return self.tf_publisher.msg_type(transforms=[body])
 
     def _static_transforms(self):
         """map -> odom (odometry here is exact) and base_link -> range_sensor (the ray starts at the body)."""
-        from tf2_msgs.msg import TFMessage
         links = [(MAP_FRAME, self.frames["odom"]), (self.frames["base_link"], self.frames["range_sensor"])]
         transforms = []
         for parent, child in links:
@@ -204,7 +202,7 @@ class GridSimNode(Node):
             transform.header.frame_id = parent
             transform.transform.rotation.w = 1.0
             transforms.append(transform)
-        return TFMessage(transforms=transforms)
+        return self.tf_publisher.msg_type(transforms=transforms)     # tf2_msgs/TFMessage, where installed
 
     def _map_message(self) -> OccupancyGrid:
         grid = self.world.grid

@@ -24,6 +24,7 @@ from tqdm import tqdm
 from collision_learner.checkpoint import aside_name
 from collision_learner.model import ModelConfig
 from collision_learner.plots import plot_map, plot_metrics, plot_movements
+from collision_learner.policy import SafetyVeto
 from collision_learner.rerun_sink import RerunSink, add_sink_options, sink_of
 from collision_learner.report import first_perfect_iteration, table_one, table_one_markdown
 from collision_learner.self_learning import DEFAULT_MAX_MOVES_PER_COLLISION, SelfLearner, evaluation_walk
@@ -64,6 +65,7 @@ class TrialSpec:
     max_moves_per_collision: int
     out: str
     rerun: RerunSink = None   # where trial 1's live view goes; None: no view
+    veto_scope: str = "trained"
 
 
 def run_trial(spec: TrialSpec, progress=None) -> dict:
@@ -72,7 +74,7 @@ def run_trial(spec: TrialSpec, progress=None) -> dict:
     started = time.perf_counter()
     grid = spec.map.build(spec.map_seed)
     learner = SelfLearner(World(grid, spec.model.max_range), spec.model, spec.training, spec.seed,
-                          spec.max_moves_per_collision)
+                          spec.max_moves_per_collision, spec.veto_scope)
     if spec.rerun is not None:
         from collision_learner.rerun_view import RunView   # rerun's viewer start-up only when a view is asked for
         learner.view = RunView(spec.rerun.open())
@@ -97,7 +99,7 @@ def run_trial(spec: TrialSpec, progress=None) -> dict:
     for walk in walks:
         walk["forward_share"] = walk["forward_moves"] / walk["steps"]
     return {"trial": spec.trial, "seed": spec.seed, "map_seed": spec.map_seed,
-            "stopped_early": len(records) < spec.iterations * len(SPEEDS),
+            "stopped_early": len(records) < spec.iterations * len(SPEEDS), "moves": learner.moves,
             "first_perfect_iteration": first_perfect_iteration(records),
             "learning_seconds": learning_seconds, "collisions": records, "evaluation": walks}
 
@@ -192,6 +194,11 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a phase stops once every memory event is this far on the right side of 0.5")
     net.add_argument("--balance-classes", action=argparse.BooleanOptionalAction, default=training.balance_classes,
                      help="weigh collision events by the safe/collision ratio of memory in the loss")
+    net.add_argument("--weight-decay", type=_number, default=training.weight_decay,
+                     help="decoupled weight decay (AdamW) per step, times the learning rate; 0: plain Adam")
+    net.add_argument("--veto-scope", choices=SafetyVeto.SCOPES, default="trained", help=(
+        "events the veto judges while gathering: those the model was trained on, or every event in memory (the "
+        "paper's wording, which can freeze the UAV before the first phase); others are explored"))
     net.add_argument("--cold-start", action="store_true",
                      help="re-initialise the network before every training phase instead of continuing from the last")
     add_sink_options(parser, "live view in Rerun (trial 1)")
@@ -209,7 +216,7 @@ def specs_from_arguments(arguments, out: str = None) -> list:
                               min_epochs=arguments.min_epochs, min_steps=arguments.min_steps,
                               max_epochs=arguments.max_epochs,
                               fit_margin=arguments.fit_margin, warm_start=not arguments.cold_start,
-                              balance_classes=arguments.balance_classes)
+                              balance_classes=arguments.balance_classes, weight_decay=arguments.weight_decay)
     map_spec.build(arguments.seed)  # fail before any work on a map that cannot be built
     if arguments.seed + arguments.trials - 1 > MAX_SEED:
         raise ValueError(f"--seed {arguments.seed} with {arguments.trials} trials needs seeds up to "
@@ -218,7 +225,8 @@ def specs_from_arguments(arguments, out: str = None) -> list:
                       map_seed=arguments.seed + k if arguments.map_per_trial else arguments.seed,
                       map=map_spec, model=model, training=training, iterations=arguments.iterations,
                       eval_steps=arguments.eval_steps, max_moves_per_collision=arguments.max_moves_per_collision,
-                      out=out or arguments.out, rerun=sink_of(arguments) if k == 0 else None)
+                      out=out or arguments.out, rerun=sink_of(arguments) if k == 0 else None,
+                      veto_scope=arguments.veto_scope)
             for k in range(arguments.trials)]
 
 

@@ -31,11 +31,12 @@ def iteration_of(collision_number: int) -> int:
 
 class LearnerCore:
     def __init__(self, model_config: ModelConfig = ModelConfig(), training_config: TrainingConfig = TrainingConfig(),
-                 seed: int = 0):
+                 seed: int = 0, veto_scope: str = "trained"):
+        """``veto_scope``: which events the veto judges while gathering (``policy.SafetyVeto``)."""
         self.classifier = CollisionClassifier(model_config, seed)
         self.trainer = Trainer(self.classifier.network, training_config, seed)
         self.memory = EventMemory()
-        self.veto = SafetyVeto(self.classifier, self.memory)
+        self.veto = SafetyVeto(self.classifier, self.memory, scope=veto_scope)
         self.labeller = EventLabeller(model_config.window_length, self.memory)
         self.test_events = all_events(model_config.window_length, model_config.max_range)
         self.test_labels = true_labels(self.test_events)

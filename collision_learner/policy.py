@@ -30,22 +30,38 @@ class VetoDecision:
 
 
 class SafetyVeto:
-    """While gathering, only events in memory are judged (new ones are explored); ``judge_all`` judges every event.
+    """While gathering, only events the model was trained on are judged (the memory at its last training phase,
+    ``scope="trained"``) or, as the paper words it, every event in memory (``scope="known"``); other events are
+    explored. ``judge_all`` judges every event.
+
+    Why "trained" is the default: before any phase, or for an event stored since the last one (safe, or a
+    phase would have followed), the network's answer is noise, and one noisy veto on the event an open space
+    always shows froze the UAV in place for good (docs/design-notes.md).
 
     Answers are cached per event until the model changes, because a walk revisits the same few
     thousand events many times and one batched forward pass is far cheaper than many single ones.
     """
 
-    def __init__(self, classifier: CollisionClassifier, memory: EventMemory, judge_all: bool = False):
+    SCOPES = ("trained", "known")
+
+    def __init__(self, classifier: CollisionClassifier, memory: EventMemory, judge_all: bool = False,
+                 scope: str = "trained"):
+        if scope not in self.SCOPES:
+            raise ValueError(f"the veto's scope must be one of {', '.join(self.SCOPES)}, got {scope!r}")
         self.classifier = classifier
         self.memory = memory
         self.judge_all = judge_all
+        self.scope = scope
         self._probabilities: dict[Event, float] = {}
+        self._trained: frozenset = frozenset()
 
     def model_changed(self) -> None:
-        """Forget cached answers and pre-compute those for every event in memory in one batch."""
+        """The model was trained on the memory as it is now: forget cached answers and pre-compute those for
+        every event in memory in one batch."""
         self._probabilities.clear()
-        self.precompute(self.memory.arrays()[0])
+        events = self.memory.arrays()[0]
+        self.precompute(events)
+        self._trained = frozenset(map(tuple, events.tolist()))
 
     def precompute(self, events: np.ndarray) -> None:
         """Cache the model's answers for these (N, n+1) events in one batched forward pass."""
@@ -63,8 +79,9 @@ class SafetyVeto:
     def decide(self, event: Event) -> VetoDecision:
         """An event the model cannot judge (readings out of range, a speed it does not know) is vetoed."""
         known = event in self.memory
-        if not (known or self.judge_all):
-            return VetoDecision(False, float("nan"), False)
+        judged = event in self._trained if self.scope == "trained" else known
+        if not (judged or self.judge_all):
+            return VetoDecision(False, float("nan"), known)
         try:
             probability = self.probability(event)
         except ValueError:

@@ -47,11 +47,11 @@ class SelfLearner(LearnerCore):
 
     def __init__(self, world: World, model_config: ModelConfig = ModelConfig(),
                  training_config: TrainingConfig = TrainingConfig(), seed: int = 0,
-                 max_moves_per_collision: int = DEFAULT_MAX_MOVES_PER_COLLISION):
+                 max_moves_per_collision: int = DEFAULT_MAX_MOVES_PER_COLLISION, veto_scope: str = "trained"):
         if world.max_range != model_config.max_range:
             raise ValueError(f"the world's max_range ({world.max_range}) differs from the model's "
                              f"({model_config.max_range})")
-        super().__init__(model_config, training_config, seed)
+        super().__init__(model_config, training_config, seed, veto_scope)
         self.world = world
         self.rng = np.random.default_rng(seed)
         self.max_moves_per_collision = max_moves_per_collision

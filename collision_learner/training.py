@@ -23,14 +23,18 @@ from collision_learner.model import CollisionLSTM, scale_events
 class TrainingConfig:
     learning_rate: float = 0.001
     batch_size: int = 128
-    min_epochs: int = 40
-    min_steps: int = 160        # 0: no step budget, min_epochs alone
+    min_epochs: int = 30
+    min_steps: int = 120        # 0: no step budget, min_epochs alone
     max_epochs: int = 300
     fit_margin: float = 0.2
     warm_start: bool = True
     # Weigh collisions by safe/collision events in memory: collisions are the rare class (~1 in 8),
     # and the events wrongly called safe are what the veto must not miss.
     balance_classes: bool = True
+    # Decoupled (AdamW) decay of every weight, per step, times the learning rate (0 is the paper's plain Adam):
+    # it keeps the network from leaning on older readings that one map's experience happens to correlate with
+    # the outcome (docs/design-notes.md).
+    weight_decay: float = 0.3
 
     def __post_init__(self):
         if not self.learning_rate > 0:
@@ -44,6 +48,8 @@ class TrainingConfig:
                              f"got min_epochs={self.min_epochs!r}, max_epochs={self.max_epochs!r}")
         if not 0.0 <= self.fit_margin < 0.5:
             raise ValueError(f"fit_margin must lie in [0, 0.5), got {self.fit_margin!r}")
+        if not 0.0 <= self.weight_decay < 1.0 / self.learning_rate:
+            raise ValueError(f"weight_decay must lie in [0, 1/learning_rate), got {self.weight_decay!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -63,9 +69,10 @@ class Adam:
     Not torch.optim.Adam: building any torch.optim optimiser imports torch._dynamo, which slows every learner
     start (docs/design-notes.md); the foreach updates keep a step as cheap as torch's own."""
 
-    def __init__(self, parameters, learning_rate: float, betas=(0.9, 0.999), eps: float = 1e-8):
+    def __init__(self, parameters, learning_rate: float, betas=(0.9, 0.999), eps: float = 1e-8,
+                 weight_decay: float = 0.0):
         self.parameters = list(parameters)
-        self.learning_rate, self.betas, self.eps = learning_rate, betas, eps
+        self.learning_rate, self.betas, self.eps, self.weight_decay = learning_rate, betas, eps, weight_decay
         self.steps = 0
         self.first_moments = [torch.zeros_like(p) for p in self.parameters]
         self.second_moments = [torch.zeros_like(p) for p in self.parameters]
@@ -90,6 +97,8 @@ class Adam:
         self.steps += 1
         beta1, beta2 = self.betas
         gradients = [p.grad for p in self.parameters]
+        if self.weight_decay:
+            torch._foreach_mul_(self.parameters, 1 - self.learning_rate * self.weight_decay)
         torch._foreach_lerp_(self.first_moments, gradients, 1 - beta1)
         torch._foreach_mul_(self.second_moments, beta2)
         torch._foreach_addcmul_(self.second_moments, gradients, gradients, 1 - beta2)
@@ -119,7 +128,7 @@ class Trainer:
         self._generator.set_state(state["generator"])
 
     def _new_optimizer(self) -> Adam:
-        return Adam(self.network.parameters(), self.config.learning_rate)
+        return Adam(self.network.parameters(), self.config.learning_rate, weight_decay=self.config.weight_decay)
 
     def _loss_for(self, targets: torch.Tensor) -> nn.BCEWithLogitsLoss:
         """Binary cross-entropy; with balance_classes, collisions weigh safe/collision times more in this memory."""

@@ -18,6 +18,7 @@ from ros_processes import NodeProcess, assert_nothing_lost, range_reading, spin_
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
 from uav_grid_sim.ros.node_main import sensor_qos  # noqa: E402
+from uav_grid_sim.ros.wire import message_step  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
 WINDOW = 3
@@ -176,12 +177,85 @@ def test_a_fake_collision_from_a_second_publisher_stalls_nothing(tmp_path, domai
     walker = NodeProcess("random_walk", environment)
     try:
         assert spin_until(node, lambda: statuses and statuses[-1].collisions >= 1), learner.output()
-        learnt = statuses[-1].collisions
-        for _ in range(3):
+        def received_by_both() -> bool:
+            return all("ignored a collision at step 1000000000" in process.output() for process in (walker, learner))
+
+        for _ in range(10):          # again until both got one: once, under load, the first ones never arrived
             fakes.publish(CollisionEvent(step=10**9, x=0, y=0, heading=0, speed=1))
+            if spin_until(node, received_by_both, timeout=1.0):
+                break
+        assert received_by_both(), walker.output() + learner.output()
+        learnt = statuses[-1].collisions
         assert spin_until(node, lambda: statuses[-1].collisions >= learnt + 2, timeout=60), walker.output()
-        walker.wait_for_output("ignored a collision at step 1000000000")
         learner.wait_for_output("ignored a collision at step 1000000000 that does not fit what the learner saw")
     finally:
         for process in (walker, learner, sim):
+            assert process.stop() == 0, process.output()
+
+
+def is_forward(command) -> bool:
+    return command.linear.x > 0
+
+
+def test_vetoes_are_obeyed_only_from_the_learner_and_other_publishers_are_named(tmp_path, domain_node):
+    """A second node answering every reading with "forward is safe" used to be obeyed."""
+    environment, node = domain_node
+    statuses, commands = [], []
+    node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
+    node.create_subscription(Twist, "cmd_vel", commands.append, 1000)
+    sim = NodeProcess("grid_sim", environment)
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}")
+    walker = NodeProcess("random_walk", environment)
+    try:
+        assert spin_until(node, lambda: sum(map(is_forward, commands)) >= 5), walker.output()
+        fake_vetoes = node.create_publisher(SafetyVeto, "veto", 10)
+        strangers = [node.create_publisher(CollisionEvent, "collision", 10),
+                     node.create_publisher(Twist, "cmd_vel", 10)]
+
+        def allow_forward(reading):
+            fake_vetoes.publish(SafetyVeto(header=reading.header, step=message_step(reading), veto=False, speed=1))
+        fake_answers = node.create_subscription(Range, "range", allow_forward, sensor_qos(10))
+        for topic in ("veto", "collision", "cmd_vel"):
+            walker.wait_for_output(f"/test_probe now publishing on {topic}")
+        sent = len(commands)
+        assert spin_until(node, lambda: len(commands) >= sent + 150), walker.output()
+        assert not any(map(is_forward, commands[sent:])), "forward moves while a stranger published vetoes"
+        for entity in (fake_answers, fake_vetoes, *strangers):
+            node.destroy_subscription(entity) if entity is fake_answers else node.destroy_publisher(entity)
+        walker.wait_for_output("only the expected nodes publish on veto again")
+        sent = len(commands)
+        assert spin_until(node, lambda: sum(map(is_forward, commands[sent:])) >= 5), walker.output()
+    finally:
+        for process in (walker, learner, sim):
+            assert process.stop() == 0, process.output()
+
+
+def test_a_reset_that_never_comes_after_a_collision_is_given_by_the_controller_unless_the_learner_finished(
+        domain_node):
+    """The learner's reset after its phase can be lost (a simulator restarted under it): the controller used to
+    wait for it for ever. This test plays the learner: it allows every forward move and never resets."""
+    environment, node = domain_node
+    commands, collisions = [], []
+    node.create_subscription(Twist, "cmd_vel", commands.append, 1000)
+    node.create_subscription(CollisionEvent, "collision", collisions.append, 10)
+    node.create_subscription(Odometry, "odom", lambda odom: None, sensor_qos(10))
+    vetoes = node.create_publisher(SafetyVeto, "veto", 10)
+    node.create_subscription(Range, "range", lambda reading: vetoes.publish(
+        SafetyVeto(header=reading.header, step=message_step(reading), veto=False, speed=1)), sensor_qos(10))
+    status_publisher = node.create_publisher(LearnerStatus, "learner/status", 10)
+    status = LearnerStatus(phase=LearnerStatus.PHASE_GATHERING, finished=True)
+    node.create_timer(0.2, lambda: status_publisher.publish(status))
+    sim = NodeProcess("grid_sim", environment)
+    walker = NodeProcess("random_walk", environment, "-p", "learner_node:=/test_probe", "-p", "world_timeout:=1.0")
+    try:
+        assert spin_until(node, lambda: collisions, timeout=30), walker.output()
+        spin_until(node, lambda: False, timeout=3.0)
+        sent = len(commands)
+        spin_until(node, lambda: False, timeout=3.0)
+        assert len(commands) == sent, "the controller moved on after the learner said it had finished"
+        status.finished = False
+        assert spin_until(node, lambda: len(commands) > sent + 10), walker.output()
+        assert "no answer from the simulator in 1.0 s: starting a new run" in walker.output()
+    finally:
+        for process in (walker, sim):
             assert process.stop() == 0, process.output()

@@ -89,18 +89,50 @@ def test_step_budget_ends_the_minimum_before_min_epochs():
     assert epochs_only.train(events, labels).epochs == 40
 
 
-def test_veto_judges_only_known_events_while_gathering():
+def test_weight_decay_shrinks_weights_the_loss_does_not_hold_up():
+    from collision_learner.training import Adam
+    weight = torch.ones(3, requires_grad=True)
+    weight.grad = torch.zeros(3)
+    Adam([weight], learning_rate=0.01, weight_decay=0.5).step()
+    assert torch.allclose(weight, torch.full((3,), 1 - 0.01 * 0.5))
+    plain = torch.ones(3, requires_grad=True)
+    plain.grad = torch.zeros(3)
+    Adam([plain], learning_rate=0.01).step()
+    assert torch.equal(plain, torch.ones(3))
+
+
+def test_veto_judges_only_the_events_it_was_trained_on_while_gathering():
     learner, _ = learn(3)
     known = next(e for e, in zip(map(tuple, learner.memory.arrays()[0].tolist())) if learner.memory.label(e))
     unknown = (20, 20, 1, 1)
     assert unknown not in learner.memory
     assert learner.veto.decide(known).veto and learner.veto.decide(known).known
     assert not learner.veto.decide(unknown).veto and np.isnan(learner.veto.decide(unknown).probability)
-    judge_all = SafetyVeto(learner.classifier, learner.memory, judge_all=True).decide(unknown)
-    assert judge_all.probability == pytest.approx(learner.classifier.predict_proba(np.array([unknown]))[0])
+    learner.memory.store(unknown, 0)          # stored since the last phase: explored, not judged...
+    decision = learner.veto.decide(unknown)
+    assert decision.known and not decision.veto and np.isnan(decision.probability)
+    as_the_paper = SafetyVeto(learner.classifier, learner.memory, scope="known").decide(unknown)
+    assert as_the_paper.probability == pytest.approx(learner.classifier.predict_proba(np.array([unknown]))[0])
+    learner.veto.model_changed()              # ...until the model is trained on it
+    assert not np.isnan(learner.veto.decide(unknown).probability)
+    judge_all = SafetyVeto(learner.classifier, learner.memory, judge_all=True).decide((20, 20, 2, 1))
+    assert judge_all.probability == pytest.approx(learner.classifier.predict_proba(np.array([(20, 20, 2, 1)]))[0])
     rng = np.random.default_rng(0)
     assert {choose_action(True, rng) for _ in range(200)} == set(ROTATIONS)
     assert {choose_action(False, rng) for _ in range(200)} == set(ALL_ACTIONS)
+    with pytest.raises(ValueError, match="scope must be one of trained, known, got 'all'"):
+        SafetyVeto(learner.classifier, learner.memory, scope="all")
+
+
+def test_an_untrained_network_on_an_open_map_still_learns():
+    """In open space every heading reads (20, 20, 20). The untrained network of seed 0 calls that event a
+    collision (p = 0.59), so judging it once it is in memory froze the UAV, turning in place for good."""
+    grid = generate_map(61, 61, obstacle_count=0)
+    frozen = SelfLearner(World(grid), seed=0, max_moves_per_collision=5_000, veto_scope="known")
+    assert frozen.classifier.predict_proba(np.array([(20, 20, 20, 1)]))[0] > 0.5
+    assert frozen.learn_next_collision() is None
+    learner = SelfLearner(World(grid), seed=0, max_moves_per_collision=5_000)
+    assert [learner.learn_next_collision().speed for _ in range(3)] == [1, 2, 3]
 
 
 def test_the_core_refuses_a_reading_its_model_cannot_take_and_stores_nothing_of_it():
@@ -193,6 +225,8 @@ def test_parallel_trials_give_the_same_numbers_as_sequential(tmp_path):
     (["--seed", "-1"], "argument --seed: expected an integer from 0 to 4294967295, got '-1'"),
     (["--seed", str(2**40)], f"argument --seed: expected an integer from 0 to 4294967295, got '{2**40}'"),
     (["--seed", str(2**32 - 1), "--trials", "2"], "needs seeds up to 4294967296, past 4294967295"),
+    (["--weight-decay", "-1"], "weight_decay must lie in [0, 1/learning_rate), got -1.0"),
+    (["--veto-scope", "all"], "argument --veto-scope: invalid choice: 'all' (choose from 'trained', 'known')"),
     (["--rerun-save", "/nonexistent/run.rrd"],
      "cannot write '/nonexistent/run.rrd': no writable folder '/nonexistent'"),
 ])

@@ -31,7 +31,7 @@ def test_the_filter_passes_turns_and_only_the_forward_moves_the_veto_allows(doma
     commands = node.create_publisher(Twist, "cmd_vel_in", 10)
     passed = []
     node.create_subscription(Twist, "cmd_vel", passed.append, 10)
-    safety = NodeProcess("safety_filter", environment)
+    safety = NodeProcess("safety_filter", environment, "-p", "learner_node:=/test_probe")
 
     def settle():
         spin_until(node, lambda: False, timeout=0.4)       # what was published reaches the filter first
@@ -59,11 +59,23 @@ def test_the_filter_passes_turns_and_only_the_forward_moves_the_veto_allows(doma
         settle()
         send(forward(1))                          # vetoed: dropped
         send(RIGHT)
-        assert spin_until(node, lambda: len(passed) >= 3, timeout=5)
+        intruder = rclpy.create_node("intruder")
+        intruder.create_publisher(SafetyVeto, "veto", 10)
+        safety.wait_for_output("/intruder now publishing on veto")
+        vetoes.publish(SafetyVeto(step=6, veto=False, speed=1))
+        spin_until(node, lambda: False, timeout=2.5)        # past the throttle of the drops logged above
+        send(forward(1))                          # allowed, but not only the learner publishes vetoes: dropped
+        intruder.destroy_node()
+        safety.wait_for_output("only the expected nodes publish on veto again")
+        vetoes.publish(SafetyVeto(step=6, veto=False, speed=1))
+        settle()
+        send(forward(1))                          # passes again
+        assert spin_until(node, lambda: len(passed) >= 4, timeout=5)
         spin_until(node, lambda: False, timeout=0.5)
         assert [(t.linear.x, round(t.angular.z, 4)) for t in passed] == [
-            (0.0, round(math.pi / 4, 4)), (1.0, 0.0), (0.0, round(-math.pi / 4, 4))]
+            (0.0, round(math.pi / 4, 4)), (1.0, 0.0), (0.0, round(-math.pi / 4, 4)), (1.0, 0.0)]
         safety.wait_for_output("dropped a forward move: no veto yet for the reading of step 5")
+        safety.wait_for_output("dropped a forward move: /intruder publish vetoes besides /test_probe")
     finally:
         assert safety.stop() == 0, safety.output()
 

@@ -97,7 +97,7 @@ def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path, dom
     node.create_subscription(Range, "range", answer_the_previous_step, 10)
     node.create_subscription(Odometry, "odom", lambda odom: None, 10)      # the controller waits for a learner
     sim = NodeProcess("grid_sim", environment)
-    walker = NodeProcess("random_walk", environment, "-p", "veto_timeout:=0.05")
+    walker = NodeProcess("random_walk", environment, "-p", "veto_timeout:=0.05", "-p", "learner_node:=/test_probe")
     try:
         deadline = time.monotonic() + 30
         while len(commands) < 20 and time.monotonic() < deadline:
@@ -354,8 +354,24 @@ def test_a_checkpoint_that_cannot_be_written_stops_the_learner_and_the_stack_wit
     assert blocker.read_text() == "a file where the checkpoint folder should be"
 
 
+def test_on_an_open_map_the_stack_learns_and_says_what_happens_between_collisions(tmp_path):
+    """An open 81 x 81 map: the start sees nothing in any heading, and the untrained network calls that event a
+    collision. The walk goes on all the same, and a quiet stretch is reported, not silent."""
+    params = tmp_path / "stack.yaml"
+    params.write_text((ROOT / "config" / "stack.yaml").read_text().replace(
+        "    width: 25\n    height: 25\n    obstacle_count: 8\n",
+        "    width: 81\n    height: 81\n    obstacle_count: 0\n"))
+    run = subprocess.run([str(EXECUTABLES / "stack"), "--no-rerun", "--iterations", "1", "--progress-every", "0.5",
+                          "--params-file", str(params), "--checkpoint-dir", str(tmp_path / "checkpoint")],
+                         env=ros_environment(tmp_path / "log"), capture_output=True, text=True, timeout=240)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "iteration   1  collisions    3" in run.stdout, run.stdout
+    assert "no collision learnt in" in run.stdout and "new safe events" in run.stdout, run.stdout
+
+
 @pytest.mark.parametrize("arguments, message", [
     (["--iterations", "0"], "argument --iterations: expected a positive integer, got 0"),
+    (["--progress-every", "nan"], "argument --progress-every: expected a positive number of seconds, got nan"),
     (["--params-file", "/nonexistent.yaml"], "argument --params-file: no such file '/nonexistent.yaml'"),
     (["--record", "."], "argument --record: '.' exists already; bags are never overwritten"),
     (["--no-rerun", "--rerun-spawn"], "not allowed with argument"),

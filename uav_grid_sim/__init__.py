@@ -1,13 +1,8 @@
-"""The grid world of the paper: map, obstacles, range sensor, UAV motion and runs, in plain Python.
+"""The grid world of the paper: map, obstacles, range sensor, UAV motion and runs, in plain Python
+(``grid``, ``motion``, ``sensor``, ``world``, ``runs``).
 
 Adapters around it: ``uav_grid_sim.gym`` (the Gymnasium environment) and ``uav_grid_sim.ros`` (the
-``grid_sim`` node, the wire format and what every node of the stack shares); only the latter imports ROS."""
+``grid_sim`` node, the wire format and what every node of the stack shares); only the latter imports ROS.
 
-from uav_grid_sim.grid import GridMap, MapError, generate_map, load_map, parse_map
-from uav_grid_sim.motion import Action, HEADING_NAMES, Pose
-from uav_grid_sim.world import StepResult, World
-
-__all__ = [
-    "Action", "GridMap", "HEADING_NAMES", "MapError", "Pose", "StepResult", "World",
-    "generate_map", "load_map", "parse_map",
-]
+No imports here: every executable's entry point lives under this package and must catch Ctrl-C before numpy
+or anything heavy loads (``uav_grid_sim.ros.entry``)."""

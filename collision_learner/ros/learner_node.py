@@ -61,8 +61,14 @@ class LearnerNode(Node):
             fit_margin=declare(self, "fit_margin", training_defaults.fit_margin,
                                "margin that counts memory as fitted", low=0.0, high=0.5),
             balance_classes=declare(self, "balance_classes", training_defaults.balance_classes,
-                                    "weigh collisions by the safe/collision ratio of memory"))
+                                    "weigh collisions by the safe/collision ratio of memory"),
+            weight_decay=declare(self, "weight_decay", training_defaults.weight_decay,
+                                 "decoupled weight decay (AdamW) per step, times the learning rate", low=0.0,
+                                 high=1000.0))
         seed = declare(self, "seed", 0, "seed of the weight initialisation and batch order", low=0, high=2**31 - 1)
+        veto_scope = declare(self, "veto_scope", "trained", (
+            "events the veto judges while gathering: 'trained' (those the model was trained on) or 'known' (every "
+            "event in memory, the paper's wording); others are explored"))
         self.iterations = declare(self, "iterations", 0, (
             "after this many iterations the learner stops resetting the world, so the run ends there (0: never)"),
             low=0, high=1_000_000, read_only=False)
@@ -72,7 +78,7 @@ class LearnerNode(Node):
             "model.pt and memory.npz that learner/save writes")))
         fresh = declare(self, "fresh", False, "start over: move an existing checkpoint.pt aside instead of resuming")
 
-        self.core = LearnerCore(model, training, seed)
+        self.core = LearnerCore(model, training, seed, veto_scope)
         resumed = self._resume(fresh)
         self._lock = threading.Lock()          # memory, window and model against the training thread
         self._training = self._after_collision = False
@@ -212,9 +218,11 @@ class LearnerNode(Node):
                 return
             self._training = False
         self.publish_status()
-        collisions = self.core.collisions
-        if self._after_collision and not (self.iterations and collisions >= self.iterations * len(SPEEDS)):
+        if self._after_collision and not self._finished():
             self._reset_world()
+
+    def _finished(self) -> bool:
+        return bool(self.iterations) and self.core.collisions >= self.iterations * len(SPEEDS)
 
     def _on_retrain(self, request, response):
         if self._training or not len(self.core.memory):
@@ -243,7 +251,7 @@ class LearnerNode(Node):
             report, metrics = core.last_report, core.metrics
             status = LearnerStatus(
                 phase=LearnerStatus.PHASE_TRAINING if self._training else LearnerStatus.PHASE_GATHERING,
-                iteration=core.iteration, collisions=core.collisions, speed=core.speed,
+                iteration=core.iteration, collisions=core.collisions, speed=core.speed, finished=self._finished(),
                 safe_events=core.memory.safe_count, collision_events=core.memory.collision_count,
                 last_loss=report.loss if report else float("nan"),
                 last_training_seconds=report.seconds if report else float("nan"))

@@ -7,7 +7,12 @@ at the speed the veto answered for (the learner keeps the schedule 1 -> 2 -> 3, 
 so a restarted learner and the controller cannot disagree). It starts the first run itself
 (``reset``) once the learner is listening, and again when the simulator stops answering (killed, then
 restarted: ``world_timeout``); after a collision it waits, publishing nothing, until the learner has
-trained and reset the world.
+trained and reset the world (and resets it itself if, the phase over, no reading comes within
+``world_timeout``, unless the learner says it has finished).
+
+Vetoes are obeyed only from the node ``learner_node``: while any other node publishes on ``veto``, forward
+is forbidden; other publishers on ``collision`` and ``cmd_vel`` are named in a warning. Without DDS
+security the graph's node names are all there is to go by (docs/faults.md says what this does not stop).
 """
 
 import sys
@@ -16,10 +21,13 @@ import numpy as np
 from geometry_msgs.msg import Twist
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from uav_collision_msgs.msg import LearnerStatus
 from uav_collision_msgs.srv import Reset
 
 from collision_learner.policy import choose_action
+from collision_learner.ros.publisher_watch import PublisherWatch, declare_learner_node, full_name
 from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Action
+from uav_grid_sim.ros.interface import TOPICS
 from uav_grid_sim.ros.node_main import client, declare, publisher, run_node, steady_timer, subscription
 from uav_grid_sim.ros.wire import Command, fill_twist, message_step
 
@@ -36,7 +44,9 @@ class RandomWalkNode(Node):
             "seconds without a reading after a command or a reset before the simulator counts as gone and a "
             "new run starts (more than a step period of grid_sim's step_rate)"), low=0.001, high=3600.0,
             read_only=False)
+        self.learner_name = declare_learner_node(self)
         self.rng = np.random.default_rng(seed)
+        self.awaiting_reset = False     # after a collision, until the next run's first reading
         self.run_start_step = None      # readings before this step belong to an earlier run
         self.turns_left = 0
         self.current_step = None
@@ -55,6 +65,9 @@ class RandomWalkNode(Node):
         self._timeout_timer = steady_timer(self, self.veto_timeout, self._on_veto_timeout, autostart=False)
         self._world_timer = steady_timer(self, self.world_timeout, self._on_world_silent, autostart=False)
         self.add_on_set_parameters_callback(self._on_parameters)
+        self.watch = PublisherWatch(self, {
+            "veto": {self.learner_name}, "cmd_vel": {self.get_fully_qualified_name()},
+            "collision": {full_name(self, name) for name in TOPICS["collision"].publishers}}, self.learner_name)
 
     def _on_parameters(self, parameters) -> SetParametersResult:
         """The timeouts take effect at once (their ranges are in their descriptors); the others are read-only."""
@@ -68,10 +81,19 @@ class RandomWalkNode(Node):
         return SetParametersResult(successful=True)
 
     def _on_status(self, status) -> None:
+        """After a collision, the learner's phase over and no reading of the next run yet: the reset the learner
+        sent may have been lost (a simulator restarted under it), so the world watchdog runs again."""
         self.learner_seen = True
+        if not self.awaiting_reset:
+            return
+        if status.phase == LearnerStatus.PHASE_TRAINING or status.finished:
+            self._world_timer.cancel()
+        elif self._world_timer.is_canceled():
+            self._world_timer.reset()
 
     def _start_when_learner_listens(self) -> None:
-        if not (self.learner_seen and self.reset_client.service_is_ready() and self.count_subscribers("range") >= 2
+        if not (self.learner_seen and self.watch.obeyed("veto") and self.reset_client.service_is_ready()
+                and self.count_subscribers("range") >= 2
                 and self.count_subscribers("odom") >= 1):
             return
         self._start_timer.cancel()
@@ -84,6 +106,7 @@ class RandomWalkNode(Node):
         start with a new clock, and a request sent before it came is lost). Start a new run with it."""
         self._world_timer.cancel()
         self._timeout_timer.cancel()
+        self.awaiting_reset = False
         self.get_logger().warning(f"no answer from the simulator in {self.world_timeout} s: starting a new run")
         self.run_start_step = self.current_step = self.latest_step = self.acted_step = self._reset_future = None
         self.vetoes.clear()
@@ -113,6 +136,7 @@ class RandomWalkNode(Node):
         self.latest_step = step
         if self.run_start_step is not None and step >= self.run_start_step:
             self._world_timer.cancel()
+            self.awaiting_reset = False
             self.current_step = step
             self._decide()
 
@@ -127,6 +151,7 @@ class RandomWalkNode(Node):
                                       throttle_duration_sec=5.0)
             return
         self._world_timer.cancel()            # the learner resets the world once it has trained
+        self.awaiting_reset = True
         self._begin_run(collision.step + 1)   # the learner's reset after training starts the next run
         self.current_step = None
 
@@ -145,7 +170,7 @@ class RandomWalkNode(Node):
         if unusable:
             self.get_logger().warning(f"veto for step {step} allows forward at speed {veto.speed}, not 1, 2 or 3: "
                                       f"not moving forward")
-        self._act(veto.veto or unusable, step, veto.speed)
+        self._act(veto.veto or unusable or not self.watch.obeyed("veto"), step, veto.speed)
 
     def _on_veto_timeout(self) -> None:
         self._timeout_timer.cancel()

@@ -4,14 +4,15 @@ Takes ``cmd_vel_in`` from any controller (a planner, a script, a joystick, ``tel
 command to ``cmd_vel``, except a forward move that the learner's veto for the current reading does not allow:
 that one is dropped and logged (throttled). A forward move is allowed only by a veto that answers the latest
 ``range`` reading, says "not vetoed" and is for the speed of the move; no answer yet counts as a veto, so the
-filter fails safe. Turns always pass, and so does a message that is not one action (grid_sim refuses it with
-its own error).
+filter fails safe, and so does a veto while a node other than ``learner_node`` publishes on ``veto``. Turns
+always pass, and so does a message that is not one action (grid_sim refuses it with its own error).
 """
 
 import sys
 
 from rclpy.node import Node
 
+from collision_learner.ros.publisher_watch import PublisherWatch, declare_learner_node
 from uav_grid_sim.motion import Action
 from uav_grid_sim.ros.node_main import declare, publisher, run_node, subscription
 from uav_grid_sim.ros.wire import CommandError, decode_twist, message_step
@@ -30,6 +31,8 @@ class SafetyFilterNode(Node):
         subscription(self, "cmd_vel_in", self._on_command)
         subscription(self, "range", self._on_range)
         subscription(self, "veto", self._on_veto)
+        learner = declare_learner_node(self)
+        self.watch = PublisherWatch(self, {"veto": {learner}, "cmd_vel": {self.get_fully_qualified_name()}}, learner)
 
     def _on_range(self, reading) -> None:
         self.latest_step = message_step(reading)
@@ -44,6 +47,10 @@ class SafetyFilterNode(Node):
             return "no reading yet"
         if veto is None or veto.step != self.latest_step:
             return f"no veto yet for the reading of step {self.latest_step}"
+        if not self.watch.obeyed("veto"):
+            strangers = ", ".join(self.watch.strangers["veto"])
+            return f"{strangers} publish vetoes besides {self.watch.learner}" if strangers else \
+                f"{self.watch.learner} is not yet seen publishing the vetoes"
         if veto.veto:
             return f"the learner vetoes forward at step {veto.step} (collision probability " \
                    f"{veto.collision_probability:.2f})"

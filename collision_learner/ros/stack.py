@@ -42,6 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--fresh", action="store_true",
                         help="start over; an existing checkpoint.pt is moved aside, never deleted")
     add_sink_options(parser, "live view in Rerun (a fourth node, rerun_viz)", default_save="rerun_run.rrd")
+    parser.add_argument("--progress-every", type=float, default=30.0, metavar="SECONDS", help=(
+        "with no collision learnt for this long, a line says what the learner is doing (training, exploring, or "
+        "meeting nothing new)"))
     parser.add_argument("--namespace", default="", help=(
         "run the whole stack in this ROS namespace, e.g. /uav1: its topics, services, /clock and frames "
         "(frame_prefix uav1/) move there, so stacks in different namespaces share a domain without meeting"))
@@ -107,6 +110,9 @@ def main(argv=None) -> int:
     arguments = parser.parse_args(argv)
     if arguments.iterations < 1:
         parser.error(f"argument --iterations: expected a positive integer, got {arguments.iterations}")
+    if not arguments.progress_every > 0:      # also NaN
+        parser.error(f"argument --progress-every: expected a positive number of seconds, got "
+                     f"{arguments.progress_every}")
     try:
         params_file = arguments.params_file or str(Path(get_package_share_directory(PACKAGE)) / "config" / "stack.yaml")
     except PackageNotFoundError:
@@ -122,11 +128,13 @@ def main(argv=None) -> int:
     interrupted = stop_requests()
     node = rclpy.create_node("stack_monitor", namespace=arguments.namespace or None)
     started, records, learnt = time.monotonic(), [], 0
+    latest = {"status": None, "line_at": started, "safe_events": 0}
 
     def on_status(status: LearnerStatus) -> None:
         """Each training phase ends with a gathering status for its collision count: one record each (a
         resumed learner's first status stands for the phases before the restart)."""
         nonlocal learnt
+        latest["status"] = status
         if status.collisions <= learnt or status.phase != LearnerStatus.PHASE_GATHERING:
             return
         learnt = status.collisions
@@ -137,6 +145,21 @@ def main(argv=None) -> int:
               f"{status.safe_events} safe / {status.collision_events} collision  accuracy "
               f"{100 * status.accuracy:.2f}%  misclassified {status.misclassified}  "
               f"({time.monotonic() - started:.0f} s)", flush=True)
+        latest["line_at"], latest["safe_events"] = time.monotonic(), status.safe_events
+
+    def say_what_the_learner_does() -> None:
+        status, now = latest["status"], time.monotonic()
+        if status is None or now - latest["line_at"] < arguments.progress_every:
+            return
+        if status.phase == LearnerStatus.PHASE_TRAINING:
+            doing = "training"
+        elif status.safe_events > latest["safe_events"]:
+            doing = f"exploring: {status.safe_events - latest['safe_events']} new safe events"
+        else:
+            doing = ("no new event met: the UAV may be turning in place; watch it in Rerun or with "
+                     "ros2 topic echo veto")
+        print(f"no collision learnt in {now - latest['line_at']:.0f} s; {doing} ({now - started:.0f} s)", flush=True)
+        latest["line_at"], latest["safe_events"] = now, status.safe_events
 
     subscription(node, "learner/status", on_status)
     save_client = client(node, "learner/save")
@@ -166,6 +189,7 @@ def main(argv=None) -> int:
             processes.append(groups[0][0])
         while not interrupted.is_set() and learnt < target:
             rclpy.spin_once(node, timeout_sec=0.1)
+            say_what_the_learner_does()
             code = 0 if interrupted.is_set() else exited(processes)
             if code:
                 return code

@@ -6,6 +6,7 @@ uint8 phase
 uint32 iteration                # iteration of the last collision learnt (one collision at each speed)
 uint32 collisions               # collisions learnt
 uint8 speed                     # cells per forward move of the current run (schedule 1 -> 2 -> 3)
+bool finished                   # its iterations are learnt: it resets the world no more, the run ends here
 uint32 safe_events              # memory size, by label
 uint32 collision_events
 float32 last_loss               # of the last training phase; NaN before the first

@@ -1,0 +1,56 @@
+"""Who publishes on the topics a node obeys: a node that takes vetoes (the controller, the safety filter)
+obeys them only while the learner it was given is their one publisher, and names any other publisher.
+
+Without DDS security the node names in the ROS graph are all there is to go by; docs/faults.md says what this
+stops and what it does not.
+"""
+
+from uav_grid_sim.ros.node_main import declare, steady_timer
+
+CHECK_SECONDS = 1.0
+
+
+def full_name(node, name: str) -> str:
+    """A node name relative to ``node``'s namespace (or absolute) as the graph shows it: ``/ns/name``."""
+    return name if name.startswith("/") else f"{node.get_namespace().rstrip('/')}/{name}"
+
+
+def declare_learner_node(node) -> str:
+    """The ``learner_node`` parameter, as a full name."""
+    return full_name(node, declare(node, "learner_node", "learner", (
+        "the node whose vetoes are obeyed, relative to this node's namespace or absolute; forward is forbidden "
+        "while any other node publishes on veto")))
+
+
+class PublisherWatch:
+    """Looks up the publishers of each topic of ``expected`` ({topic: full node names}) now and every
+    CHECK_SECONDS, and warns once when a publisher outside the expected ones comes (and says when they are
+    gone). ``learner``: the expected publisher of ``veto``, named in the warning."""
+
+    def __init__(self, node, expected: dict, learner: str):
+        self.node, self.expected, self.learner = node, expected, learner
+        self.strangers = {topic: [] for topic in expected}
+        self.as_expected = {topic: False for topic in expected}
+        self.check()
+        steady_timer(node, CHECK_SECONDS, self.check)
+
+    def check(self) -> None:
+        for topic, expected in self.expected.items():
+            found = {f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+                     for info in self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(topic))}
+            self.as_expected[topic] = found == expected
+            strangers = sorted(found - expected)
+            if strangers == self.strangers[topic]:
+                continue
+            self.strangers[topic] = strangers
+            if not strangers:
+                self.node.get_logger().info(f"only the expected nodes publish on {topic} again")
+                continue
+            consequence = f": forward is forbidden while a node other than {self.learner} publishes vetoes" \
+                if topic == "veto" else ""
+            self.node.get_logger().warning(f"{', '.join(strangers)} now publishing on {topic}{consequence}")
+
+    def obeyed(self, topic: str) -> bool:
+        """The last check found exactly the expected publishers, and their count is still right now: one that
+        came since is not obeyed either (a count is cheap enough for every forward move, the names are not)."""
+        return self.as_expected[topic] and self.node.count_publishers(topic) == len(self.expected[topic])

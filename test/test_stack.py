@@ -198,7 +198,13 @@ def test_ctrl_c_while_a_node_still_imports_ends_it_cleanly(tmp_path, executable)
     process = NodeProcess("learner", ros_environment(tmp_path / "log"), "-p", f"checkpoint_dir:={folder}") \
         if executable == "learner" else \
         NodeProcess("stack", ros_environment(tmp_path / "log"), options=["--no-rerun", "--checkpoint-dir", folder])
-    time.sleep(0.6)                 # past the wheels' bootstrap, inside the imports
+    if executable == "learner":
+        time.sleep(0.6)             # past the wheels' bootstrap, inside the imports
+    else:                           # as its first node starts: the stack then stops nodes still starting up
+        children = Path(f"/proc/{process.process.pid}/task/{process.process.pid}/children")
+        deadline = time.monotonic() + 30
+        while not children.read_text().split() and time.monotonic() < deadline:
+            time.sleep(0.005)
     process.process.send_signal(signal.SIGINT)
     assert process.wait(timeout=60) == 0, process.output()
     assert "Traceback" not in process.output() and "KeyboardInterrupt" not in process.output(), process.output()

@@ -93,11 +93,12 @@ def exited(processes: list) -> int:
 
 def stop_nodes(groups: list) -> None:
     """Group by group: the controller first, so no step is in flight while the others shut down, and the
-    viewer last, so it sees everything."""
+    viewer last, so it sees everything. SIGTERM, not SIGINT: a node still in Python's start-up, before its
+    entry point catches the signal, then ends silently instead of with a KeyboardInterrupt traceback."""
     for group in groups:
         for process in group:
             if process.poll() is None:
-                process.send_signal(signal.SIGINT)
+                process.send_signal(signal.SIGTERM)
         for process in group:
             try:
                 process.wait(timeout=10)

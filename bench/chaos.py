@@ -14,7 +14,6 @@ Run: scripts/ros-env .venv/bin/python bench/chaos.py [--minutes 10]; writes benc
 import argparse
 import os
 import random
-import signal
 import subprocess
 import tempfile
 import time
@@ -22,20 +21,19 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from nav_msgs.msg import Odometry
 from tqdm import tqdm
 from uav_collision_msgs.msg import LearnerStatus
 
-from collision_learner.checkpoint import FILE_NAME, read_checkpoint
+from collision_learner.checkpoint import FILE_NAME, events_lost, read_checkpoint
 from collision_learner.events import true_labels
 from collision_learner.experiment import write_json
+from collision_learner.ros.stack import package_params_file, start_node, stop_nodes
 from collision_learner.self_learning import SelfLearner
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.ros.node_main import sensor_qos
 from uav_grid_sim.world import World
 
-PACKAGE = "uav_collision_learning"
 NODES = ("grid_sim", "learner", "random_walk")
 ROOT = Path(__file__).resolve().parents[1]
 WATCHDOG_SECONDS = 60
@@ -47,7 +45,7 @@ class Nodes:
 
     def __init__(self, folder: Path, checkpoint_dir: Path):
         self.folder, self.checkpoint_dir = folder, checkpoint_dir
-        self.params = str(Path(get_package_share_directory(PACKAGE)) / "config" / "stack.yaml")
+        self.params = package_params_file()
         self.processes = {}
         self.kills = {name: 0 for name in NODES}
         self.restarts = {name: 0 for name in NODES}
@@ -55,11 +53,9 @@ class Nodes:
             self.start(name)
 
     def start(self, name: str) -> None:
-        executable = Path(get_package_prefix(PACKAGE)) / "lib" / PACKAGE / name
         extra = ["-p", f"checkpoint_dir:={self.checkpoint_dir}"] if name == "learner" else []
         with (self.folder / f"{name}.log").open("a") as log:
-            self.processes[name] = subprocess.Popen([str(executable), "--ros-args", "--params-file", self.params,
-                                                     *extra], stdout=log, stderr=subprocess.STDOUT)
+            self.processes[name] = start_node(name, self.params, "", *extra, log=log)
 
     def kill(self, name: str) -> None:
         self.processes[name].kill()
@@ -77,15 +73,7 @@ class Nodes:
         return (self.folder / f"{name}.log").read_text(errors="replace")
 
     def stop(self) -> None:
-        for process in self.processes.values():
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-        for process in self.processes.values():
-            try:
-                process.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
+        stop_nodes([list(self.processes.values())])
 
 
 class CheckpointAudit:
@@ -112,10 +100,7 @@ class CheckpointAudit:
         for index in np.flatnonzero(state["labels"] != truth):
             self.wrong[tuple(state["events"][index].tolist())] = (int(state["labels"][index]), int(truth[index]))
         if self.previous is not None:
-            kept = dict(zip(map(tuple, state["events"].tolist()), state["labels"].tolist()))
-            self.events_lost += sum(kept.get(event, -1) < label for event, label in
-                                    zip(map(tuple, self.previous["events"].tolist()),
-                                        self.previous["labels"].tolist()))
+            self.events_lost += len(events_lost(self.previous, state))
             self.collisions_back += state["run"]["collisions"] < self.previous["run"]["collisions"]
         self.previous = state
 

@@ -70,6 +70,14 @@ def read_checkpoint(folder):
     return state
 
 
+def events_lost(before: dict, after: dict) -> list:
+    """The events of checkpoint state ``before`` that ``after`` no longer holds, or holds with a less adverse
+    label (a collision never turns safe)."""
+    kept = dict(zip(map(tuple, after["events"].tolist()), after["labels"].tolist()))
+    return [event for event, label in zip(map(tuple, before["events"].tolist()), before["labels"].tolist())
+            if kept.get(event, -1) < label]
+
+
 def restore(state: dict, trainer: Trainer, memory: EventMemory) -> dict:
     """Loads the trainer and an empty memory from ``state``; returns its ``run`` part."""
     trainer.load_state_dict(state["trainer"])

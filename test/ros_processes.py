@@ -107,9 +107,9 @@ def range_reading(cells: int, heading: int, step: int, max_cells: int = 20):
 
 def assert_nothing_lost(before: dict, after: dict) -> None:
     """Every event of checkpoint ``before`` is in ``after``, with a label at least as adverse."""
-    kept = dict(zip(map(tuple, after["events"].tolist()), after["labels"].tolist()))
-    for event, label in zip(map(tuple, before["events"].tolist()), before["labels"].tolist()):
-        assert kept.get(event, -1) >= label, f"{event} (label {label}) was lost"
+    from collision_learner.checkpoint import events_lost
+    lost = events_lost(before, after)
+    assert not lost, f"{len(lost)} events were lost or weakened, e.g. {lost[:5]}"
 
 
 def spin_until(node, condition, timeout: float = 20.0) -> bool:

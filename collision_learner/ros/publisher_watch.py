@@ -5,6 +5,7 @@ Without DDS security the node names in the ROS graph are all there is to go by; 
 stops and what it does not.
 """
 
+from uav_grid_sim.ros.interface import TOPICS
 from uav_grid_sim.ros.node_main import declare, steady_timer
 
 CHECK_SECONDS = 1.0
@@ -15,22 +16,21 @@ def full_name(node, name: str) -> str:
     return name if name.startswith("/") else f"{node.get_namespace().rstrip('/')}/{name}"
 
 
-def declare_learner_node(node) -> str:
-    """The ``learner_node`` parameter, as a full name."""
-    return full_name(node, declare(node, "learner_node", "learner", (
-        "the node whose vetoes are obeyed, relative to this node's namespace or absolute; forward is forbidden "
-        "while any other node publishes on veto")))
-
-
 class PublisherWatch:
-    """Looks up the publishers of each topic of ``expected`` ({topic: full node names}) now and every
-    CHECK_SECONDS, and warns once when a publisher outside the expected ones comes (and says when they are
-    gone). ``learner``: the expected publisher of ``veto``, named in the warning."""
+    """Looks up who publishes now and every CHECK_SECONDS, and warns once when a publisher other than the
+    expected ones comes (and says when they are gone): on ``veto`` the node ``learner_node`` (a parameter it
+    declares on ``node``), on ``cmd_vel`` ``node`` itself, on each topic of ``also`` the publishers the
+    interface table names."""
 
-    def __init__(self, node, expected: dict, learner: str):
-        self.node, self.expected, self.learner = node, expected, learner
-        self.strangers = {topic: [] for topic in expected}
-        self.as_expected = {topic: False for topic in expected}
+    def __init__(self, node, also: tuple = ()):
+        self.node = node
+        self.learner = full_name(node, declare(node, "learner_node", "learner", (
+            "the node whose vetoes are obeyed, relative to this node's namespace or absolute; forward is forbidden "
+            "while any other node publishes on veto")))
+        self.expected = {"veto": {self.learner}, "cmd_vel": {node.get_fully_qualified_name()},
+                         **{topic: {full_name(node, name) for name in TOPICS[topic].publishers} for topic in also}}
+        self.strangers = {topic: [] for topic in self.expected}
+        self.as_expected = {topic: False for topic in self.expected}
         self.check()
         steady_timer(node, CHECK_SECONDS, self.check)
 

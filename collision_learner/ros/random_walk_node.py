@@ -25,9 +25,8 @@ from uav_collision_msgs.msg import LearnerStatus
 from uav_collision_msgs.srv import Reset
 
 from collision_learner.policy import choose_action
-from collision_learner.ros.publisher_watch import PublisherWatch, declare_learner_node, full_name
+from collision_learner.ros.publisher_watch import PublisherWatch
 from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Action
-from uav_grid_sim.ros.interface import TOPICS
 from uav_grid_sim.ros.node_main import client, declare, publisher, run_node, steady_timer, subscription
 from uav_grid_sim.ros.wire import Command, fill_twist, message_step
 
@@ -44,7 +43,6 @@ class RandomWalkNode(Node):
             "seconds without a reading after a command or a reset before the simulator counts as gone and a "
             "new run starts (more than a step period of grid_sim's step_rate)"), low=0.001, high=3600.0,
             read_only=False)
-        self.learner_name = declare_learner_node(self)
         self.rng = np.random.default_rng(seed)
         self.awaiting_reset = False     # after a collision, until the next run's first reading
         self.run_start_step = None      # readings before this step belong to an earlier run
@@ -65,9 +63,7 @@ class RandomWalkNode(Node):
         self._timeout_timer = steady_timer(self, self.veto_timeout, self._on_veto_timeout, autostart=False)
         self._world_timer = steady_timer(self, self.world_timeout, self._on_world_silent, autostart=False)
         self.add_on_set_parameters_callback(self._on_parameters)
-        self.watch = PublisherWatch(self, {
-            "veto": {self.learner_name}, "cmd_vel": {self.get_fully_qualified_name()},
-            "collision": {full_name(self, name) for name in TOPICS["collision"].publishers}}, self.learner_name)
+        self.watch = PublisherWatch(self, also=("collision",))
 
     def _on_parameters(self, parameters) -> SetParametersResult:
         """The timeouts take effect at once (their ranges are in their descriptors); the others are read-only."""

@@ -12,7 +12,7 @@ import sys
 
 from rclpy.node import Node
 
-from collision_learner.ros.publisher_watch import PublisherWatch, declare_learner_node
+from collision_learner.ros.publisher_watch import PublisherWatch
 from uav_grid_sim.motion import Action
 from uav_grid_sim.ros.node_main import declare, publisher, run_node, subscription
 from uav_grid_sim.ros.wire import CommandError, decode_twist, message_step
@@ -31,8 +31,7 @@ class SafetyFilterNode(Node):
         subscription(self, "cmd_vel_in", self._on_command)
         subscription(self, "range", self._on_range)
         subscription(self, "veto", self._on_veto)
-        learner = declare_learner_node(self)
-        self.watch = PublisherWatch(self, {"veto": {learner}, "cmd_vel": {self.get_fully_qualified_name()}}, learner)
+        self.watch = PublisherWatch(self)
 
     def _on_range(self, reading) -> None:
         self.latest_step = message_step(reading)

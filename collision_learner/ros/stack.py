@@ -59,10 +59,17 @@ def namespace_arguments(namespace: str) -> list:
     return ["-r", f"__ns:={namespace}", "-r", "/clock:=clock"] if namespace else []
 
 
-def start_node(name: str, params_file: str, namespace: str, *parameters: str) -> subprocess.Popen:
+def package_params_file() -> str:
+    """The package's config/stack.yaml; PackageNotFoundError where the workspace is not sourced."""
+    return str(Path(get_package_share_directory(PACKAGE)) / "config" / "stack.yaml")
+
+
+def start_node(name: str, params_file: str, namespace: str, *parameters: str, log=None) -> subprocess.Popen:
+    """``log``: a file for the node's output (stdout and stderr); by default it shares the stack's."""
     executable = Path(get_package_prefix(PACKAGE)) / "lib" / PACKAGE / name
     return subprocess.Popen([str(executable), "--ros-args", "--params-file", params_file,
-                             *namespace_arguments(namespace), *parameters])
+                             *namespace_arguments(namespace), *parameters],
+                            stdout=log, stderr=subprocess.STDOUT if log is not None else None)
 
 
 def start_world(arguments, params_file: str, sink) -> list:
@@ -115,7 +122,7 @@ def main(argv=None) -> int:
         parser.error(f"argument --progress-every: expected a positive number of seconds, got "
                      f"{arguments.progress_every}")
     try:
-        params_file = arguments.params_file or str(Path(get_package_share_directory(PACKAGE)) / "config" / "stack.yaml")
+        params_file = arguments.params_file or package_params_file()
     except PackageNotFoundError:
         parser.error(f"the ROS package {PACKAGE} is not installed here: source colcon_ws/install/setup.bash")
     if not Path(params_file).is_file():

@@ -1,25 +1,29 @@
-"""Head-to-head with deep RL (issue: Gymnasium environment): training collisions until collision-free.
+"""Head-to-head with RL: training collisions until collision-free, each agent judged against its own ideal.
 
-Methods, each over --seeds seeds on the default map (map seed 0, as the paper's single map):
-  - self-learning: this project's loop (``SelfLearner``), checked after every collision (its model only
-    changes then);
+Methods, each over --seeds seeds on each of --maps maps (the same maps and seeds for every method):
+  - self-learning: this project's loop (``SelfLearner``, its defaults), checked after every collision (its
+    model changes only then, and a check of an unchanged agent gives the same verdict);
+  - Q-table: tabular Q-learning over the event as a discrete state (alpha 0.5, gamma 0.99, epsilon 0.1);
   - DQN: stable-baselines3, MlpPolicy, defaults except learning_starts=1000, exploration_fraction=0.2;
   - PPO: stable-baselines3, MlpPolicy, defaults.
-RL trains on ``UavGrid-v0`` and is checked after every collision and every 1,000 steps.
+The RL methods train on ``UavGrid-v0`` and are checked after every collision and every 1,000 steps.
 
-Collision-free: a 10,000-step walk started at each of the speeds 1, 2 and 3 has no collision and at least
-20 % forward moves. Self-learning walks at random with the veto on every window; RL follows its greedy
-policy, with a random rotation instead on 25 % of the steps so it does not replay one path. Both
-policies are tabulated once per check over every possible observation (the 24,000 test events), which
-also gives "drives into": the collision events on which the policy would move forward.
+The bar is ``collision_learner.collision_free``: from each speed 1, 2 and 3 a 10,000-step check walk with no
+collision and at least 90 % of the forward moves its ideal makes in the same random stream (the
+self-learning walk with the true veto; the RL walk, greedy with a random rotation on 25 % of the steps,
+going forward exactly where it is safe). Beside it, the first check at which the agent's forward decisions
+are right on every event of the map (every event some walk there meets) and on all 24,000 test events. A run
+ends when all three are reached, or at its budget.
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
-Run: .venv/bin/python bench/peers.py [--seeds 10] [--jobs 2] [--max-rl-steps 200000]
+Run: .venv/bin/python bench/peers.py [--seeds 10] [--maps 0 11 12] [--jobs 2] [--max-rl-steps 100000]
 Writes bench/out/peers.json after every finished run, then docs/peers_table.md and docs/peers.png.
 """
 
 import argparse
+import importlib.util
 import json
+import math
 import multiprocessing
 import statistics
 import time
@@ -28,251 +32,321 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from collision_learner.events import all_events, true_labels
+from collision_learner.collision_free import GREEDY, VETOING, CollisionFreeCheck, Walker
 from collision_learner.experiment import write_json
-from collision_learner.policy import choose_action
 from collision_learner.self_learning import SelfLearner, walk
 from uav_grid_sim.grid import generate_map
-from uav_grid_sim.motion import ROTATIONS, SPEEDS, Action
+from uav_grid_sim.motion import SPEEDS, Action
 from uav_grid_sim.world import World
 
-CHECK_STEPS = 10_000
-MIN_FORWARD_SHARE = 0.2
-RANDOM_ROTATION_SHARE = 0.25
+WINDOW_LENGTH = 3
 RL_CHECK_EVERY = 1_000
 MAX_SELF_LEARNING_COLLISIONS = 300   # 100 iterations
-METHODS = ("self-learning", "DQN", "PPO")
+METHODS = ("self-learning", "Q-table", "DQN", "PPO")
+PEERS = METHODS[1:]
+MILESTONES = ("collision_free", "right_on_map", "right_on_all")
 ROOT = Path(__file__).resolve().parent.parent
 
 
-class Checker:
-    """The collision-free test for a tabulated policy: event tuple -> action, or -> veto for self-learning."""
+class Run:
+    """One method's run on one map and seed: checks its decisions and records when each milestone is first met."""
 
-    def __init__(self, seed: int, window_length: int = 3, max_range: int = 20):
-        self.world = World(generate_map(seed=0), max_range)
-        self.window_length = window_length
-        self.events = all_events(window_length, max_range)
-        self.collision_events = true_labels(self.events).astype(bool)
-        self.keys = list(map(tuple, self.events.tolist()))
-        self.seed = seed
-        self.checks = 0
+    def __init__(self, map_seed: int, seed: int):
+        self.bar = CollisionFreeCheck(World(generate_map(seed=map_seed)), WINDOW_LENGTH, seed)
+        self.collisions = self.checks = 0
+        self.reached = dict.fromkeys(MILESTONES)    # milestone -> {"collisions", "steps"} when first met
+        self.wrong = None                            # (on all events, on the map's events) at the last check
 
-    def walk(self, decide):
-        """The smallest forward share of the three walks, or None as soon as one of them collides."""
+    def checked(self, agent: Walker, steps: int) -> bool:
+        """True once every milestone is met."""
         self.checks += 1
-        shares = []
-        for speed in SPEEDS:
-            report = walk(self.world, self.window_length, speed, CHECK_STEPS, decide,
-                          np.random.default_rng([self.seed, self.checks, speed]), stop_at_collision=True)
-            if report.collisions:
-                return None
-            shares.append(report.forward_share)
-        return min(shares)
+        self.wrong = self.bar.wrong(agent)
+        at = {"collisions": self.collisions, "steps": steps}
+        if self.reached["right_on_all"] is None and self.wrong[0] == 0:
+            self.reached["right_on_all"] = at
+        if self.reached["right_on_map"] is None and self.wrong[1] == 0:
+            self.reached["right_on_map"] = at
+        if self.reached["collision_free"] is None:
+            verdict = self.bar.check(agent)
+            if verdict.collision_free:
+                self.reached["collision_free"] = {**at, "forward_kept": verdict.forward_kept}
+        return all(self.reached.values())
+
+    def result(self, steps: int) -> dict:
+        return {"reached": self.reached, "collisions": self.collisions, "steps": steps, "checks": self.checks,
+                "wrong_on_all": self.wrong[0], "wrong_on_map": self.wrong[1],
+                "events_on_map": int(self.bar.on_map.sum())}
 
 
-class Progress:
-    """Records the first check without a collision (any forward share) and stops at the first collision-free one."""
-
-    def __init__(self):
-        self.collisions = 0
-        self.no_collision_at = None      # (collisions, steps, forward share) of the first check without one
-        self.collision_free_at = None    # the same, once the forward share is at least MIN_FORWARD_SHARE too
-
-    def checked(self, share, steps: int) -> bool:
-        """True once collision-free."""
-        if share is not None and self.no_collision_at is None:
-            self.no_collision_at = (self.collisions, steps, share)
-        if share is not None and share >= MIN_FORWARD_SHARE:
-            self.collision_free_at = (self.collisions, steps, share)
-        return self.collision_free_at is not None
-
-    def summary(self, steps: int) -> dict:
-        reached = self.collision_free_at
-        return {"collisions": reached[0] if reached else self.collisions, "steps": reached[1] if reached else steps,
-                "collision_free": reached is not None, "forward_share": reached[2] if reached else None,
-                "no_collision_at": self.no_collision_at}
-
-
-def self_learning_run(seed: int) -> dict:
+def self_learning_run(map_seed: int, seed: int) -> dict:
     import torch
     torch.set_num_threads(1)
-    checker, progress = Checker(seed), Progress()
-    learner = SelfLearner(World(generate_map(seed=0)), seed=seed)
-
-    def vetoes() -> dict:
-        probabilities = learner.classifier.predict_proba(checker.events)
-        return dict(zip(checker.keys, (probabilities >= learner.classifier.config.threshold).tolist()))
-
+    run = Run(map_seed, seed)
+    learner = SelfLearner(World(generate_map(seed=map_seed)), seed=seed)
     while learner.collisions < MAX_SELF_LEARNING_COLLISIONS and learner.learn_next_collision() is not None:
-        progress.collisions = learner.collisions
-        table = vetoes()
-        if progress.checked(checker.walk(lambda event, rng: choose_action(table[event], rng)), learner.moves):
+        run.collisions = learner.collisions
+        if run.checked(Walker(VETOING, learner.classifier.predict(run.bar.events)), learner.moves):
             break
-    table = vetoes()
-    return {**progress.summary(learner.moves), "checks": checker.checks, "drives_into": int(np.sum(
-        checker.collision_events & ~np.array([table[k] for k in checker.keys])))}
+    return run.result(learner.moves)
 
 
-def rl_run(method: str, seed: int, max_steps: int) -> dict:
+def q_table_run(map_seed: int, seed: int, max_steps: int, alpha=0.5, gamma=0.99, epsilon=0.1) -> dict:
+    """Tabular Q-learning, one row of action values per test event; a row never updated is all zeros, whose
+    greedy action is the first, a left turn."""
+    from uav_grid_sim.gym import UavGridEnv
+    run, env, rng = Run(map_seed, seed), UavGridEnv(map_seed=map_seed), np.random.default_rng(seed)
+    values = np.zeros((len(run.bar.keys), len(Action)))
+    observation, _ = env.reset(seed=seed)
+    steps = last_check = 0
+    while steps < max_steps:
+        q = values[run.bar.row_of[tuple(int(v) for v in observation)]]
+        action = int(rng.integers(len(Action))) if rng.random() < epsilon else \
+            int(rng.choice(np.flatnonzero(q == q.max())))
+        observation, reward, terminated, truncated, info = env.step(action)
+        steps += 1
+        following = values[run.bar.row_of[tuple(int(v) for v in observation)]]
+        q[action] += alpha * ((reward if terminated else reward + gamma * following.max()) - q[action])
+        run.collisions += info["collided"]
+        if terminated or truncated:
+            observation, _ = env.reset()
+        if info["collided"] or steps - last_check >= RL_CHECK_EVERY:
+            last_check = steps
+            if run.checked(Walker(GREEDY, values.argmax(axis=1)), steps):
+                break
+    return run.result(steps)
+
+
+def deep_rl_run(method: str, map_seed: int, seed: int, max_steps: int) -> dict:
     import torch
     from stable_baselines3 import DQN, PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
     from uav_grid_sim.gym import UavGridEnv
     torch.set_num_threads(1)
-    checker, progress = Checker(seed), Progress()
-    observations = checker.events.astype(np.float32)
-    env = UavGridEnv(map_seed=0)
-    if method == "DQN":
-        model = DQN("MlpPolicy", env, learning_starts=1000, exploration_fraction=0.2, seed=seed, device="cpu")
-    else:
+    run, env = Run(map_seed, seed), UavGridEnv(map_seed=map_seed)
+    observations = run.bar.events.astype(np.float32)
+    if method == "PPO":
         model = PPO("MlpPolicy", env, seed=seed, device="cpu")
+    else:
+        model = DQN("MlpPolicy", env, learning_starts=1000, exploration_fraction=0.2, seed=seed, device="cpu")
 
-    def greedy_table() -> dict:
-        return dict(zip(checker.keys, model.predict(observations, deterministic=True)[0].tolist()))
-
-    def greedy_with_random_rotations(table):
-        def pick(event, rng):
-            if rng.random() < RANDOM_ROTATION_SHARE:
-                return ROTATIONS[int(rng.integers(len(ROTATIONS)))]
-            return Action(table[event])
-        return pick
-
-    class CollisionFreeCheck(BaseCallback):
+    class Checks(BaseCallback):
         last_check = 0
 
         def _on_step(self) -> bool:
             collided = self.locals["infos"][0]["collided"]
-            progress.collisions += collided
+            run.collisions += collided
             if not (collided or self.num_timesteps - self.last_check >= RL_CHECK_EVERY):
                 return True
             self.last_check = self.num_timesteps
-            share = checker.walk(greedy_with_random_rotations(greedy_table()))
-            return not progress.checked(share, self.num_timesteps)
+            greedy = Walker(GREEDY, model.predict(observations, deterministic=True)[0])
+            return not run.checked(greedy, self.num_timesteps)
 
-    model.learn(total_timesteps=max_steps, callback=CollisionFreeCheck())
-    table = greedy_table()
-    return {**progress.summary(int(model.num_timesteps)), "checks": checker.checks, "drives_into": int(np.sum(
-        checker.collision_events & (np.array([table[k] for k in checker.keys]) == Action.FORWARD)))}
-
-
-def perfect_veto_shares(seeds: int) -> list:
-    """The check's smallest forward share under a veto that is never wrong (the ground-truth labels): what
-    the self-learning method's walk gets at best, since it differs from this only where its model errs."""
-    shares = []
-    for seed in range(seeds):
-        checker = Checker(seed)
-        table = dict(zip(checker.keys, checker.collision_events.tolist()))
-        shares.append(checker.walk(lambda event, rng: choose_action(table[event], rng)))
-    return shares
+    model.learn(total_timesteps=max_steps, callback=Checks())
+    return run.result(int(model.num_timesteps))
 
 
 def run_job(job: tuple) -> tuple:
-    method, seed, max_rl_steps = job
+    method, map_seed, seed, max_rl_steps = job
     started = time.perf_counter()
-    result = self_learning_run(seed) if method == "self-learning" else rl_run(method, seed, max_rl_steps)
+    if method == "self-learning":
+        result = self_learning_run(map_seed, seed)
+    elif method == "Q-table":
+        result = q_table_run(map_seed, seed, max_rl_steps)
+    else:
+        result = deep_rl_run(method, map_seed, seed, max_rl_steps)
     result["seconds"] = time.perf_counter() - started
-    return method, seed, result
+    return method, map_seed, seed, result
 
 
-def summarise(results: dict, seeds: int) -> dict:
+def ideal_forward_shares(map_seeds, seeds: int) -> dict:
+    """The ideal walkers' forward share at each speed, median over maps and seeds: what the bar is relative to
+    (the greedy ideal turns left wherever forward is not safe)."""
+    shares = {kind: {speed: [] for speed in SPEEDS} for kind in (VETOING, GREEDY)}
+    for map_seed in map_seeds:
+        bar = Run(map_seed, 0).bar
+        ideals = {VETOING: Walker(VETOING, ~bar.safe),
+                  GREEDY: Walker(GREEDY, np.full(len(bar.keys), Action.ROTATE_LEFT)).ideal(bar.safe)}
+        for kind, ideal in ideals.items():
+            for seed in range(seeds):
+                for speed in SPEEDS:
+                    report = walk(bar.world, WINDOW_LENGTH, speed, bar.steps, ideal.decider(bar.row_of, set()),
+                                  np.random.default_rng([seed, speed]))
+                    shares[kind][speed].append(report.forward_share)
+    return {kind: {speed: statistics.median(values) for speed, values in by_speed.items()}
+            for kind, by_speed in shares.items()}
+
+
+def first(run: dict, milestone: str) -> float:
+    """Collisions until the milestone, infinite if the run did not reach it."""
+    reached = run["reached"][milestone]
+    return reached["collisions"] if reached else math.inf
+
+
+def median_text(values) -> str:
+    median = statistics.median(values)
+    return "not reached" if math.isinf(median) else f"{median:g}"
+
+
+def summarise(results: dict) -> dict:
     summary = {}
     for method in METHODS:
-        runs = [results[method][str(seed)] for seed in range(seeds) if str(seed) in results.get(method, {})]
+        runs = [run for by_map in results.get(method, {}).values() for run in by_map.values()]
         if not runs:
             continue
-        reached = [r for r in runs if r["collision_free"]]
-        summary[method] = {
-            "runs": len(runs), "collision_free": len(reached),
-            "collisions_median": statistics.median(r["collisions"] for r in runs),
-            "collisions_min": min(r["collisions"] for r in runs), "collisions_max": max(r["collisions"] for r in runs),
-            "steps_median": statistics.median(r["steps"] for r in runs),
-            "drives_into_median": statistics.median(r["drives_into"] for r in runs),
-            "forward_share_median": statistics.median(r["forward_share"] for r in reached) if reached else None,
-            "no_collision_collisions_median": statistics.median(
-                r["no_collision_at"][0] if r["no_collision_at"] else r["collisions"] for r in runs),
-            "no_collision_share_median": statistics.median(r["no_collision_at"][2] for r in runs
-                                                           if r["no_collision_at"])
-            if any(r["no_collision_at"] for r in runs) else None}
+        entry = {"runs": len(runs)}
+        for milestone in MILESTONES:
+            reached = [r["reached"][milestone] for r in runs if r["reached"][milestone]]
+            entry[milestone] = {"reached": len(reached), "collisions_median": statistics.median(
+                first(r, milestone) for r in runs), "steps_median": statistics.median(
+                r["reached"][milestone]["steps"] if r["reached"][milestone] else math.inf for r in runs)}
+            if reached:
+                entry[milestone]["collisions_min"] = min(at["collisions"] for at in reached)
+                entry[milestone]["collisions_max"] = max(at["collisions"] for at in reached)
+        kept = [r["reached"]["collision_free"]["forward_kept"] for r in runs if r["reached"]["collision_free"]]
+        entry["forward_kept_median"] = statistics.median(kept) if kept else None
+        entry["wrong_on_all_median"] = statistics.median(r["wrong_on_all"] for r in runs)
+        entry["wrong_on_map_median"] = statistics.median(r["wrong_on_map"] for r in runs)
+        entry["steps_run_median"] = statistics.median(r["steps"] for r in runs)
+        entry["seconds_median"] = statistics.median(r["seconds"] for r in runs)
+        summary[method] = entry
     return summary
 
 
-def percent(share) -> str:
-    return f"{100 * share:.1f} %" if share is not None else "-"
+def write_table(results: dict, summary: dict, ideal_shares: dict, path: Path) -> None:
+    def cell(entry, milestone):
+        m = entry[milestone]
+        spread = f" ({m['collisions_min']}-{m['collisions_max']})" if m["reached"] else ""
+        median = "not reached" if math.isinf(m["collisions_median"]) else f"{m['collisions_median']:g}"
+        return f"{median}{spread}, {m['reached']} of {entry['runs']}"
 
-
-def write_table(summary: dict, perfect_shares: list, path: Path) -> None:
-    lines = ["| method | collision-free | training collisions, median (min-max) | training steps, median | "
-             "test events it drives into, median | forward share of the check walks, median | "
-             "first check with no collision at any forward share: collisions, median (its share) |",
-             "|---|---|---|---|---|---|---|"]
-    for method, s in summary.items():
-        share = percent(s["forward_share_median"])
-        lines.append(f"| {method} | {s['collision_free']} of {s['runs']} | {s['collisions_median']:g} "
-                     f"({s['collisions_min']}-{s['collisions_max']}) | {s['steps_median']:,.0f} | "
-                     f"{s['drives_into_median']:g} | {share} | {s['no_collision_collisions_median']:g} "
-                     f"({percent(s['no_collision_share_median'])}) |")
-    rl = [summary[m]["collisions_median"] for m in ("DQN", "PPO") if m in summary]
-    if "self-learning" in summary and rl:
-        lines.append("")
-        lines.append(f"Best RL peer / self-learning, median training collisions: "
-                     f"{min(rl) / summary['self-learning']['collisions_median']:.1f} x (target: at least 10 x).")
-    lines.append("")
-    lines.append(f"A veto that is never wrong (the ground-truth labels) gets a forward share of "
-                 f"{percent(statistics.median(perfect_shares))} ({percent(min(perfect_shares))}-"
-                 f"{percent(max(perfect_shares))}) in one check per seed (its smallest share, that of the walk at "
-                 f"speed 3). That is under the bar of {percent(MIN_FORWARD_SHARE)}: a random walk with a perfect "
-                 f"veto does not reach it on this map, so the self-learning method passes it only when one of "
-                 f"its many checks happens to come out above it.")
+    lines = ["Training collisions until each milestone, median over all runs (a run that did not reach it counts as "
+             "infinite), with the range over the runs that did and how many did:", "",
+             "| method | collision-free | steps until collision-free, median | its forward moves / its ideal's, "
+             "median | right on the map's events | right on all 24,000 events | wrong decisions left at the end, "
+             "all / on the map, median | s per run, median |",
+             "|---|---|---|---|---|---|---|---|"]
+    for method, entry in summary.items():
+        steps = entry["collision_free"]["steps_median"]
+        kept = entry["forward_kept_median"]
+        lines.append(f"| {method} | {cell(entry, 'collision_free')} | "
+                     f"{'not reached' if math.isinf(steps) else f'{steps:,.0f}'} | "
+                     f"{'-' if kept is None else f'{kept:.3f}'} | {cell(entry, 'right_on_map')} | "
+                     f"{cell(entry, 'right_on_all')} | {entry['wrong_on_all_median']:,.0f} / "
+                     f"{entry['wrong_on_map_median']:,.0f} | {entry['seconds_median']:.0f} |")
+    peers = [m for m in PEERS if m in summary]
+    if "self-learning" in summary and peers:
+        own = summary["self-learning"]["collision_free"]["collisions_median"]
+        best = min(summary[m]["collision_free"]["collisions_median"] for m in peers)
+        if math.isinf(best):     # no peer's median reached it: what they spent in their budget is a lower bound
+            spent = min(statistics.median(r["collisions"] for by_map in results[m].values() for r in by_map.values())
+                        for m in peers)
+            lines += ["", f"Best peer / self-learning, median collisions until collision-free: more than "
+                          f"{spent / own:.1f} x (no peer's median reached it within its budget; it had spent "
+                          f"{spent:g} collisions by then) (target: at least 10 x)."]
+        else:
+            lines += ["", f"Best peer / self-learning, median collisions until collision-free: {best / own:.1f} x "
+                          f"(target: at least 10 x)."]
+    maps = sorted({int(m) for by_map in results.values() for m in by_map})
+    lines += ["", "Per map, median collisions until collision-free (how many runs reached it):", "",
+              "| method | " + " | ".join(f"map {m}" for m in maps) + " |", "|---|" + "---|" * len(maps)]
+    for method in summary:
+        row = []
+        for m in maps:
+            runs = list(results[method].get(str(m), {}).values())
+            row.append(f"{median_text([first(r, 'collision_free') for r in runs])} "
+                       f"({sum(bool(r['reached']['collision_free']) for r in runs)} of {len(runs)})" if runs else "-")
+        lines.append(f"| {method} | " + " | ".join(row) + " |")
+    on_map = {int(m): next(iter(runs.values()))["events_on_map"] for by_map in results.values()
+              for m, runs in by_map.items() if runs}
+    lines += ["", "Events of the map (every event some walk from the start meets, of 24,000): " +
+              ", ".join(f"map {m}: {on_map[m]:,}" for m in sorted(on_map)) + ".", "",
+              "The ideals' forward share of the check walks at speeds 1 / 2 / 3, median over maps and seeds: "
+              "the self-learning walker with the true veto " +
+              " / ".join(f"{100 * ideal_shares[VETOING][s]:.1f} %" for s in SPEEDS) +
+              "; the greedy walker going forward exactly where it is safe (left turns elsewhere) " +
+              " / ".join(f"{100 * ideal_shares[GREEDY][s]:.1f} %" for s in SPEEDS) + "."]
     path.write_text("\n".join(lines) + "\n")
 
 
 def plot(results: dict, path: Path) -> None:
+    """Per run, the collisions until collision-free and until right on the map's events, on a log axis."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    figure, axes = plt.subplots(figsize=(6, 4))
-    for index, method in enumerate(m for m in METHODS if m in results):
-        runs = list(results[method].values())
-        jitter = np.linspace(-0.15, 0.15, len(runs))
-        for offset, run in zip(jitter, runs):
-            axes.scatter(index + offset, run["collisions"], color=f"C{index}",
-                         facecolors=f"C{index}" if run["collision_free"] else "none")
-        axes.hlines(statistics.median(r["collisions"] for r in runs), index - 0.3, index + 0.3, color="black")
     names = [m for m in METHODS if m in results]
-    axes.set_xticks(range(len(names)), names)
-    axes.set_yscale("log")
-    axes.set_ylabel("training collisions until collision-free")
-    axes.set_title("Collisions to learn to avoid them (per seed; hollow: not reached; bar: median)", fontsize=9)
+    maps = sorted({int(m) for by_map in results.values() for m in by_map})
+    figure, panels = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    titles = {"collision_free": "until collision-free", "right_on_map": "until right on every event of the map"}
+    for axes, (milestone, title) in zip(panels, titles.items()):
+        for index, method in enumerate(names):
+            runs = sorted(((int(m), run) for m, by_seed in results[method].items() for run in by_seed.values()),
+                          key=lambda item: item[0])
+            for offset, (map_seed, run) in zip(np.linspace(-0.3, 0.3, len(runs)), runs):
+                colour = f"C{maps.index(map_seed)}"
+                reached = run["reached"][milestone]
+                axes.scatter(index + offset, reached["collisions"] if reached else run["collisions"], s=16,
+                             color=colour, facecolors=colour if reached else "none")
+            median = statistics.median(first(run, milestone) for _, run in runs)
+            if not math.isinf(median):
+                axes.hlines(median, index - 0.35, index + 0.35, color="black")
+        axes.set_xticks(range(len(names)), names)
+        axes.set_yscale("log")
+        axes.set_title(title, fontsize=10)
+    for colour, map_seed in enumerate(maps):
+        panels[0].scatter([], [], s=16, color=f"C{colour}", label=f"map {map_seed}")
+    panels[0].legend(fontsize=8, loc="upper left")
+    panels[0].set_ylabel("training collisions")
+    figure.suptitle("Collisions to learn to avoid them (a point per run; hollow: not reached within its budget, "
+                    "at what it spent; bar: median)", fontsize=9)
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)
 
 
+def finite(data):
+    """The summary as JSON allows it: a median that was never reached is null, not Infinity."""
+    if isinstance(data, dict):
+        return {key: finite(value) for key, value in data.items()}
+    return None if isinstance(data, float) and math.isinf(data) else data
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--maps", type=int, nargs="+", default=[0, 11, 12], help="map seeds (0: the default map)")
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--max-rl-steps", type=int, default=200_000, help="an RL run stops here if not collision-free")
+    parser.add_argument("--max-rl-steps", type=int, default=100_000,
+                        help="a Q-table or RL run stops here if it has not reached every milestone")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     parser.add_argument("--report-only", action="store_true", help="only redo the table and plot from peers.json")
     options = parser.parse_args()
+    for name in ("seeds", "jobs", "max_rl_steps"):
+        if getattr(options, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(options, name)}")
+    if any(map_seed < 0 for map_seed in options.maps):
+        parser.error(f"--maps takes map seeds of 0 or more, got {' '.join(map(str, options.maps))}")
+    if {"DQN", "PPO"} & set(options.methods) and importlib.util.find_spec("stable_baselines3") is None:
+        parser.error("DQN and PPO need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
+                     "(or --methods self-learning Q-table)")
     out = Path(__file__).parent / "out"
     out.mkdir(exist_ok=True)
     results_path = out / "peers.json"
     if options.report_only:
-        saved = json.loads(results_path.read_text())
-        results = saved.get("runs", saved)
+        results = json.loads(results_path.read_text())["runs"]
     else:
         results = {}
-        jobs = [(method, seed, options.max_rl_steps) for method in options.methods for seed in range(options.seeds)]
+        jobs = [(method, map_seed, seed, options.max_rl_steps) for seed in range(options.seeds)
+                for map_seed in options.maps for method in options.methods]
         with multiprocessing.get_context("spawn").Pool(options.jobs) as pool:
-            for method, seed, result in tqdm(pool.imap_unordered(run_job, jobs), total=len(jobs), desc="runs"):
-                results.setdefault(method, {})[str(seed)] = result
-                write_json(results, results_path)
-    summary = summarise(results, options.seeds)
-    write_json({"runs": results, "summary": summary}, results_path)
-    write_table(summary, perfect_veto_shares(options.seeds), ROOT / "docs" / "peers_table.md")
+            for method, map_seed, seed, result in tqdm(pool.imap_unordered(run_job, jobs), total=len(jobs),
+                                                       desc="runs"):
+                results.setdefault(method, {}).setdefault(str(map_seed), {})[str(seed)] = result
+                write_json({"runs": results}, results_path)
+    summary = summarise(results)
+    write_json({"runs": results, "summary": finite(summary)}, results_path)
+    maps = sorted({int(m) for by_map in results.values() for m in by_map})
+    write_table(results, summary, ideal_forward_shares(maps, min(options.seeds, 3)), ROOT / "docs" / "peers_table.md")
     plot(results, ROOT / "docs" / "peers.png")
     print((ROOT / "docs" / "peers_table.md").read_text())
 

@@ -52,10 +52,11 @@ def join_domain(environment: dict) -> None:
 class NodeProcess:
     """An executable from the workspace install (where `ros2 run` finds it), stopped with SIGINT."""
 
-    def __init__(self, executable: str, environment: dict, *ros_arguments: str, options=()):
-        """``options`` go before the ROS arguments (the ``stack`` command's own)."""
+    def __init__(self, executable: str, environment: dict, *ros_arguments: str, options=(), prefix=()):
+        """``options`` go before the ROS arguments (the ``stack`` command's own); ``prefix`` before the
+        executable (``hosts.in_host``: into a network namespace)."""
         self.path = EXECUTABLES / executable
-        command = [str(self.path), *options] + (["--ros-args", *ros_arguments] if ros_arguments else [])
+        command = [*prefix, str(self.path), *options] + (["--ros-args", *ros_arguments] if ros_arguments else [])
         self.process = subprocess.Popen(command, env=environment, stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True)
         self.lines = []

@@ -6,6 +6,7 @@ and memory) and prints the best metrics next to the paper's Table I.
 """
 
 import argparse
+import os
 import re
 import signal
 import subprocess
@@ -132,6 +133,9 @@ def main(argv=None) -> int:
                      f"give a new folder")
     if arguments.namespace and not re.fullmatch(r"(/[A-Za-z][A-Za-z0-9_]*)+", arguments.namespace):
         parser.error(f"argument --namespace: {arguments.namespace!r} is not an absolute ROS namespace such as /uav1")
+    # One machine's stack keeps its DDS traffic on the machine unless told otherwise (its nodes inherit
+    # this); nodes across hosts set SUBNET, or name each other in ROS_STATIC_PEERS.
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)   # see node_main.run_node: Ctrl-C only asks
     interrupted = stop_requests()
     node = rclpy.create_node("stack_monitor", namespace=arguments.namespace or None)

@@ -137,8 +137,8 @@ def test_ros2_topic_echo_and_hz_of_the_sensor_topics(nodes):
     try:
         hz = subprocess.Popen([ros2_cli(), "topic", "hz", "/range"], env=environment, stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True, start_new_session=True)
-        try:
-            output, _ = hz.communicate(timeout=6)
+        try:   # long enough that a tick caught up late at either end of the window barely moves its average
+            output, _ = hz.communicate(timeout=11)
         except subprocess.TimeoutExpired:
             hz.send_signal(signal.SIGINT)
             output, _ = hz.communicate(timeout=10)

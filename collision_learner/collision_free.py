@@ -21,7 +21,8 @@ import numpy as np
 from collision_learner.events import all_events, true_labels
 from collision_learner.policy import choose_action
 from collision_learner.self_learning import WalkReport, walk
-from uav_grid_sim.motion import HEADING_COUNT, ROTATIONS, SPEEDS, Action
+from uav_grid_sim.motion import ROTATIONS, SPEEDS, Action
+from uav_grid_sim.runs import ReadingWindow, start_run
 from uav_grid_sim.sensor import range_table
 from uav_grid_sim.world import World
 
@@ -147,12 +148,11 @@ def events_on_map(world: World, window_length: int) -> np.ndarray:
     """Every event some walk from the start meets, at each speed (the limit of a long random walk): a search
     over (pose, window), since the readings depend only on the pose."""
     readings = range_table(world.grid, world.max_range)
-    start = world.grid.start
     met = set()
     for speed in SPEEDS:
-        window = tuple(int(readings[(start.heading + k) % HEADING_COUNT, start.y, start.x])
-                       for k in range(HEADING_COUNT - window_length + 1, HEADING_COUNT + 1))
-        first = (start, window)
+        window = ReadingWindow(window_length)
+        start_run(world, window, speed)         # as every run starts: a reset and a full turn
+        first = (world.pose, window.event(speed)[:-1])
         seen, frontier = {first}, deque([first])
         while frontier:
             pose, window = frontier.popleft()

@@ -17,7 +17,7 @@ def _ip(*arguments: str) -> None:
 @contextmanager
 def hosts(count: int):
     """``count`` namespaces on one switch (a bridge in a namespace of its own), host i at 198.18.0.(i + 1):
-    yields their names and addresses; all removed on the way out, whatever happened."""
+    yields their names; all removed on the way out, whatever happened."""
     require(os.geteuid() == 0 and shutil.which("ip") is not None,
             "network namespaces need root and the ip command (iproute2)")
     tag = f"uavt{os.getpid() % 100000}"
@@ -34,7 +34,7 @@ def hosts(count: int):
             _ip("-n", name, "addr", "add", f"198.18.0.{index + 1}/24", "dev", "eth0")
             _ip("-n", name, "link", "set", "eth0", "up")
             _ip("-n", name, "route", "add", "224.0.0.0/4", "dev", "eth0")     # DDS discovery is multicast
-        yield [(name, f"198.18.0.{index + 1}") for index, name in enumerate(names)]
+        yield names
     finally:
         for name in (*names, switch):
             subprocess.run(["ip", "netns", "delete", name], capture_output=True)

@@ -35,7 +35,7 @@ def test_the_stack_keeps_its_traffic_on_its_machine_unless_opened_up(tmp_path):
     environment = ros_environment(tmp_path / "log")
     open_environment = dict(environment, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
     default_environment = {k: v for k, v in environment.items() if k != "ROS_AUTOMATIC_DISCOVERY_RANGE"}
-    with hosts(2) as ((stack_host, _), (other_host, _)):
+    with hosts(2) as (stack_host, other_host):
         for run, (stack_environment, expected) in enumerate(((default_environment, False),
                                                              (open_environment, True))):
             stack = NodeProcess("stack", stack_environment, prefix=in_host(stack_host),
@@ -70,7 +70,7 @@ def test_a_learner_on_one_host_learns_from_a_uav_on_another_and_a_host_killed_lo
     def collisions(at_least):
         return lambda saved: saved["run"]["collisions"] >= at_least
 
-    with hosts(2) as ((ground, _), (vehicle, _)):
+    with hosts(2) as (ground, vehicle):
         def start_learner():
             return NodeProcess("learner", environment, "-p", f"checkpoint_dir:={folder}", "-p", "iterations:=4",
                                prefix=in_host(ground))

@@ -4,6 +4,11 @@ It labels each step through ``EventLabeller``, answers "may the UAV move forward
 on the whole memory after each collision, evaluates on the all-events test set, keeps the speed schedule and
 writes and resumes its checkpoint. ``self_learning.SelfLearner`` is this core plus the in-process walk; the
 ``learner`` node is this core plus topics and a training thread.
+
+A fleet shares one core: one memory and one model, and for each UAV its own labeller (its run's window) and
+its own speed schedule. UAV ``i`` flies its runs at speeds 1 -> 2 -> 3 starting ``i`` places on, so a fleet
+meets every speed from the start; the fleet's iterations count its collisions, three to an iteration, as one
+UAV's do.
 """
 
 from contextlib import nullcontext
@@ -31,23 +36,27 @@ def iteration_of(collision_number: int) -> int:
 
 class LearnerCore:
     def __init__(self, model_config: ModelConfig = ModelConfig(), training_config: TrainingConfig = TrainingConfig(),
-                 seed: int = 0, veto_scope: str = "trained"):
-        """``veto_scope``: which events the veto judges while gathering (``policy.SafetyVeto``)."""
+                 seed: int = 0, veto_scope: str = "trained", uavs: int = 1):
+        """``veto_scope``: which events the veto judges while gathering (``policy.SafetyVeto``); ``uavs``: the
+        fleet's size."""
+        if uavs < 1:
+            raise ValueError(f"a fleet has at least 1 UAV, got {uavs}")
         self.classifier = CollisionClassifier(model_config, seed)
         self.trainer = Trainer(self.classifier.network, training_config, seed)
         self.memory = EventMemory()
         self.veto = SafetyVeto(self.classifier, self.memory, scope=veto_scope)
-        self.labeller = EventLabeller(model_config.window_length, self.memory)
+        self.labellers = [EventLabeller(model_config.window_length, self.memory) for _ in range(uavs)]
         self.test_events = all_events(model_config.window_length, model_config.max_range)
         self.test_labels = true_labels(self.test_events)
-        self.collisions = 0          # collisions learnt; the speed schedule follows them
+        self.collisions = 0          # collisions learnt by the fleet
+        self.runs = [0] * uavs       # collisions learnt by each UAV: its speed schedule follows them
+        self._unlearnt = []          # UAVs whose collision is stored but not yet trained on
         self.metrics: Optional[Metrics] = None              # on the test set, after the last training phase
         self.last_report: Optional[TrainingReport] = None
 
-    @property
-    def speed(self) -> int:
-        """The speed of the current run: one run per collision learnt, 1 -> 2 -> 3 -> 1."""
-        return speed_for_run(self.collisions)
+    def speed(self, uav: int = 0) -> int:
+        """The speed of UAV ``uav``'s current run: one run per collision it learnt, 1 -> 2 -> 3 -> 1."""
+        return speed_for_run(self.runs[uav] + uav)
 
     @property
     def iteration(self) -> int:
@@ -63,24 +72,29 @@ class LearnerCore:
         if self.metrics is not None:
             self.metrics = self.evaluate()
 
-    def observe(self, number: int, reading: int, pose: Pose, judging: bool = True) -> Optional[VetoDecision]:
-        """Step ``number`` of the world: labels the previous forward move if it arrived, and returns the veto's
-        decision on this step's event (None while the window fills, or when not ``judging``). A reading the
+    def observe(self, number: int, reading: int, pose: Pose, judging: bool = True,
+                uav: int = 0) -> Optional[VetoDecision]:
+        """Step ``number`` of UAV ``uav``'s world: labels the previous forward move if it arrived, and returns the
+        veto's decision on this step's event (None while the window fills, or when not ``judging``). A reading the
         model cannot take is refused with a ValueError, and nothing of it is stored."""
         max_range = self.classifier.config.max_range
         if not 1 <= reading <= max_range:
             raise ValueError(f"a reading of {reading} cells is outside 1..{max_range}: does the sensor's max_range "
                              f"match the learner's?")
-        event = self.labeller.step(number, reading, pose, self.speed, judging)
+        event = self.labellers[uav].step(number, reading, pose, self.speed(uav), judging)
         return self.veto.decide(event) if event is not None else None
 
-    def collided(self, number: int, pose: Pose = None, speed: int = None) -> Optional[Event]:
-        """A collision at step ``number`` (where the UAV stayed, at which speed): the event it labels, or None
-        if it fits no known event."""
-        return self.labeller.collision(number, pose, speed)
+    def collided(self, number: int, pose: Pose = None, speed: int = None, uav: int = 0) -> Optional[Event]:
+        """A collision of UAV ``uav`` at step ``number`` (where it stayed, at which speed): the event it labels,
+        or None if it fits no known event. The next training phase counts it."""
+        event = self.labellers[uav].collision(number, pose, speed)
+        if event is not None:
+            self._unlearnt.append(uav)
+        return event
 
-    def learn(self, after_collision: bool = True, lock=None) -> TrainingReport:
-        """A training phase on the whole memory, then the test-set metrics; a phase after a collision counts it.
+    def learn(self, lock=None) -> TrainingReport:
+        """A training phase on the whole memory, then the test-set metrics; it counts the collisions stored
+        since the last phase (none for a retraining).
 
         ``lock`` guards memory, veto and counters against a caller's other threads; training runs outside it."""
         lock = lock or nullcontext()
@@ -91,16 +105,21 @@ class LearnerCore:
         with lock:
             self.last_report, self.metrics = report, metrics
             self.veto.model_changed()
-            if after_collision:
-                self.collisions += 1
+            for uav in self._unlearnt:
+                self.runs[uav] += 1
+            self.collisions += len(self._unlearnt)
+            self._unlearnt.clear()
         return report
 
     def run_state(self) -> dict:
         """What a resumed learner needs beyond trainer and memory."""
-        return {"collisions": self.collisions}
+        return {"collisions": self.collisions, "runs": list(self.runs)}
 
     def restore_run(self, run: dict) -> None:
-        self.collisions = int(run["collisions"])
+        runs = [int(count) for count in run.get("runs", [run["collisions"]])]   # older checkpoints: one UAV
+        if len(runs) != len(self.runs):
+            raise ValueError(f"the checkpoint is of a fleet of {len(runs)} UAVs, not {len(self.runs)}")
+        self.collisions, self.runs = int(run["collisions"]), runs
 
     def save_checkpoint(self, folder) -> Path:
         return write_checkpoint(folder, self.trainer, self.memory, self.run_state())
@@ -112,12 +131,11 @@ class LearnerCore:
         if state is None:
             return False
         try:
-            run = restore(state, self.trainer, self.memory)
-        except (RuntimeError, KeyError, ValueError) as error:      # weights of another shape, a foreign memory
+            self.restore_run(restore(state, self.trainer, self.memory))
+        except (RuntimeError, KeyError, ValueError) as error:   # weights of another shape, a foreign memory, fleet
             raise CheckpointError(f"{Path(folder) / FILE_NAME} was written by a learner of other settings "
                                   f"({str(error).splitlines()[0]}); start with those settings, or start over "
                                   f"(fresh:=true, stack --fresh)") from None
-        self.restore_run(run)
         self.veto.model_changed()
         self.metrics = self.evaluate()
         return True

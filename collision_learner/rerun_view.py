@@ -7,6 +7,8 @@ Entities (timelines ``step`` and ``iteration``):
   metrics/{precision,recall,accuracy}, errors/misclassified,
   training/{loss,seconds}, memory/{safe,collision}, movements/cumulative (Fig. 3) per collision learnt;
   log (collisions, training start and end, resets).
+A fleet's UAV ``uav1/`` has its own world/uav1/... (map, UAV, trail, collisions) and veto/uav1/probability; the
+learning curves are the fleet's, and show the whole run, not a window around the latest step.
 Per-step entities are buffered and sent as columns (``send_columns``) at every collision, reset, close
 and every ``FLUSH_STEPS`` steps, because one ``log`` call a step is far slower (docs/design-notes.md).
 """
@@ -26,9 +28,18 @@ FLUSH_STEPS = 100
 # a run of a learner that no longer collides never ends: its whole trail, logged at every flush, would grow
 # the recording quadratically
 TRAIL_STEPS = 500
+UAV_COLOURS = ((120, 120, 255), (230, 90, 200), (0, 170, 170), (150, 100, 40), (100, 100, 100), (90, 180, 255),
+               (200, 60, 60), (60, 140, 60))        # a fleet's UAVs and trails, in turn
 SPEED_COLOURS = {1: (40, 160, 60), 2: (240, 160, 0), 3: (220, 30, 30)}
 SERIES = ("metrics/precision", "metrics/recall", "metrics/accuracy", "errors/misclassified", "training/loss",
           "training/seconds", "memory/safe", "memory/collision", "movements/cumulative")
+
+
+def whole_run(origin: str, name: str) -> rrb.TimeSeriesView:
+    """A curve over the whole run: Rerun's default follows a window around the latest step, in which a
+    finished run's curve looks flat."""
+    everything = rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite())
+    return rrb.TimeSeriesView(origin=origin, name=name, axis_x=rrb.TimeAxis(view_range=everything))
 
 
 def default_blueprint() -> rrb.Blueprint:
@@ -36,11 +47,10 @@ def default_blueprint() -> rrb.Blueprint:
     return rrb.Blueprint(rrb.Horizontal(
         rrb.Spatial2DView(origin="world", name="map"),
         rrb.Vertical(
-            rrb.Horizontal(rrb.TimeSeriesView(origin="metrics", name="PPV, TPR, ACC on the test set"),
-                           rrb.TimeSeriesView(origin="errors", name="misclassified test events")),
-            rrb.Horizontal(rrb.TimeSeriesView(origin="training", name="training"),
-                           rrb.TimeSeriesView(origin="memory", name="memory")),
-            rrb.Horizontal(rrb.TimeSeriesView(origin="movements", name="movements (Fig. 3)"),
+            rrb.Horizontal(whole_run("metrics", "PPV, TPR, ACC on the test set"),
+                           whole_run("errors", "misclassified test events")),
+            rrb.Horizontal(whole_run("training", "training"), whole_run("memory", "memory")),
+            rrb.Horizontal(whole_run("movements", "movements (Fig. 3)"),
                            rrb.TimeSeriesView(origin="veto", name="veto probability")),
             rrb.TextLogView(origin="log", name="events"))),
         rrb.TimePanel(timeline="step", play_state="following"),   # show the latest step, live or from a file
@@ -62,10 +72,14 @@ class _StepBuffer:
 
 
 class RunView:
-    """What happened in a run, logged as it happens. Call ``close()`` to send the rest."""
+    """What happened in a run, logged as it happens, for one UAV (``uav``: a fleet's prefix such as ``uav1/``).
+    Call ``close()`` to send the rest."""
 
-    def __init__(self, recording: rr.RecordingStream):
+    def __init__(self, recording: rr.RecordingStream, uav: str = "", index: int = 0):
         self.recording = recording
+        self.colour = UAV_COLOURS[index % len(UAV_COLOURS)]
+        self.world, self.veto = f"world/{uav}", f"veto/{uav}"
+        self.of = f" of {uav.rstrip('/')}" if uav else ""
         self._buffer = _StepBuffer()
         self._trail = deque(maxlen=TRAIL_STEPS)
         self._collisions = []     # (x, y, speed)
@@ -75,11 +89,11 @@ class RunView:
         """The static map: ``blocked`` indexed [y, x] as in ``GridMap``; the start cell if known."""
         height = blocked.shape[0]
         # one pixel a cell, northern row first, moved up so that cell (x, y) covers the centre(x, y) logged
-        self.recording.log("world/obstacles", rr.Image(np.where(blocked[::-1], 60, 235).astype(np.uint8),
+        self.recording.log(self.world + "obstacles", rr.Image(np.where(blocked[::-1], 60, 235).astype(np.uint8),
                                                        color_model="L"), rr.Transform3D(translation=(0, -height, 0)),
                            static=True)
         if start is not None:
-            self.recording.log("world/start", rr.Points2D([centre(start.x, start.y)], radii=0.3,
+            self.recording.log(self.world + "start", rr.Points2D([centre(start.x, start.y)], radii=0.3,
                                                           colors=(80, 80, 255)), static=True)
 
     def step(self, step: int, pose: Pose, reading: int, veto_probability: float = math.nan) -> None:
@@ -100,13 +114,14 @@ class RunView:
         self.flush()
         self._collisions.append((pose.x, pose.y, speed))
         self.recording.set_time("step", sequence=step)
-        self.recording.log("world/collisions", rr.Points2D(
+        self.recording.log(self.world + "collisions", rr.Points2D(
             [centre(x, y) for x, y, _ in self._collisions], radii=0.35,
             colors=[SPEED_COLOURS[s] for _, _, s in self._collisions],
             labels=[f"speed {s}" for _, _, s in self._collisions]))
         window = f", window {event[:-1]}" if event is not None else ""
-        self.recording.log("log", rr.TextLog(f"collision {len(self._collisions)} at ({pose.x}, {pose.y}), heading "
-                                             f"{pose.heading}, speed {speed}{window}", level=rr.TextLogLevel.WARN))
+        self.recording.log("log", rr.TextLog(f"collision {len(self._collisions)}{self.of} at ({pose.x}, {pose.y}), "
+                                             f"heading {pose.heading}, speed {speed}{window}",
+                                             level=rr.TextLogLevel.WARN))
 
     def training(self, step: int, started: bool, summary: str = "") -> None:
         self.recording.set_time("step", sequence=step)
@@ -128,23 +143,23 @@ class RunView:
         self.flush()
         self._trail.clear()
         self.recording.set_time("step", sequence=step)
-        self.recording.log("log", rr.TextLog("reset to the start", level=rr.TextLogLevel.DEBUG))
+        self.recording.log("log", rr.TextLog(f"reset{self.of} to the start", level=rr.TextLogLevel.DEBUG))
 
     def flush(self) -> None:
         buffer = self._buffer
         if not buffer.steps:
             return
         steps = rr.TimeColumn("step", sequence=buffer.steps)
-        self.recording.send_columns("world/uav", indexes=[steps], columns=rr.Points2D.columns(
-            positions=buffer.positions, radii=[0.4] * len(buffer.steps)))
-        self.recording.send_columns("world/heading", indexes=[steps], columns=rr.Arrows2D.columns(
+        self.recording.send_columns(self.world + "uav", indexes=[steps], columns=rr.Points2D.columns(
+            positions=buffer.positions, radii=[0.4] * len(buffer.steps), colors=[self.colour] * len(buffer.steps)))
+        self.recording.send_columns(self.world + "heading", indexes=[steps], columns=rr.Arrows2D.columns(
             origins=buffer.positions, vectors=buffer.headings))
-        self.recording.send_columns("world/ray", indexes=[steps], columns=rr.Arrows2D.columns(
+        self.recording.send_columns(self.world + "ray", indexes=[steps], columns=rr.Arrows2D.columns(
             origins=buffer.positions, vectors=buffer.rays))
-        self.recording.send_columns("veto/probability", indexes=[steps],
+        self.recording.send_columns(self.veto + "probability", indexes=[steps],
                                     columns=rr.Scalars.columns(scalars=buffer.probabilities))
         self.recording.set_time("step", sequence=self._last_step)
-        self.recording.log("world/trail", rr.LineStrips2D([list(self._trail)], colors=(120, 120, 255)))
+        self.recording.log(self.world + "trail", rr.LineStrips2D([list(self._trail)], colors=self.colour))
         self.recording.reset_time()
         self._buffer = _StepBuffer()
 

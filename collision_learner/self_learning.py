@@ -12,10 +12,10 @@ from typing import Optional
 import numpy as np
 
 from collision_learner.classifier import CollisionClassifier
-from collision_learner.learner import LearnerCore
+from collision_learner.learner import LearnerCore, iteration_of
 from collision_learner.memory import EventMemory
 from collision_learner.model import ModelConfig
-from collision_learner.policy import SafetyVeto, choose_action
+from collision_learner.policy import SafetyVeto, VetoDecision, choose_action
 from collision_learner.training import TrainingConfig
 from uav_grid_sim.motion import HEADING_COUNT, Action
 from uav_grid_sim.runs import ReadingWindow, start_run
@@ -41,81 +41,125 @@ class CollisionRecord:
         return asdict(self)
 
 
-class SelfLearner(LearnerCore):
-    """The learner core walking a ``World`` in this process. Each step reaches the core as it reaches the
-    learner node (a step number, the reading, the pose), so both label and judge through the same code."""
+@dataclass
+class _Uav:
+    """One UAV of the fleet in this process: its world, its walk's random stream and where its run stands."""
+    world: World
+    rng: np.random.Generator
+    step: int = 0                  # its world's step counter, as grid_sim's: every action and every reset
+    run_moves: int = 0             # moves of its current run
+    starting: bool = True          # its next move is a run's start: a reset
+    decision: Optional[VetoDecision] = None
 
-    def __init__(self, world: World, model_config: ModelConfig = ModelConfig(),
+
+class SelfLearner(LearnerCore):
+    """The learner core walking a fleet of ``World``s in this process (one world: the paper's loop). Each step
+    reaches the core as it reaches the learner node (a step number, the reading, the pose), so both label and
+    judge through the same code.
+
+    The fleet moves in rounds, as the stack's does over ROS: every UAV makes one move (a reset that starts a
+    run, one of the run's eight filling turns, or the walk's pick), then the core takes what came back in UAV
+    order: the collisions first, one training phase for them all, then the steps, judged by the model that phase
+    left. UAV ``i`` walks with the random stream ``seed + i``, as the stack's ``random_walk`` of ``uav<i>``."""
+
+    def __init__(self, worlds, model_config: ModelConfig = ModelConfig(),
                  training_config: TrainingConfig = TrainingConfig(), seed: int = 0,
                  max_moves_per_collision: int = DEFAULT_MAX_MOVES_PER_COLLISION, veto_scope: str = "trained"):
-        if world.max_range != model_config.max_range:
-            raise ValueError(f"the world's max_range ({world.max_range}) differs from the model's "
-                             f"({model_config.max_range})")
-        super().__init__(model_config, training_config, seed, veto_scope)
-        self.world = world
-        self.rng = np.random.default_rng(seed)
+        """``worlds``: a ``World``, or one per UAV (the same map each, or maps of their own)."""
+        worlds = [worlds] if isinstance(worlds, World) else list(worlds)
+        for world in worlds:
+            if world.max_range != model_config.max_range:
+                raise ValueError(f"the world's max_range ({world.max_range}) differs from the model's "
+                                 f"({model_config.max_range})")
+        super().__init__(model_config, training_config, seed, veto_scope, uavs=len(worlds))
+        self.fleet = [_Uav(world, np.random.default_rng(seed + i)) for i, world in enumerate(worlds)]
         self.max_moves_per_collision = max_moves_per_collision
-        self.moves = 0           # actions taken, as Fig. 3 counts them
-        self.step = 0            # the world's step counter, as grid_sim's: every action and every reset
-        self.view = None         # a rerun_view.RunView, or anything with its methods, to watch the run
+        self.moves = 0           # actions taken by the whole fleet, as Fig. 3 counts them (filling turns included)
+        self.view = None         # a rerun_view.RunView, or anything with its methods, to watch UAV 0
 
     def run_state(self) -> dict:
-        return {**super().run_state(), "moves": self.moves, "step": self.step, "rng": self.rng.bit_generator.state}
+        return {**super().run_state(), "moves": self.moves,
+                "uavs": [{"step": uav.step, "rng": uav.rng.bit_generator.state} for uav in self.fleet]}
 
     def restore_run(self, run: dict) -> None:
+        """Every UAV starts a new run (one UAV's run ends at each collision anyway; a fleet's others start over)."""
         super().restore_run(run)
-        self.moves, self.step, self.rng.bit_generator.state = run["moves"], run["step"], run["rng"]
-
-    def _observe(self):
-        self.step += 1
-        return self.observe(self.step, self.world.reading(), self.world.pose)
+        self.moves = run["moves"]
+        for uav, state in zip(self.fleet, run["uavs"]):
+            uav.step, uav.starting, uav.rng.bit_generator.state = state["step"], True, state["rng"]
 
     def learn_next_collision(self) -> Optional[CollisionRecord]:
-        """Walk until a collision, learn it; None if none came within max_moves_per_collision moves. Each run
-        starts with a reset and a full turn (``uav_grid_sim.runs.start_run`` in steps the core sees)."""
-        speed = self.speed
-        view, first_step = self.view, self.moves
-        if view is not None:
-            view.reset(first_step)
-        self.world.reset()
-        self.world.set_speed(speed)
-        decision = self._observe()          # the start: it follows no step, so a new window begins
-        run_moves = 0
-        while run_moves < self.max_moves_per_collision:
-            if run_moves < HEADING_COUNT:
-                action = Action.ROTATE_LEFT
-            else:                           # no decision (a window not yet full) forbids forward
-                action = choose_action(decision is None or decision.veto, self.rng)
-            result = self.world.step(action)
-            run_moves += 1
-            if result.collided:
-                self.step += 1
-                event = self.collided(self.step)
-                self.moves += run_moves
-                if view is not None:
-                    view.collision(self.moves, result.pose, speed, event)
-                return self._learn(event, result.pose, speed)
-            decision = self._observe()
-            if view is not None:
-                view.step(first_step + run_moves, result.pose, result.reading,
-                          decision.probability if decision is not None else float("nan"))
-        self.moves += run_moves
-        return None
+        """One UAV's: walk until a collision and learn it; None if none came within max_moves_per_collision
+        moves."""
+        if len(self.fleet) != 1:
+            raise ValueError(f"a fleet of {len(self.fleet)} learns round by round: call learn_next_round")
+        records = self.learn_next_round()
+        return records[0] if records else None
 
-    def _learn(self, event, pose, speed) -> CollisionRecord:
+    def learn_next_round(self) -> list:
+        """Walk round by round until one with collisions, and learn them in one phase; their records, in UAV
+        order (none if no collision came within max_moves_per_collision moves of the fleet)."""
+        moves = 0
+        while moves < self.max_moves_per_collision:
+            collided, stepped = [], []
+            for index, uav in enumerate(self.fleet):
+                if uav.starting:
+                    self._start_run(index, uav)
+                    stepped.append((index, uav, None))
+                    continue
+                if uav.run_moves < HEADING_COUNT:
+                    action = Action.ROTATE_LEFT
+                else:                           # no decision (a window not yet full) forbids forward
+                    action = choose_action(uav.decision is None or uav.decision.veto, uav.rng)
+                result = uav.world.step(action)
+                uav.run_moves += 1
+                moves += 1
+                uav.step += 1
+                (collided if result.collided else stepped).append((index, uav, result))
+            self.moves += sum(1 for _, _, result in collided + stepped if result is not None)
+            records = self._learn(collided) if collided else []
+            for index, uav, result in stepped:
+                uav.decision = self.observe(uav.step, uav.world.reading(), uav.world.pose, uav=index)
+                if index == 0 and self.view is not None and result is not None:
+                    self.view.step(self.moves, result.pose, result.reading,
+                                   uav.decision.probability if uav.decision is not None else float("nan"))
+            if records:
+                return records
+        return []
+
+    def _start_run(self, index: int, uav: _Uav) -> None:
+        """A reset: the start follows no step, so a new window begins."""
+        if index == 0 and self.view is not None:
+            self.view.reset(self.moves)
+        uav.world.reset()
+        uav.world.set_speed(self.speed(index))
+        uav.step += 1
+        uav.run_moves, uav.starting = 0, False
+
+    def _learn(self, collided: list) -> list:
+        """The round's collisions, labelled in UAV order, then one training phase on them all."""
+        stored = []
+        for index, uav, result in collided:
+            speed = self.speed(index)
+            event = self.collided(uav.step, uav=index)
+            uav.starting = True
+            stored.append((speed, event, result.pose))
+            if index == 0 and self.view is not None:
+                self.view.collision(self.moves, result.pose, speed, event)
         if self.view is not None:
             self.view.training(self.moves, started=True)
+        first = self.collisions + 1
         report = self.learn()
-        record = CollisionRecord(
-            collision=self.collisions, iteration=self.iteration, speed=speed, moves=self.moves,
-            event=event, pose=(pose.x, pose.y, pose.heading), safe_events=self.memory.safe_count,
-            collision_events=self.memory.collision_count, training=asdict(report),
-            metrics=self.metrics.summary())
+        records = [CollisionRecord(
+            collision=first + k, iteration=iteration_of(first + k), speed=speed, moves=self.moves, event=event,
+            pose=(pose.x, pose.y, pose.heading), safe_events=self.memory.safe_count,
+            collision_events=self.memory.collision_count, training=asdict(report), metrics=self.metrics.summary())
+            for k, (speed, event, pose) in enumerate(stored)]
         if self.view is not None:
             self.view.training(self.moves, started=False, summary=f"{report.epochs} epochs, loss {report.loss:.4f}")
-            self.view.learnt(record.iteration, self.moves, record.metrics, report.loss, report.seconds,
-                             record.safe_events, record.collision_events, self.moves)
-        return record
+            self.view.learnt(self.iteration, self.moves, records[-1].metrics, report.loss, report.seconds,
+                             self.memory.safe_count, self.memory.collision_count, self.moves)
+        return records
 
 
 @dataclass(frozen=True)

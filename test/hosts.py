@@ -17,7 +17,7 @@ def _ip(*arguments: str) -> None:
 @contextmanager
 def hosts(count: int):
     """``count`` namespaces on one switch (a bridge in a namespace of its own), host i at 198.18.0.(i + 1):
-    yields their names; all removed on the way out, whatever happened."""
+    yields their names; all removed on the way out, whatever happened, with any process still in them."""
     require(os.geteuid() == 0 and shutil.which("ip") is not None,
             "network namespaces need root and the ip command (iproute2)")
     tag = f"uavt{os.getpid() % 100000}"
@@ -37,6 +37,8 @@ def hosts(count: int):
         yield names
     finally:
         for name in (*names, switch):
+            if subprocess.run(["ip", "netns", "pids", name], capture_output=True).returncode == 0:
+                kill_everything_in(name)
             subprocess.run(["ip", "netns", "delete", name], capture_output=True)
 
 

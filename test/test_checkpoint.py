@@ -32,7 +32,8 @@ def test_a_run_resumed_from_its_own_checkpoint_learns_what_the_uninterrupted_run
 
     for events_a, events_b in zip(straight.memory.arrays(), resumed.memory.arrays()):
         assert np.array_equal(events_a, events_b)
-    assert (resumed.moves, resumed.step, resumed.collisions) == (straight.moves, straight.step, straight.collisions)
+    assert (resumed.moves, resumed.fleet[0].step, resumed.collisions) == \
+        (straight.moves, straight.fleet[0].step, straight.collisions)
     assert np.allclose(resumed.classifier.predict_proba(resumed.test_events),
                        straight.classifier.predict_proba(straight.test_events), atol=1e-6)
 

@@ -5,6 +5,7 @@ import sys
 import time
 
 from collision_learner.checkpoint import read_checkpoint
+from collision_learner.ros.stack import namespace_arguments, package_params_file, ros_arguments, uav_node
 from hosts import hosts, in_host, kill_everything_in
 from ros_processes import NodeProcess, assert_nothing_lost, ros_environment
 
@@ -61,39 +62,48 @@ def checkpoint_when(folder, condition, timeout: float = 90.0) -> dict:
     raise AssertionError(f"the checkpoint in {folder} did not come to the state waited for in {timeout} s")
 
 
-def test_a_learner_on_one_host_learns_from_a_uav_on_another_and_a_host_killed_loses_nothing(tmp_path):
-    """The learner on a ground station, the simulator and the controller on the vehicle's computer, on SUBNET
-    discovery across the link. Each host in turn loses every process at once (kill -9) and is started again."""
+def test_a_learner_on_one_host_serves_a_fleet_on_two_others_and_a_host_killed_loses_nothing(tmp_path):
+    """The learner on a ground station, each UAV's simulator and controller on its own vehicle's computer, on
+    SUBNET discovery across the links. A vehicle loses every process at once (kill -9): the other UAV learns on
+    alone, and the vehicle, started again, joins the fleet again; then the ground station does the same."""
     environment = dict(ros_environment(tmp_path / "log"), ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
-    folder = tmp_path / "checkpoint"
+    folder, uavs = tmp_path / "checkpoint", 2
 
-    def collisions(at_least):
-        return lambda saved: saved["run"]["collisions"] >= at_least
+    def runs_beyond(saved: dict, more: tuple):
+        return lambda now: all(now["run"]["runs"][uav] >= saved["run"]["runs"][uav] + more[uav] for uav in range(uavs))
 
-    with hosts(2) as (ground, vehicle):
+    with hosts(1 + uavs) as (ground, *vehicles):
         def start_learner():
-            return NodeProcess("learner", environment, "-p", f"checkpoint_dir:={folder}", "-p", "iterations:=4",
-                               prefix=in_host(ground))
+            return NodeProcess("learner", environment, "-p", f"checkpoint_dir:={folder}", "-p", f"uavs:={uavs}",
+                               "-p", "uav_timeout:=2.0", prefix=in_host(ground))
 
-        def start_vehicle():
-            return [NodeProcess(name, environment, prefix=in_host(vehicle)) for name in ("grid_sim", "random_walk")]
+        def start_vehicle(index: int) -> list:
+            started, params_file = [], package_params_file()
+            for name in ("grid_sim", "random_walk"):
+                namespace, parameters, remappings = uav_node(name, "", index, uavs, params_file)
+                started.append(NodeProcess(name, environment, "--params-file", params_file,
+                                           *namespace_arguments(namespace),
+                                           *ros_arguments(parameters, remappings), prefix=in_host(vehicles[index])))
+            return started
 
-        processes = [start_learner(), *start_vehicle()]
+        learner, fleet = start_learner(), [start_vehicle(index) for index in range(uavs)]
         try:
-            before = checkpoint_when(folder, collisions(3))
-            kill_everything_in(vehicle)
-            for process in processes[1:]:
+            start = checkpoint_when(folder, lambda saved: min(saved["run"]["runs"]) >= 1)
+            kill_everything_in(vehicles[1])
+            for process in fleet[1]:
                 process.wait()
-            processes[1:] = start_vehicle()
-            after = checkpoint_when(folder, collisions(before["run"]["collisions"] + 3))
-            assert_nothing_lost(before, after)
+            alone = checkpoint_when(folder, runs_beyond(start, (2, 0)))        # uav0 goes on without uav1
+            assert_nothing_lost(start, alone)
+            fleet[1] = start_vehicle(1)
+            rejoined = checkpoint_when(folder, runs_beyond(alone, (0, 1)))     # uav1 learns again
+            assert_nothing_lost(alone, rejoined)
 
             kill_everything_in(ground)
-            processes[0].wait()
-            processes[0] = start_learner()
-            processes[0].wait_for_output("resumed from", timeout=30)
-            final = checkpoint_when(folder, collisions(12))
-            assert_nothing_lost(after, final)
+            learner.wait()
+            learner = start_learner()
+            learner.wait_for_output("resumed from", timeout=30)
+            final = checkpoint_when(folder, runs_beyond(rejoined, (1, 1)))
+            assert_nothing_lost(rejoined, final)
         finally:
-            for process in processes:
+            for process in [learner, *(process for started in fleet for process in started)]:
                 process.stop()

@@ -148,7 +148,7 @@ def test_the_core_refuses_a_reading_its_model_cannot_take_and_stores_nothing_of_
 
 def test_evaluation_walk_counts_steps_forwards_and_collisions():
     learner, _ = learn(3)
-    walk = evaluation_walk(World(learner.world.grid), learner.classifier, 2000, speed=3, seed=0)
+    walk = evaluation_walk(World(learner.fleet[0].world.grid), learner.classifier, 2000, speed=3, seed=0)
     assert walk.steps >= 2000 and 0 < walk.forward_moves < walk.steps
     assert walk.collisions >= 0
 

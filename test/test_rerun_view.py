@@ -39,3 +39,20 @@ def test_exactly_one_sink_is_required():
         RerunSink()
     with pytest.raises(ValueError, match="exactly one Rerun sink"):
         RerunSink(save="x.rrd", spawn=True)
+
+
+def test_the_learning_curves_show_the_whole_run_not_a_window_around_the_latest_step():
+    import rerun.blueprint as rrb
+    from collision_learner.rerun_view import default_blueprint
+
+    def views(container):
+        for item in container.contents:
+            yield from views(item) if isinstance(item, rrb.Container) else [item]
+
+    everything = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
+                                                       end=rrb.TimeRangeBoundary.infinite()))
+    curves = {view.origin: view for view in views(default_blueprint().root_container)
+              if isinstance(view, rrb.TimeSeriesView) and str(view.origin) != "veto"}
+    assert set(map(str, curves)) == {"metrics", "errors", "training", "memory", "movements"}
+    for origin, view in curves.items():
+        assert str(view.properties["TimeAxis"].view_range.pa_array) == str(everything.view_range.pa_array), origin

@@ -7,6 +7,10 @@ labels it a collision and starts a training phase in a worker thread, after whic
 simulator's ``reset``. ``~/status`` reports phase, counts and test-set metrics. Services ``~/retrain`` and
 ``~/save`` (std_srvs/Trigger). The speed schedule 1 -> 2 -> 3 follows the collisions learnt, as in the
 in-process loop.
+
+With ``uavs`` > 1 it serves a fleet, each UAV's topics and ``reset`` under ``uav<i>/``: one memory, one model,
+and the fleet's steps answered in rounds (``collision_learner.rounds``), so a fleet in lockstep learns what
+``SelfLearner`` learns with the same worlds and seeds.
 """
 
 import sys
@@ -23,14 +27,69 @@ from uav_collision_msgs.srv import Reset
 from collision_learner.checkpoint import FILE_NAME, move_aside
 from collision_learner.learner import LearnerCore
 from collision_learner.model import ModelConfig
+from collision_learner.rounds import Rounds
 from collision_learner.training import TrainingConfig
 from uav_grid_sim.motion import SPEEDS, Pose
 from uav_grid_sim.ros.node_main import (client, declare, publisher, request_stop, run_node, service, steady_timer,
                                         subscription)
+from uav_grid_sim.ros.interface import uav_prefix
 from uav_grid_sim.ros.wire import StepHalves, cells_of, message_step, pose_of
 
 RESET_RETRY_SECONDS = 2.0
 LOST_STEPS = 10       # a collision this many steps after the last reading may be real: readings were lost
+
+
+class UavLink:
+    """One UAV as the learner sees it: its ``range``, ``odom`` and ``collision`` in, its ``veto`` out, its
+    ``reset`` called, all under its prefix (``interface.uav_prefix``)."""
+
+    def __init__(self, node: "LearnerNode", index: int, prefix: str):
+        self.node, self.index = node, index
+        self.of = f" of {prefix.rstrip('/')}" if prefix else ""     # for log lines
+        self._halves = StepHalves()
+        self.veto_publisher = publisher(node, "veto", prefix)
+        subscription(node, "odom", self._on_odom, best_effort=True, uav=prefix)
+        subscription(node, "range", self._on_range, best_effort=True, uav=prefix)
+        subscription(node, "collision", lambda collision: node.deliver(self, collision), uav=prefix)
+        self.reset_client = client(node, "reset", prefix)
+        self._reset_wanted, self._reset_sent = False, None      # sent: monotonic time, None if not yet
+
+    def _on_odom(self, odom) -> None:
+        self._take(self._halves.add(message_step(odom), odometry=odom))
+
+    def _on_range(self, reading) -> None:
+        self._take(self._halves.add(message_step(reading), reading=reading))
+
+    def _take(self, steps: list) -> None:
+        """Step 0 is a simulator's state before any run (a run starts with a reset): no controller acts on it,
+        and whether it arrives depends on when the learner matched, so it would shift the fleet's rounds."""
+        for step in steps:
+            if step[0] > 0:
+                self.node.deliver(self, step)
+
+    def reset_world(self) -> None:
+        """Asks grid_sim for a reset now if it serves, or as soon as it does, and again every
+        RESET_RETRY_SECONDS until it answers: a simulator killed and restarted meanwhile never gets a
+        request sent to the one before it. Any thread."""
+        self._reset_wanted, self._reset_sent = True, None
+        if self.reset_client.service_is_ready():
+            self._send_reset()
+
+    def _send_reset(self) -> None:
+        self._reset_sent = time.monotonic()
+        self.reset_client.call_async(Reset.Request()).add_done_callback(self._on_reset_done)
+
+    def _on_reset_done(self, future) -> None:
+        self._reset_wanted = False
+
+    def retry_reset(self) -> None:
+        if not self._reset_wanted or not self.reset_client.service_is_ready():
+            return
+        if self._reset_sent is None:
+            self._send_reset()
+        elif time.monotonic() - self._reset_sent > RESET_RETRY_SECONDS:
+            self.node.get_logger().warning(f"no answer to reset{self.of} in {RESET_RETRY_SECONDS} s: asking again")
+            self._send_reset()
 
 
 class LearnerNode(Node):
@@ -78,28 +137,32 @@ class LearnerNode(Node):
             "model.pt and memory.npz that learner/save writes")))
         fresh = declare(self, "fresh", False, "start over: move an existing checkpoint.pt aside instead of resuming")
 
-        self.core = LearnerCore(model, training, seed, veto_scope)
-        resumed = self._resume(fresh)
-        self._lock = threading.Lock()          # memory, window and model against the training thread
-        self._training = self._after_collision = False
-        self._worker = None
-        self._halves = StepHalves()
+        uavs = declare(self, "uavs", 1, (
+            "UAVs this learner serves: 1, the UAV's topics beside the learner's (range, veto, reset, ...); N > 1, "
+            "a fleet, UAV i's in the namespace uav<i> below the learner's (uav0/range, ...)"), low=1, high=64)
+        timeout = declare(self, "uav_timeout", 10.0, (
+            "seconds a fleet's round waits for a UAV that sent nothing since its last answer before going on "
+            "without it (the controllers' veto_timeout must be longer)"), low=0.001, high=3600.0)
 
-        self.veto_publisher = publisher(self, "veto")
+        self.core = LearnerCore(model, training, seed, veto_scope, uavs)
+        resumed = self._resume(fresh)
+        self._lock = threading.Lock()          # memory, windows, rounds and model against the training thread
+        self._training = False                 # any phase: steps are not judged
+        self._holding = False                  # a phase after collisions: the round's steps wait for its model
+        self._worker = None
+        self.rounds = Rounds(uavs, timeout)
+        self.links = [UavLink(self, index, uav_prefix(index, uavs)) for index in range(uavs)]
+
         self.status_publisher = publisher(self, "learner/status")
-        subscription(self, "odom", self._on_odom, best_effort=True)
-        subscription(self, "range", self._on_range, best_effort=True)
-        subscription(self, "collision", self._on_collision)
         service(self, "learner/retrain", self._on_retrain)
         service(self, "learner/save", self._on_save)
-        self.reset_client = client(self, "reset")
-        self._reset_wanted, self._reset_sent = False, None      # sent: monotonic time, None if not yet
-        steady_timer(self, 0.1, self._retry_reset)
+        steady_timer(self, 0.1, self._on_tick)
         steady_timer(self, 0.5, self.publish_status)
         self.add_on_set_parameters_callback(self._on_parameters)
         self.publish_status()
-        if resumed:      # the run it left may have ended in a collision that nobody will reset now
-            self._reset_world()
+        if resumed:      # the runs it left may have ended in collisions that nobody will reset now
+            for link in self.links:
+                self._reset(link)
 
     def _on_parameters(self, parameters) -> SetParametersResult:
         """``threshold`` and ``iterations`` take effect at once; the others are read-only."""
@@ -127,87 +190,98 @@ class LearnerNode(Node):
                                f"learnt, {len(self.core.memory)} events in memory")
         return True
 
-    def _reset_world(self) -> None:
-        """Asks grid_sim for a reset now if it serves, or as soon as it does, and again every
-        RESET_RETRY_SECONDS until it answers: a simulator killed and restarted meanwhile never gets a
-        request sent to the one before it. Any thread."""
-        self._reset_wanted, self._reset_sent = True, None
-        if self.reset_client.service_is_ready():
-            self._send_reset()
+    def _reset(self, link: "UavLink") -> None:
+        link.reset_world()
+        self.rounds.answered(link.index, time.monotonic())
 
-    def _send_reset(self) -> None:
-        self._reset_sent = time.monotonic()
-        self.reset_client.call_async(Reset.Request()).add_done_callback(self._on_reset_done)
+    def _on_tick(self) -> None:
+        for link in self.links:
+            link.retry_reset()
+        self._take_round()           # a round may be complete because a silent UAV's time ran out
 
-    def _on_reset_done(self, future) -> None:
-        self._reset_wanted = False
-
-    def _retry_reset(self) -> None:
-        if not self._reset_wanted or not self.reset_client.service_is_ready():
-            return
-        if self._reset_sent is None:
-            self._send_reset()
-        elif time.monotonic() - self._reset_sent > RESET_RETRY_SECONDS:
-            self.get_logger().warning(f"no answer to reset in {RESET_RETRY_SECONDS} s: asking again")
-            self._send_reset()
-
-    def _on_odom(self, odom) -> None:
-        for step in self._halves.add(message_step(odom), odometry=odom):
-            self._on_step(*step)
-
-    def _on_range(self, reading) -> None:
-        for step in self._halves.add(message_step(reading), reading=reading):
-            self._on_step(*step)
-
-    def _on_step(self, step: int, reading, odom) -> None:
+    def deliver(self, link: "UavLink", delivery) -> None:
+        """A step ``(step, reading, odom)`` or a CollisionEvent from one UAV: held until its round is complete."""
         with self._lock:
-            speed = self.core.speed
-            pose = pose_of(odom, self.cell_size)
-            try:
-                decision = self.core.observe(step, cells_of(reading, pose.heading, self.cell_size), pose,
-                                             judging=not self._training)
-            except ValueError as error:          # the step is not stored; the next one starts a new window
-                self.get_logger().error(f"step {step} refused: {error}", throttle_duration_sec=5.0)
-                decision = None
-        answer = SafetyVeto(header=reading.header, step=step, veto=True,
-                            collision_probability=float("nan"), known=False, speed=speed)
-        if decision is not None:       # no answer yet (window filling, training) forbids forward: fail-safe
-            answer.veto, answer.known = decision.veto, decision.known
-            answer.collision_probability = decision.probability
-        self.veto_publisher.publish(answer)
+            self.rounds.deliver(link.index, delivery, time.monotonic())
+        self._take_round()
 
-    def _on_collision(self, collision) -> None:
+    def _take_round(self) -> None:
+        """The round in UAV order: its collisions first, then, after the phase they start (if any), its steps."""
+        with self._lock:
+            if self._holding or self._finished():     # finished: the fleet stops where its last round left it
+                return
+            deliveries = self.rounds.take(time.monotonic())
+            steps, learnt = [], []
+            for uav, delivery in deliveries:
+                if isinstance(delivery, tuple):
+                    steps.append((uav, delivery))
+                elif self._collision(self.links[uav], delivery):
+                    learnt.append(uav)
+            if not learnt:
+                self._answer(steps)
+                return
+            self._holding = True
+        self._start_training(held=steps, collided=learnt)
+
+    def _collision(self, link: "UavLink", collision) -> bool:
         """Learnt if it fits what the learner saw (the step after the last reading, the pose the UAV stayed at,
         the run's speed). One that cannot be learnt but may be real (a few steps after the last reading: lost
         readings) still resets the world so the run goes on; any other is ignored: a second publisher."""
         where = Pose(collision.x, collision.y, collision.heading)
-        with self._lock:
-            last_step = self.core.labeller.last_step
-            learnt = not self._training and self.core.collided(collision.step, where, collision.speed) is not None
-        if not learnt:
-            if self._training or last_step is None or not last_step < collision.step <= last_step + LOST_STEPS:
-                self.get_logger().warning(f"ignored a collision at step {collision.step} that does not fit what the "
-                                          f"learner saw (last step {last_step})", throttle_duration_sec=5.0)
-                return
-            self.get_logger().warning(f"collision at step {collision.step} does not follow a known event; "
-                                      f"not learnt, resetting the world", throttle_duration_sec=5.0)
-            self._reset_world()
-            return
-        self.get_logger().info(f"collision {self.core.collisions + 1} at speed {collision.speed}: training")
-        self._start_training(after_collision=True)
+        last_step = self.core.labellers[link.index].last_step
+        if not self._training and self.core.collided(collision.step, where, collision.speed, link.index) is not None:
+            self.get_logger().info(f"collision {self.core.collisions + 1}{link.of} at speed {collision.speed}: "
+                                   f"training")
+            return True
+        if self._training or last_step is None or not last_step < collision.step <= last_step + LOST_STEPS:
+            self.get_logger().warning(f"ignored a collision{link.of} at step {collision.step} that does not fit what "
+                                      f"the learner saw (last step {last_step})", throttle_duration_sec=5.0)
+            return False
+        self.get_logger().warning(f"collision{link.of} at step {collision.step} does not follow a known event; "
+                                  f"not learnt, resetting the world", throttle_duration_sec=5.0)
+        self._reset(link)
+        return False
 
-    def _start_training(self, after_collision: bool) -> None:
-        """Train in a worker thread; the executor thread keeps answering readings and publishing status."""
-        self._training, self._after_collision = True, after_collision
+    def _answer(self, steps: list) -> None:
+        """The veto of each step, in UAV order; under the lock."""
+        for uav, (step, reading, odom) in steps:
+            link = self.links[uav]
+            speed = self.core.speed(uav)
+            pose = pose_of(odom, self.cell_size)
+            try:
+                decision = self.core.observe(step, cells_of(reading, pose.heading, self.cell_size), pose,
+                                             judging=not self._training, uav=uav)
+            except ValueError as error:          # the step is not stored; the next one starts a new window
+                self.get_logger().error(f"step {step}{link.of} refused: {error}", throttle_duration_sec=5.0)
+                decision = None
+            answer = SafetyVeto(header=reading.header, step=step, veto=True,
+                                collision_probability=float("nan"), known=False, speed=speed)
+            if decision is not None:       # no answer yet (window filling, training) forbids forward: fail-safe
+                answer.veto, answer.known = decision.veto, decision.known
+                answer.collision_probability = decision.probability
+            link.veto_publisher.publish(answer)
+            self.rounds.answered(uav, time.monotonic())
+
+    def _start_training(self, held: list = (), collided: list = ()) -> None:
+        """Train in a worker thread; the executor thread keeps publishing status (and, for a retraining,
+        answering readings)."""
+        self._training = True
         self.publish_status()
-        self._worker = threading.Thread(target=self._train, daemon=True)
+        self._worker = threading.Thread(target=self._train, args=(list(held), list(collided)), daemon=True)
         self._worker.start()
 
-    def _train(self) -> None:
+    def _train(self, held: list, collided: list) -> None:
         """The worker thread. It ends the phase itself: the events executor has no guard conditions to hand
-        the end back to the executor thread, and publishing and calling a service are thread-safe."""
-        self.core.learn(self._after_collision, self._lock)
+        the end back to the executor thread, and publishing and calling a service are thread-safe. The
+        checkpoint is written once the round's steps are judged, so it holds what ``SelfLearner`` holds after
+        the same round."""
+        self.core.learn(self._lock)
         with self._lock:
+            self._training = False
+            if not self._finished():
+                for uav in collided:
+                    self._reset(self.links[uav])
+            self._answer(held)
             try:
                 self.core.save_checkpoint(self.checkpoint_dir)
             except OSError as error:     # what it learnt would be lost on a crash: stop, and say why
@@ -216,10 +290,9 @@ class LearnerNode(Node):
                 self.exit_code = 1
                 request_stop()
                 return
-            self._training = False
+            self._holding = False
         self.publish_status()
-        if self._after_collision and not self._finished():
-            self._reset_world()
+        self._take_round()
 
     def _finished(self) -> bool:
         return bool(self.iterations) and self.core.collisions >= self.iterations * len(SPEEDS)
@@ -229,7 +302,7 @@ class LearnerNode(Node):
             response.success = False
             response.message = "already training" if self._training else "memory is empty: nothing to train on"
             return response
-        self._start_training(after_collision=False)
+        self._start_training()
         response.success = True
         response.message = f"training on {len(self.core.memory)} events; learner/status reports the result"
         return response
@@ -251,7 +324,7 @@ class LearnerNode(Node):
             report, metrics = core.last_report, core.metrics
             status = LearnerStatus(
                 phase=LearnerStatus.PHASE_TRAINING if self._training else LearnerStatus.PHASE_GATHERING,
-                iteration=core.iteration, collisions=core.collisions, speed=core.speed, finished=self._finished(),
+                iteration=core.iteration, collisions=core.collisions, speed=core.speed(), finished=self._finished(),
                 safe_events=core.memory.safe_count, collision_events=core.memory.collision_count,
                 last_loss=report.loss if report else float("nan"),
                 last_training_seconds=report.seconds if report else float("nan"))

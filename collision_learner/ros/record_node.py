@@ -1,10 +1,10 @@
 """``record``: every topic of the stack into a rosbag2 MCAP bag, for users without rosbag2.
 
 Subscribes every topic of the interface table (``uav_grid_sim.ros.interface.TOPICS``) and writes each message's
-serialized bytes
-as received, stamped with the receive time. Parameter ``path``: the bag folder to create (it must not
-exist). The bag is closed (index and metadata.yaml written) on exit; ``rosbags`` reads it back, and
-``rerun mcap convert`` turns it into a Rerun recording. It is flushed every second, so the bag of a killed
+serialized bytes as received, stamped with the receive time. Parameter ``path``: the bag folder to create (it
+must not exist); ``uavs`` > 1: a fleet's, each UAV's topics under ``uav<i>/``. The bag is closed (index and
+metadata.yaml written) on exit; ``rosbags`` reads it back, and ``rerun mcap convert`` turns it into a Rerun
+recording. It is flushed every second, so the bag of a killed
 recorder still holds all but its last second, which ``salvage_bag`` copies into a closed bag.
 """
 
@@ -13,7 +13,7 @@ import sys
 from rclpy.node import Node
 
 from collision_learner.ros.recording import BagWriter
-from uav_grid_sim.ros.interface import TOPICS
+from uav_grid_sim.ros.interface import fleet_topics, table_name
 from uav_grid_sim.ros.node_main import available, declare, run_node, steady_timer, subscription
 
 FLUSH_SECONDS = 1.0       # a kill -9 loses at most this much of the run (salvage_bag copies the rest)
@@ -25,10 +25,13 @@ class RecordNode(Node):
         path = declare(self, "path", "", "folder of the rosbag2 MCAP bag to create; must not exist")
         if not path:
             raise ValueError("record: set path to the bag folder to create, e.g. -p path:=runs/run1")
-        topics = [name for name in TOPICS if available(name)]
+        uavs = declare(self, "uavs", 1, "UAVs to record: 1, the topics beside this node's; N > 1, a fleet's "
+                       "uav<i>/...", low=1, high=64)
+        topics = [name for name in fleet_topics(uavs) if available(table_name(name))]
         self.bag = BagWriter(path, topics)
         for topic in topics:
-            subscription(self, topic, self._writer_of(topic), catch_up=True, raw=True)
+            prefix = topic[:len(topic) - len(table_name(topic))]
+            subscription(self, table_name(topic), self._writer_of(topic), catch_up=True, raw=True, uav=prefix)
         steady_timer(self, FLUSH_SECONDS, self.bag.flush)
         self.get_logger().info(f"recording {', '.join(topics)} to {path}")
 

@@ -20,7 +20,7 @@ from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 
 from collision_learner.labelling import EventLabeller
 from collision_learner.memory import EventMemory
-from uav_grid_sim.ros.interface import INTERFACES, TOPICS
+from uav_grid_sim.ros.interface import INTERFACES, TOPICS, table_name, uav_prefix
 from uav_grid_sim.motion import Pose
 from uav_grid_sim.ros.wire import StepHalves, cells_of, message_step, pose_of, ray_step
 
@@ -54,9 +54,16 @@ def bag_topic(name: str) -> str:
 TABLE_NAMES = {bag_topic(name): name for name in TOPICS}
 
 
+def recorded_name(topic: str):
+    """A bag's topic as the table names it (``/range`` -> ``range``; a fleet's ``/uav1/range`` -> ``uav1/range``),
+    or None for a topic this stack does not record."""
+    name = topic[1:]
+    return TABLE_NAMES.get(topic) or (name if table_name(name) != name and table_name(name) in TOPICS else None)
+
+
 class BagWriter:
-    """Writes serialized CDR messages of ``topics`` (names of the interface table, all by default) to a new
-    MCAP bag folder ``path``."""
+    """Writes serialized CDR messages of ``topics`` (names of the interface table, a fleet's under their UAV's
+    prefix, ``interface.fleet_topics``; the table's by default) to a new MCAP bag folder ``path``."""
 
     def __init__(self, path: Path, topics=tuple(TOPICS)):
         self.path = Path(path)
@@ -68,8 +75,8 @@ class BagWriter:
             self._writer.open()
         except OSError as error:
             raise RecordingError(f"cannot create the bag {self.path}: {error.strerror}") from None
-        self._connections = {name: self._writer.add_connection(bag_topic(name), TOPICS[name].type, typestore=store)
-                             for name in topics}
+        self._connections = {name: self._writer.add_connection(bag_topic(name), TOPICS[table_name(name)].type,
+                                                               typestore=store) for name in topics}
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
         self._writer.write(self._connections[topic], stamp_ns, data)
@@ -132,13 +139,13 @@ def salvage_bag(path: Path) -> tuple:
             mcap.meta_scan()
             if not mcap.statistics.message_count:
                 raise RecordingError(f"{source} holds no flushed message: its recorder was killed within a second")
-            unknown = {c.topic for c in mcap.connections} - set(TABLE_NAMES)
+            unknown = {c.topic for c in mcap.connections if recorded_name(c.topic) is None}
             if unknown:
                 raise RecordingError(f"{path} has topics this stack does not record: {', '.join(sorted(unknown))}")
-            bag = BagWriter(target, sorted({TABLE_NAMES[c.topic] for c in mcap.connections}))
+            bag = BagWriter(target, sorted({recorded_name(c.topic) for c in mcap.connections}))
             try:
                 for connection, stamp_ns, data in mcap.messages_scan(mcap.connections):
-                    bag.write(TABLE_NAMES[connection.topic], stamp_ns, data)
+                    bag.write(recorded_name(connection.topic), stamp_ns, data)
                     copied += 1
             finally:
                 bag.close()
@@ -163,7 +170,8 @@ def salvage_main(argv=None) -> int:
 
 
 def read_bag(path: Path):
-    """Yields (topic as the interface table names it, receive time ns, message) in the order they were recorded."""
+    """Yields (topic as the interface table names it, ``recorded_name``, receive time ns, message) in the order
+    they were recorded."""
     if _unclosed_mcap(Path(path)) is not None:
         raise RecordingError(f"the bag {path} was never closed (its recorder was killed): "
                              f"salvage_bag {path} copies what it flushed into a closed bag")
@@ -171,7 +179,7 @@ def read_bag(path: Path):
     try:
         with Reader(Path(path)) as reader:
             for connection, stamp_ns, data in reader.messages():
-                yield (TABLE_NAMES.get(connection.topic, connection.topic), stamp_ns,
+                yield (recorded_name(connection.topic) or connection.topic, stamp_ns,
                        store.deserialize_cdr(data, connection.msgtype))
     except Exception as error:      # rosbags raises its own ReaderError and OSError kinds
         if isinstance(error, RecordingError):
@@ -179,41 +187,50 @@ def read_bag(path: Path):
         raise RecordingError(f"cannot read the bag {path}: {error}") from None
 
 
-def run_speeds(path: Path) -> list:
-    """The speed of each stretch of the bag between two collisions, from the learner's ``veto`` in it (the
-    last one, as a veto of the run before may be received just after its collision); None where none was
-    recorded. The learner's speed changes only after a collision, so a resumed learner's runs come out right
-    even where the first vetoes of the run were not recorded."""
+def run_speeds(path: Path, uav: str = "") -> list:
+    """The speed of each stretch of the bag between two collisions (of the UAV with prefix ``uav``), from the
+    learner's ``veto`` in it (the last one, as a veto of the run before may be received just after its
+    collision); None where none was recorded. The learner's speed changes only after a collision, so a resumed
+    learner's runs come out right even where the first vetoes of the run were not recorded."""
     speeds = [None]
     for topic, _, message in read_bag(path):
-        if topic == "collision":
+        if topic == uav + "collision":
             speeds.append(None)
-        elif topic == "veto":
+        elif topic == uav + "veto":
             speeds[-1] = message.speed
     return speeds
 
 
-def replay_memory(path: Path, window_length: int, cell_size: float = 1.0) -> EventMemory:
-    """The memory a learner builds from the bag's ``range``, ``odom`` and ``collision``, in bag order, through
-    the learner's labelling, with the speed the learner itself used (its ``veto``). A bag whose readings were
-    taken with another cell size, or that holds no veto, is a RecordingError."""
-    speeds = run_speeds(path)
-    if not any(speeds):
+def replay_memory(path: Path, window_length: int, cell_size: float = 1.0, uavs: int = 1) -> EventMemory:
+    """The memory a learner builds from the bag's ``range``, ``odom`` and ``collision`` (of each of a fleet's
+    ``uavs``), in bag order, through the learner's labelling, with the speed the learner itself used (its
+    ``veto``). A bag whose readings were taken with another cell size, or that holds no veto, is a
+    RecordingError. A fleet's learner stores in rounds, not in bag order: the same events and labels, in
+    another order."""
+    prefixes = [uav_prefix(index, uavs) for index in range(uavs)]
+    speeds = {prefix: run_speeds(path, prefix) for prefix in prefixes}
+    if not any(any(runs) for runs in speeds.values()):
         raise RecordingError(f"the bag {path} holds no veto: the speed of its runs is unknown (was the learner "
                              f"running, and recorded?)")
     memory = EventMemory()
-    labeller, halves, stretch = EventLabeller(window_length, memory), StepHalves(), 0
+    labellers = {prefix: EventLabeller(window_length, memory) for prefix in prefixes}
+    halves = {prefix: StepHalves() for prefix in prefixes}
+    stretches = dict.fromkeys(prefixes, 0)
     for topic, _, message in read_bag(path):
-        if topic == "collision":
-            labeller.collision(message.step, Pose(message.x, message.y, message.heading), message.speed)
-            stretch += 1
-        elif topic in ("range", "odom"):
-            half = {"reading": message} if topic == "range" else {"odometry": message}
-            for number, reading, odom in halves.add(message_step(message), **half):
+        prefix, name = topic[:len(topic) - len(table_name(topic))], table_name(topic)
+        if prefix not in labellers:
+            continue
+        if name == "collision":
+            labellers[prefix].collision(message.step, Pose(message.x, message.y, message.heading), message.speed)
+            stretches[prefix] += 1
+        elif name in ("range", "odom"):
+            half = {"reading": message} if name == "range" else {"odometry": message}
+            for number, reading, odom in halves[prefix].add(message_step(message), **half):
                 pose = pose_of(odom, cell_size)
                 check_cell_size(path, reading, pose.heading, cell_size)
-                if speeds[stretch] is not None:
-                    labeller.step(number, cells_of(reading, pose.heading, cell_size), pose, speeds[stretch])
+                speed = speeds[prefix][stretches[prefix]]
+                if speed is not None:
+                    labellers[prefix].step(number, cells_of(reading, pose.heading, cell_size), pose, speed)
     return memory
 
 

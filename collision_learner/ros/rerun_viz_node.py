@@ -5,7 +5,8 @@ through ``collision_learner.rerun_view`` (the same entities as ``experiment --re
 logged once its reading, odometry and veto are in (without a veto when the next step comes first); a
 step that does not follow the previous one (``labelling.follows``, the learner's rule) starts a new run. Sink
 parameters (``rerun_sink.RerunSink``): ``spawn``, ``connect``
-or ``serve`` if set, else ``save`` (an .rrd file, written as the run goes and closed on exit).
+or ``serve`` if set, else ``save`` (an .rrd file, written as the run goes and closed on exit). With ``uavs`` > 1
+it shows a fleet: each UAV's topics under ``uav<i>/``, on the same map view.
 """
 
 import math
@@ -19,37 +20,29 @@ from collision_learner.labelling import follows
 from collision_learner.rerun_sink import RerunSink
 from collision_learner.rerun_view import RunView
 from uav_grid_sim.motion import Pose
+from uav_grid_sim.ros.interface import uav_prefix
 from uav_grid_sim.ros.node_main import declare, run_node, subscription
 from uav_grid_sim.ros.wire import StepHalves, cells_of, message_step, pose_of
 
 DEFAULT_RECORDING = "rerun_run.rrd"
 
 
-class RerunVizNode(Node):
-    def __init__(self):
-        super().__init__("rerun_viz")
-        sink = RerunSink.from_parameters(
-            save=declare(self, "save", DEFAULT_RECORDING, "the .rrd file to write (when no other sink is set)"),
-            spawn=declare(self, "spawn", False, "spawn a Rerun viewer and stream to it"),
-            connect=declare(self, "connect", "", "URL of a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy"),
-            serve=declare(self, "serve", False, "serve the recording over gRPC on loopback (the URL is logged)"))
-        self.cell_size = declare(self, "cell_size", 1.0, "metres per cell, as in grid_sim", low=0.001, high=1000.0)
-        self.view = RunView(sink.open())
-        self.get_logger().info(f"logging the run to Rerun: {sink}")
+class UavTrack:
+    """One UAV's topics into its own ``RunView`` (a fleet's UAV ``i`` under ``uav<i>/``)."""
+
+    def __init__(self, node: "RerunVizNode", recording, index: int, prefix: str):
+        self.node, self.view = node, RunView(recording, prefix, index)
         self._halves = StepHalves()
         self._early_veto = None                   # (step, probability) of a veto that beat its step
         self._waiting = None                      # (step, pose, reading) waiting for its veto
-        self._last_step = self._last_pose = None
+        self.last_step = self._last_pose = None
         self._new_run = True                      # the next step starts a run: at start-up, after a collision
-        self._steps_seen = 0
-        self._started = self._learnt = 0          # collision counts of the phases logged as started / done
-        subscription(self, "map", self._on_map, catch_up=True)
-        subscription(self, "range", self._on_range)
-        subscription(self, "odom", self._on_odom)
-        subscription(self, "veto", self._on_veto)
-        subscription(self, "collision", self._on_collision)
-        # transient local, like the learner's publisher, to get the statuses published before it matched
-        subscription(self, "learner/status", self._on_status, catch_up=True)
+        self.steps_seen = 0
+        subscription(node, "map", self._on_map, catch_up=True, uav=prefix)
+        subscription(node, "range", self._on_range, uav=prefix)
+        subscription(node, "odom", self._on_odom, uav=prefix)
+        subscription(node, "veto", self._on_veto, uav=prefix)
+        subscription(node, "collision", self._on_collision, uav=prefix)
 
     def _on_map(self, grid) -> None:
         cells = np.array(grid.data, dtype=np.int16).reshape(grid.info.height, grid.info.width)
@@ -64,13 +57,13 @@ class RerunVizNode(Node):
     def _take_steps(self, steps: list) -> None:
         for step, reading, odom in steps:
             self._log_waiting(math.nan)
-            pose = pose_of(odom, self.cell_size)
-            if self._new_run or not follows(self._last_step, self._last_pose, step, pose):
+            pose = pose_of(odom, self.node.cell_size)
+            if self._new_run or not follows(self.last_step, self._last_pose, step, pose):
                 self.view.reset(step)
                 self._new_run = False
-            self._last_step, self._last_pose = step, pose
-            self._steps_seen += 1
-            self._waiting = (step, pose, cells_of(reading, pose.heading, self.cell_size))
+            self.last_step, self._last_pose = step, pose
+            self.steps_seen += 1
+            self._waiting = (step, pose, cells_of(reading, pose.heading, self.node.cell_size))
             if self._early_veto is not None and self._early_veto[0] == step:
                 self._log_waiting(self._early_veto[1])
 
@@ -89,26 +82,50 @@ class RerunVizNode(Node):
     def _on_collision(self, collision) -> None:
         self._log_waiting(math.nan)
         self.view.collision(collision.step, Pose(collision.x, collision.y, collision.heading), collision.speed)
-        self._last_step, self._new_run = collision.step, True
+        self.last_step, self._new_run = collision.step, True
+
+    def close(self) -> None:
+        self._log_waiting(math.nan)
+        self.view.close()
+
+
+class RerunVizNode(Node):
+    def __init__(self):
+        super().__init__("rerun_viz")
+        sink = RerunSink.from_parameters(
+            save=declare(self, "save", DEFAULT_RECORDING, "the .rrd file to write (when no other sink is set)"),
+            spawn=declare(self, "spawn", False, "spawn a Rerun viewer and stream to it"),
+            connect=declare(self, "connect", "", "URL of a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy"),
+            serve=declare(self, "serve", False, "serve the recording over gRPC on loopback (the URL is logged)"))
+        self.cell_size = declare(self, "cell_size", 1.0, "metres per cell, as in grid_sim", low=0.001, high=1000.0)
+        uavs = declare(self, "uavs", 1, "UAVs to show: 1, the topics beside this node's; N > 1, a fleet's uav<i>/...",
+                       low=1, high=64)
+        recording = sink.open()
+        self.get_logger().info(f"logging the run to Rerun: {sink}")
+        self.tracks = [UavTrack(self, recording, index, uav_prefix(index, uavs)) for index in range(uavs)]
+        self._started = self._learnt = 0          # collision counts of the phases logged as started / done
+        # transient local, like the learner's publisher, to get the statuses published before it matched
+        subscription(self, "learner/status", self._on_status, catch_up=True)
 
     def _on_status(self, status) -> None:
-        step = self._last_step or 0
+        """The fleet's learning, logged once, at UAV 0's latest step."""
+        view, step = self.tracks[0].view, self.tracks[0].last_step or 0
         # The learner publishes from two threads, so a periodic status may arrive after a newer one: each
         # phase is logged once, by the collision count it is for, not by phase changes.
         if status.phase == LearnerStatus.PHASE_TRAINING and status.collisions + 1 > self._started:
             self._started = status.collisions + 1
-            self.view.training(step, started=True)
+            view.training(step, started=True)
         elif status.phase == LearnerStatus.PHASE_GATHERING and status.collisions > self._learnt:
-            self.view.training(step, started=False, summary=f"loss {status.last_loss:.4f}")
+            view.training(step, started=False, summary=f"loss {status.last_loss:.4f}")
             metrics = {"precision": status.precision, "recall": status.recall, "accuracy": status.accuracy,
                        "misclassified": status.misclassified}
-            self.view.learnt(status.iteration, step, metrics, status.last_loss, status.last_training_seconds,
-                             status.safe_events, status.collision_events, self._steps_seen)
+            view.learnt(status.iteration, step, metrics, status.last_loss, status.last_training_seconds,
+                        status.safe_events, status.collision_events, sum(track.steps_seen for track in self.tracks))
             self._learnt = status.collisions
 
     def destroy_node(self) -> None:
-        self._log_waiting(math.nan)
-        self.view.close()
+        for track in self.tracks:
+            track.close()
         super().destroy_node()
 
 

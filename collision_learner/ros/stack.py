@@ -1,5 +1,6 @@
 """``stack``: grid_sim, learner and random_walk as three processes (and rerun_viz, the live view, and record,
-the bag recorder), until N iterations or Ctrl-C.
+the bag recorder), until N iterations or Ctrl-C. With ``--uavs N``, a fleet: a grid_sim and a random_walk for
+each UAV in its namespace uav0, uav1, ..., and one learner for them all.
 
 Prints the progress from ``learner/status``; at the end asks the learner to save its checkpoint (model
 and memory) and prints the best metrics next to the paper's Table I.
@@ -15,6 +16,7 @@ import time
 from pathlib import Path
 
 import rclpy
+import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix, get_package_share_directory
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
@@ -23,11 +25,14 @@ from uav_collision_msgs.msg import LearnerStatus
 from collision_learner.report import table_one, table_one_markdown
 from collision_learner.rerun_sink import add_sink_options, sink_of
 from uav_grid_sim.motion import SPEEDS
-from uav_grid_sim.ros.interface import TOPICS
+from uav_grid_sim.ros.interface import TOPICS, fleet_topics, table_name, uav_prefix
 from uav_grid_sim.ros.node_main import client, stop_requests, subscription
 
 PACKAGE = "uav_collision_learning"
 LISTEN_TIMEOUT_SECONDS = 60
+# Longer than the learner's uav_timeout (10 s): a fleet's learner holds a UAV's veto while its round waits
+FLEET_VETO_TIMEOUT = 30.0
+MAX_UAVS = 64              # the learner's uavs parameter's range
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,15 +54,61 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--namespace", default="", help=(
         "run the whole stack in this ROS namespace, e.g. /uav1: its topics, services, /clock and frames "
         "(frame_prefix uav1/) move there, so stacks in different namespaces share a domain without meeting"))
+    parser.add_argument("--uavs", type=int, default=1, help=(
+        "UAVs learning together: each flies in its own namespace (uav0, uav1, ... below --namespace, frames "
+        "prefixed likewise) and one learner serves them all, one memory and one model"))
+    parser.add_argument("--maps", choices=("same", "each"), default="same", help=(
+        "a fleet's maps: all on the same map, or each on its own random map (grid_sim's seed plus the UAV's "
+        "number)"))
     parser.add_argument("--record", metavar="PATH", help=(
         "record every topic to a rosbag2 MCAP bag in this new folder (a fifth node, record); read it with "
         "rosbags, or open it in Rerun: rerun mcap convert PATH/PATH.mcap -o run.rrd"))
     return parser
 
 
-def namespace_arguments(namespace: str) -> list:
-    """ROS arguments that move a node into ``namespace``, with its simulated clock (``/clock`` -> ``clock``)."""
-    return ["-r", f"__ns:={namespace}", "-r", "/clock:=clock"] if namespace else []
+def namespace_arguments(namespace: str, clock: str = "clock") -> list:
+    """ROS arguments that move a node into ``namespace``, with its simulated clock (``/clock`` -> ``clock``,
+    relative to the namespace: a fleet's learner and watchers follow ``uav0/clock``)."""
+    moved = ["-r", f"__ns:={namespace}"] if namespace else []
+    return [*moved, "-r", f"/clock:={clock}"] if namespace or clock != "clock" else moved
+
+
+def uav_namespace(namespace: str, index: int, uavs: int) -> str:
+    """Where UAV ``index`` of the stack in ``namespace`` flies (``interface.uav_prefix``)."""
+    return f"{namespace}/{uav_prefix(index, uavs)}".rstrip("/") if uavs > 1 else namespace
+
+
+def uav_node(name: str, namespace: str, index: int, uavs: int, params_file: str, maps: str = "same") -> tuple:
+    """(namespace, parameters, remappings) of UAV ``index``'s ``grid_sim`` or ``random_walk`` in a stack in
+    ``namespace``: its frames prefixed, its map's and walk's seeds counted on from the file's, and in a fleet the
+    learner above it obeyed, waited for longer than it waits for a UAV."""
+    uav, parameters, remappings = uav_namespace(namespace, index, uavs), {}, {}
+    if name == "grid_sim":
+        if uav:
+            parameters["frame_prefix"] = f"{uav.strip('/')}/"
+        if maps == "each":
+            parameters["seed"] = node_seed(params_file, "grid_sim") + index
+    elif uavs > 1:
+        learner = f"{namespace}/learner"
+        parameters = {"seed": node_seed(params_file, "random_walk") + index, "learner_node": learner,
+                      "veto_timeout": FLEET_VETO_TIMEOUT}
+        remappings["learner/status"] = f"{learner}/status"
+    return uav, parameters, remappings
+
+
+def ros_arguments(parameters: dict, remappings: dict = {}) -> list:
+    return [*(argument for name, value in parameters.items() for argument in ("-p", f"{name}:={value}")),
+            *(argument for name, value in remappings.items() for argument in ("-r", f"{name}:={value}"))]
+
+
+def node_seed(params_file: str, node: str) -> int:
+    """The ``seed`` the parameters file gives ``node`` (0 if none): a fleet's UAVs count on from it."""
+    with open(params_file) as file:
+        sections = yaml.safe_load(file) or {}
+    for key, section in sections.items():
+        if isinstance(section, dict) and str(key).rsplit("/", 1)[-1] == node:
+            return int((section.get("ros__parameters") or {}).get("seed", 0))
+    return 0
 
 
 def package_params_file() -> str:
@@ -65,26 +116,40 @@ def package_params_file() -> str:
     return str(Path(get_package_share_directory(PACKAGE)) / "config" / "stack.yaml")
 
 
-def start_node(name: str, params_file: str, namespace: str, *parameters: str, log=None) -> subprocess.Popen:
+def start_node(name: str, params_file: str, namespace: str, *parameters: str, log=None,
+               clock: str = "clock") -> subprocess.Popen:
     """``log``: a file for the node's output (stdout and stderr); by default it shares the stack's."""
     executable = Path(get_package_prefix(PACKAGE)) / "lib" / PACKAGE / name
     return subprocess.Popen([str(executable), "--ros-args", "--params-file", params_file,
-                             *namespace_arguments(namespace), *parameters],
+                             *namespace_arguments(namespace, clock), *parameters],
                             stdout=log, stderr=subprocess.STDOUT if log is not None else None)
 
 
 def start_world(arguments, params_file: str, sink) -> list:
-    """[controller (started later), simulator and learner, viewer and recorder]: the groups in the order
+    """[controllers (started later), simulators and learner, viewer and recorder]: the groups in the order
     they stop."""
-    namespace = arguments.namespace
-    watchers = [start_node("rerun_viz", params_file, namespace, *sink.parameters())] if sink is not None else []
+    namespace, uavs = arguments.namespace, arguments.uavs
+    fleet = ["-p", f"uavs:={uavs}"]
+    clock = f"{uav_prefix(0, uavs)}clock"       # a fleet's learner and watchers follow uav0's simulated time
+    watchers = [start_node("rerun_viz", params_file, namespace, *sink.parameters(), *fleet, clock=clock)] \
+        if sink is not None else []
     if arguments.record:
         watchers.append(start_node("record", params_file, namespace, "-p",
-                                   f"path:={Path(arguments.record).resolve()}"))
-    frames = ["-p", f"frame_prefix:={namespace.strip('/')}/"] if namespace else []
+                                   f"path:={Path(arguments.record).resolve()}", *fleet, clock=clock))
     learner = start_node("learner", params_file, namespace, "-p", f"checkpoint_dir:={arguments.checkpoint_dir}",
-                         "-p", f"iterations:={arguments.iterations}", "-p", f"fresh:={str(arguments.fresh).lower()}")
-    return [[], [start_node("grid_sim", params_file, namespace, *frames), learner], watchers]
+                         "-p", f"iterations:={arguments.iterations}", "-p", f"fresh:={str(arguments.fresh).lower()}",
+                         *fleet, clock=clock)
+    return [[], [*start_uav_nodes("grid_sim", arguments, params_file), learner], watchers]
+
+
+def start_uav_nodes(name: str, arguments, params_file: str) -> list:
+    """Each UAV's ``grid_sim`` or ``random_walk`` (``uav_node``)."""
+    started = []
+    for index in range(arguments.uavs):
+        uav, parameters, remappings = uav_node(name, arguments.namespace, index, arguments.uavs, params_file,
+                                               arguments.maps)
+        started.append(start_node(name, params_file, uav, *ros_arguments(parameters, remappings)))
+    return started
 
 
 def exited(processes: list) -> int:
@@ -119,6 +184,8 @@ def main(argv=None) -> int:
     arguments = parser.parse_args(argv)
     if arguments.iterations < 1:
         parser.error(f"argument --iterations: expected a positive integer, got {arguments.iterations}")
+    if not 1 <= arguments.uavs <= MAX_UAVS:
+        parser.error(f"argument --uavs: expected a number of UAVs from 1 to {MAX_UAVS}, got {arguments.uavs}")
     if not arguments.progress_every > 0:      # also NaN
         parser.error(f"argument --progress-every: expected a positive number of seconds, got "
                      f"{arguments.progress_every}")
@@ -184,7 +251,8 @@ def main(argv=None) -> int:
         # need: one discovered late would miss the first steps or phases.
         running = {"grid_sim", "learner", "stack", *(["rerun_viz"] if sink is not None else []),
                    *(["record"] if arguments.record else [])}
-        listeners = {name: len(running.intersection(topic.subscribers)) for name, topic in TOPICS.items()}
+        listeners = {name: len(running.intersection(TOPICS[table_name(name)].subscribers))
+                     for name in fleet_topics(arguments.uavs)}
         deadline = time.monotonic() + LISTEN_TIMEOUT_SECONDS
         while not interrupted.is_set() and any(node.count_subscribers(topic) < count
                                                for topic, count in listeners.items()):
@@ -197,8 +265,8 @@ def main(argv=None) -> int:
                       f"stopping", file=sys.stderr)
                 return 1
         if not interrupted.is_set():
-            groups[0].append(start_node("random_walk", params_file, arguments.namespace))
-            processes.append(groups[0][0])
+            groups[0].extend(start_uav_nodes("random_walk", arguments, params_file))
+            processes.extend(groups[0])
         while not interrupted.is_set() and learnt < target:
             rclpy.spin_once(node, timeout_sec=0.1)
             say_what_the_learner_does()

@@ -5,6 +5,7 @@ publishes it and which nodes use it. The nodes create their endpoints from it (`
 Plain data, no ROS import: the table is read by the docs and tests without a ROS environment.
 """
 
+import re
 from dataclasses import dataclass
 
 # Messages a watcher (viewer, recorder) may lag behind on a topic; the walk never waits for it. Both ends need
@@ -36,6 +37,24 @@ class Service:
     clients: tuple
     private: bool = False        # "<node>/<service>": the server's own name, ~/<service>
     what: str = ""
+
+
+def uav_prefix(index: int, uavs: int) -> str:
+    """Where UAV ``index``'s topics and services are, relative to the learner: a lone UAV's beside it
+    (``range``), a fleet's each in its own namespace below it (``uav0/range``, ``uav1/range``, ...)."""
+    return "" if uavs == 1 else f"uav{index}/"
+
+
+def fleet_topics(uavs: int) -> list:
+    """Every topic of the table as a fleet of ``uavs`` names it: each UAV's own under its prefix, the
+    learner's private ones and the global ones once."""
+    return [name if topic.private or name.startswith("/") else uav_prefix(index, uavs) + name
+            for name, topic in TOPICS.items() for index in range(1 if topic.private or name.startswith("/") else uavs)]
+
+
+def table_name(name: str) -> str:
+    """The table's name of a fleet's topic: ``uav1/range`` -> ``range``."""
+    return re.sub(r"^uav[0-9]+/", "", name)
 
 
 def own_name(name: str) -> str:

@@ -45,17 +45,19 @@ def available(name: str) -> bool:
     return package not in OPTIONAL_PACKAGES or importlib.util.find_spec(package) is not None
 
 
-def publisher(node, name: str):
-    """The publisher of topic ``name`` with the table's type and QoS; a private topic under the node's name."""
+def publisher(node, name: str, uav: str = ""):
+    """The publisher of topic ``name`` with the table's type and QoS; a private topic under the node's name.
+    ``uav``: the prefix of one UAV's topics in a fleet, e.g. ``uav1/`` (``interface.uav_prefix``)."""
     topic = TOPICS[name]
     qos = latched_qos(topic.latched) if topic.latched else topic.depth
-    return node.create_publisher(interface_class(topic.type), own_name(name) if topic.private else name, qos)
+    return node.create_publisher(interface_class(topic.type), own_name(name) if topic.private else uav + name, qos)
 
 
-def subscription(node, name: str, callback, *, best_effort: bool = False, catch_up: bool = False, raw: bool = False):
-    """A subscription to topic ``name``: reliable at the table's depth; ``catch_up`` also takes what a latched
-    topic published before it matched (only from a latched publisher), ``best_effort`` takes best-effort
-    publishers too. ``raw``: the callback gets the serialized bytes."""
+def subscription(node, name: str, callback, *, best_effort: bool = False, catch_up: bool = False, raw: bool = False,
+                 uav: str = ""):
+    """A subscription to topic ``name`` (of the UAV with prefix ``uav``): reliable at the table's depth;
+    ``catch_up`` also takes what a latched topic published before it matched (only from a latched publisher),
+    ``best_effort`` takes best-effort publishers too. ``raw``: the callback gets the serialized bytes."""
     topic = TOPICS[name]
     if best_effort:
         qos = sensor_qos(10)
@@ -63,7 +65,7 @@ def subscription(node, name: str, callback, *, best_effort: bool = False, catch_
         qos = latched_qos(topic.latched)
     else:
         qos = topic.depth
-    return node.create_subscription(interface_class(topic.type), name, callback, qos, raw=raw)
+    return node.create_subscription(interface_class(topic.type), uav + name, callback, qos, raw=raw)
 
 
 def service(node, name: str, callback):
@@ -72,8 +74,8 @@ def service(node, name: str, callback):
     return node.create_service(interface_class(entry.type), own_name(name) if entry.private else name, callback)
 
 
-def client(node, name: str):
-    return node.create_client(interface_class(SERVICES[name].type), name)
+def client(node, name: str, uav: str = ""):
+    return node.create_client(interface_class(SERVICES[name].type), uav + name)
 
 
 def steady_timer(node, seconds: float, callback, autostart: bool = True):

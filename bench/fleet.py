@@ -12,7 +12,7 @@
   network namespaces joined by a veth link (the learner on one, every UAV's grid_sim and random_walk and the
   probe on the other; needs root and ip). Each for --latency-seconds of walking.
 
-Run: scripts/ros-env .venv/bin/python bench/fleet.py [--sizes 1 2 4 8] [--seeds 5] [--jobs 2]
+Run: scripts/ros-env .venv/bin/python bench/fleet.py [--sizes 1 2 4 8] [--seeds 5] [--jobs 2] [--report-only]
 Writes bench/out/fleet.json, docs/fleet_table.md and docs/fleet.png.
 """
 
@@ -125,7 +125,7 @@ def latency_run(uavs: int, seconds: float, learner_host: list, uav_host: list, e
     """The learner started with prefix ``learner_host``, every UAV's nodes and the probe with ``uav_host``."""
     from ament_index_python.packages import get_package_prefix
     from collision_learner.ros.stack import (PACKAGE, namespace_arguments, package_params_file, ros_arguments,
-                                             uav_node)
+                                             stop_nodes, uav_node)
     from uav_grid_sim.ros.interface import uav_prefix
     executables, params_file = Path(get_package_prefix(PACKAGE)) / "lib" / PACKAGE, package_params_file()
     with tempfile.TemporaryDirectory() as folder:
@@ -146,13 +146,7 @@ def latency_run(uavs: int, seconds: float, learner_host: list, uav_host: list, e
                                     "--probe-prefix", uav_prefix(0, uavs)], env=environment,
                                    capture_output=True, text=True, timeout=seconds + 180)
         finally:
-            for process in processes:
-                process.send_signal(signal.SIGINT)
-            for process in processes:
-                try:
-                    process.wait(timeout=20)
-                except subprocess.TimeoutExpired:
-                    process.kill()
+            stop_nodes([processes])
     if probe.returncode:
         raise SystemExit(f"the latency probe failed: {probe.stderr.strip().splitlines()[-1:]}")
     latencies = np.array(json.loads(probe.stdout.strip().splitlines()[-1]))
@@ -227,6 +221,9 @@ def plot(figures: dict, path: Path) -> None:
             axes.scatter(position + np.asarray(jitter), values, s=14, alpha=0.6, color="tab:blue")
             medians.append(statistics.median(values))
         axes.plot(range(len(sizes)), medians, color="tab:red", marker="o", label="median")
+        if axes is per_uav:        # the moonshot: each UAV pays 1/N of what one UAV alone pays
+            axes.plot(range(len(sizes)), [medians[0] * sizes[0] / uavs for uavs in sizes], color="grey",
+                      linestyle="--", label="1/N of one UAV's median")
         axes.set_xticks(range(len(sizes)), [str(uavs) for uavs in sizes])
         axes.set_xlabel("UAVs in the fleet")
         axes.set_title(f"{title} until 0 errors on the test set")
@@ -244,11 +241,19 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--latency-sizes", type=int, nargs="+", default=[1, 4])
     parser.add_argument("--latency-seconds", type=float, default=20.0)
+    parser.add_argument("--report-only", action="store_true",
+                        help="write the table and the plot again from bench/out/fleet.json, running nothing")
     parser.add_argument("--probe", type=float, help=argparse.SUPPRESS)
     parser.add_argument("--probe-prefix", default="", help=argparse.SUPPRESS)
     options = parser.parse_args()
     if options.probe is not None:
         probe_main(options.probe, options.probe_prefix)
+        return
+    results = ROOT / "bench" / "out" / "fleet.json"
+    if options.report_only:
+        if not results.is_file():
+            parser.error(f"argument --report-only: no {results} yet; run the bench first")
+        report(json.loads(results.read_text()))
         return
     for size in options.sizes + options.latency_sizes:
         if not 1 <= size <= 64:
@@ -274,13 +279,16 @@ def main() -> None:
     latency = latency_runs(options.latency_sizes, options.latency_seconds)
     figures = {"sizes": options.sizes, "seeds": options.seeds, "learning": learning, "stack": stacks,
                "latency": latency}
-    folder = ROOT / "bench" / "out"
-    folder.mkdir(exist_ok=True)
-    write_json(figures, folder / "fleet.json")
+    results.parent.mkdir(exist_ok=True)
+    write_json(figures, results)
+    report(figures)
+
+
+def report(figures: dict) -> None:
     (ROOT / "docs" / "fleet_table.md").write_text(table(figures))
     plot(figures, ROOT / "docs" / "fleet.png")
     print(table(figures))
-    for stack in stacks:
+    for stack in figures["stack"]:
         if not stack["same_as_in_process"]:
             print(f"note: the stack's fleet of {stack['uavs']} ended at {stack['collisions']} collisions with "
                   f"{stack['misclassified']} misclassified, not where the in-process fleet did", file=sys.stderr)

@@ -1,8 +1,10 @@
-"""Benchmark of the ROS stack (issue: ROS 2 stack), side by side with the in-process loop.
+"""Benchmark of the ROS stack (issue: ROS 2 stack), side by side with the in-process loop (`experiment`).
 
-- wall time of a 50-iteration learning run (seed 0): in-process ``SelfLearner`` vs the ``stack`` command in
-  lockstep (without the Rerun view, ``--no-rerun``, and with it recording to an .rrd file), alternated --repeats
-  times because this 2-core machine is noisy; medians and their ratio. The stack is timed from its launch to its
+- wall time of a 50-iteration learning run (seed 0), each command from its launch to its exit: ``experiment
+  --trials 1 --eval-steps 0`` (the in-process loop, no evaluation walks) vs the ``stack`` command in
+  lockstep, its nodes as processes and ``--composed`` (in the stack's process), each without the Rerun view
+  (``--no-rerun``) and with it recording to an .rrd file, alternated --repeats times because this 2-core
+  machine is noisy; medians and their ratios. The stack is timed from its launch to its
   exit (node start-up and shut-down included); its probe hears only
   ``collision`` and ``learner/status``, a few hundred messages, so it does not slow the walk;
 - lockstep steps per second while walking, from that run: the steps between the first and the last
@@ -23,42 +25,38 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-import torch
 from sensor_msgs.msg import Range
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
 from collision_learner.experiment import write_json
-from collision_learner.self_learning import SelfLearner
 from uav_grid_sim.ros.wire import message_step
-from uav_grid_sim.grid import generate_map
-from uav_grid_sim.motion import SPEEDS
-from uav_grid_sim.world import World
 
 
-def in_process_seconds(iterations: int) -> float:
-    torch.set_num_threads(1)
-    started = time.perf_counter()
-    learner = SelfLearner(World(generate_map(seed=0)), seed=0)
-    for _ in range(iterations * len(SPEEDS)):
-        learner.learn_next_collision()
-    return time.perf_counter() - started
+def experiment_seconds(iterations: int) -> float:
+    """The ``experiment`` command's wall time, for one trial and no evaluation walks."""
+    with tempfile.TemporaryDirectory() as folder:
+        started = time.perf_counter()
+        subprocess.run(["experiment", "--trials", "1", "--iterations", str(iterations), "--eval-steps", "0",
+                        "--out", str(Path(folder) / "out")], check=True, capture_output=True)
+        return time.perf_counter() - started
 
 
-def run_stack(node, iterations: int, rerun: bool) -> float:
+def run_stack(node, iterations: int, rerun: bool, composed: bool = False) -> float:
     """Runs the stack command to its exit while ``node`` spins; returns the wall time."""
     with tempfile.TemporaryDirectory() as folder:
         view = ["--rerun-save", str(Path(folder) / "run.rrd")] if rerun else ["--no-rerun"]
         started = time.perf_counter()
-        stack = subprocess.Popen(["stack", "--iterations", str(iterations), "--checkpoint-dir", folder, *view],
+        stack = subprocess.Popen(["stack", "--iterations", str(iterations), "--checkpoint-dir", folder, *view,
+                                  *(["--composed"] if composed else [])],
                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         while stack.poll() is None:
-            rclpy.spin_once(node, timeout_sec=0.01)
+            rclpy.spin_once(node, timeout_sec=0.1)
         if stack.returncode:
             raise SystemExit(f"stack exited with code {stack.returncode}")
         return time.perf_counter() - started
 
 
-def timed_stack_run(iterations: int, rerun: bool) -> dict:
+def timed_stack_run(iterations: int, rerun: bool, composed: bool = False) -> dict:
     node = rclpy.create_node("bench_wall_probe")
     collisions, phases, training = [], [], {}    # (step, time); [start, end] of each training phase
 
@@ -73,7 +71,7 @@ def timed_stack_run(iterations: int, rerun: bool) -> dict:
     node.create_subscription(CollisionEvent, "collision",
                              lambda c: collisions.append((c.step, time.perf_counter())), 50)
     node.create_subscription(LearnerStatus, "learner/status", on_status, 50)
-    wall = run_stack(node, iterations, rerun)
+    wall = run_stack(node, iterations, rerun, composed)
     node.destroy_node()
     (first_step, first), (last_step, last) = collisions[0], collisions[-1]
     training_time = sum(end - start for start, end in (p for p in phases if len(p) == 2) if first <= start < last)
@@ -103,28 +101,33 @@ def main() -> None:
     os.environ.setdefault("ROS_DOMAIN_ID", "87")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init()
-    in_process, stacks, viewed = [], [], []
+    experiment, stacks, viewed, composed, composed_viewed = [], [], [], [], []
     for _ in range(options.repeats):
-        in_process.append(in_process_seconds(options.iterations))
+        experiment.append(experiment_seconds(options.iterations))
         stacks.append(timed_stack_run(options.iterations, rerun=False))
         viewed.append(timed_stack_run(options.iterations, rerun=True))
+        composed.append(timed_stack_run(options.iterations, rerun=False, composed=True))
+        composed_viewed.append(timed_stack_run(options.iterations, rerun=True, composed=True))
     latency = latency_run(options.latency_iterations)
     rclpy.shutdown()
-    figures = {"iterations": options.iterations, "in_process_seconds": in_process,
+    figures = {"iterations": options.iterations, "experiment_seconds": experiment,
                "stack_runs": stacks, "stack_with_rerun_runs": viewed, "latency": latency,
+               "composed_runs": composed, "composed_with_rerun_runs": composed_viewed,
+               "composed_median": statistics.median(s["seconds"] for s in composed),
+               "composed_with_rerun_median": statistics.median(s["seconds"] for s in composed_viewed),
                "stack_with_rerun_median": statistics.median(s["seconds"] for s in viewed),
                "steps_per_second_with_rerun_median": statistics.median(s["steps_per_second_walking"] for s in viewed),
-               "in_process_median": statistics.median(in_process),
+               "experiment_median": statistics.median(experiment),
                "stack_median": statistics.median(s["seconds"] for s in stacks),
                "steps_per_second_median": statistics.median(s["steps_per_second_walking"] for s in stacks)}
     folder = Path(__file__).parent / "out"
     folder.mkdir(exist_ok=True)
     write_json(figures, folder / "ros_stack.json")
-    ratio = figures["stack_median"] / figures["in_process_median"]
-    print(f"{options.iterations} iterations, seed 0, median of {options.repeats}: in-process "
-          f"{figures['in_process_median']:.1f} s, ROS stack {figures['stack_median']:.1f} s (x{ratio:.2f})")
-    for index, (alone, stack) in enumerate(zip(in_process, stacks), start=1):
-        print(f"  run {index}: in-process {alone:.1f} s | stack {stack['seconds']:.1f} s, {stack['steps']} steps, "
+    ratio = figures["stack_median"] / figures["experiment_median"]
+    print(f"{options.iterations} iterations, seed 0, median of {options.repeats}: experiment "
+          f"{figures['experiment_median']:.1f} s, ROS stack {figures['stack_median']:.1f} s (x{ratio:.2f})")
+    for index, (alone, stack) in enumerate(zip(experiment, stacks), start=1):
+        print(f"  run {index}: experiment {alone:.1f} s | stack {stack['seconds']:.1f} s, {stack['steps']} steps, "
               f"{stack['training_seconds']:.1f} s training, {stack['steps_per_second_walking']:.0f} steps/s walking")
     print(f"lockstep steps per second while walking: {figures['steps_per_second_median']:.0f} (median)")
     print(f"with rerun_viz recording to .rrd: {figures['stack_with_rerun_median']:.1f} s "
@@ -132,6 +135,10 @@ def main() -> None:
           f"{figures['steps_per_second_with_rerun_median']:.0f} steps/s walking "
           f"(x{figures['steps_per_second_with_rerun_median'] / figures['steps_per_second_median']:.2f}); per run "
           + ", ".join(f"{s['seconds']:.1f} s" for s in viewed))
+    composed_ratio = figures["composed_median"] / figures["experiment_median"]
+    viewed_ratio = figures["composed_with_rerun_median"] / figures["composed_median"]
+    print(f"--composed: {figures['composed_median']:.1f} s (x{composed_ratio:.2f} of experiment); with rerun_viz "
+          f"recording: {figures['composed_with_rerun_median']:.1f} s (x{viewed_ratio:.2f} of --composed without it)")
     print(f"reading-to-veto latency over {latency['readings']} readings ({options.latency_iterations} iterations): "
           f"p50 {latency['latency_ms_p50']:.2f} ms, p99 {latency['latency_ms_p99']:.2f} ms, "
           f"max {latency['latency_ms_max']:.2f} ms")

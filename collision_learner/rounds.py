@@ -16,6 +16,7 @@ class Rounds:
         self._deliveries = {uav: [] for uav in range(uavs)}
         self._answered = [None] * uavs     # when its last deliveries were answered; None: never yet
         self._first = None                 # when the fleet's first delivery came
+        self.left_out = set()              # the UAVs the last round taken went on without
 
     def deliver(self, uav: int, delivery, now: float) -> None:
         if self._first is None:
@@ -39,6 +40,7 @@ class Rounds:
         if self.waiting_for(now) or not any(self._deliveries.values()):
             return []
         taken = [(uav, delivery) for uav in range(self.uavs) for delivery in self._deliveries[uav]]
+        self.left_out = {uav for uav, deliveries in self._deliveries.items() if not deliveries}
         for uav, deliveries in self._deliveries.items():
             if deliveries:
                 self._answered[uav] = now       # its answer is on its way (after a training phase, perhaps)

@@ -35,11 +35,13 @@ from uav_grid_sim.motion import SPEEDS  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
 
-def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path):
+@pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
+def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path, composed):
+    """Its nodes as processes, or (--composed) as nodes of the stack's own process."""
     environment = ros_environment(tmp_path / "log")
     checkpoint, recording, bag = tmp_path / "checkpoint", tmp_path / "run.rrd", tmp_path / "bag"
     run = subprocess.run([str(EXECUTABLES / "stack"), "--iterations", "3", "--checkpoint-dir", str(checkpoint),
-                          "--rerun-save", str(recording), "--record", str(bag)],
+                          "--rerun-save", str(recording), "--record", str(bag), *(["--composed"] * composed)],
                          env=environment, capture_output=True, text=True, timeout=240)
     assert run.returncode == 0, run.stdout + run.stderr
     assert "iteration   3  collisions    9" in run.stdout
@@ -334,29 +336,34 @@ def test_a_stack_resumed_past_its_iterations_says_so_in_one_line(tmp_path):
         in run.stderr and "n/a" not in run.stdout and "Traceback" not in run.stderr, run.stdout + run.stderr
 
 
-def test_a_node_that_refuses_its_parameters_stops_the_stack_at_once_with_its_own_line(tmp_path):
+@pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
+def test_a_node_that_refuses_its_parameters_stops_the_stack_at_once_with_its_own_line(tmp_path, composed):
     params = tmp_path / "stack.yaml"
     params.write_text((ROOT / "config" / "stack.yaml").read_text().replace(
         "    width: 25\n", f"    map_file: {tmp_path / 'missing.txt'}\n"))
     started = time.monotonic()
     run = subprocess.run([str(EXECUTABLES / "stack"), "--no-rerun", "--params-file", str(params),
-                          "--checkpoint-dir", str(tmp_path / "checkpoint")],
+                          "--checkpoint-dir", str(tmp_path / "checkpoint"), *(["--composed"] * composed)],
                          env=ros_environment(tmp_path / "log"), capture_output=True, text=True, timeout=120)
     assert run.returncode == 2, run.stdout + run.stderr
-    assert "grid_sim: cannot read map file" in run.stderr and "stack: grid_sim exited with code 2" in run.stderr
+    assert "grid_sim: cannot read map file" in run.stderr
+    assert ("stack: grid_sim: cannot read map file" if composed else "stack: grid_sim exited with code 2") \
+        in run.stderr
     assert "Traceback" not in run.stderr and "did not come up" not in run.stderr, run.stderr
     assert time.monotonic() - started < 30
 
 
-def test_a_checkpoint_that_cannot_be_written_stops_the_learner_and_the_stack_with_one_line(tmp_path):
+@pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
+def test_a_checkpoint_that_cannot_be_written_stops_the_learner_and_the_stack_with_one_line(tmp_path, composed):
     blocker = tmp_path / "not_a_folder"
     blocker.write_text("a file where the checkpoint folder should be")
     run = subprocess.run([str(EXECUTABLES / "stack"), "--no-rerun", "--iterations", "2",
-                          "--checkpoint-dir", str(blocker)],
+                          "--checkpoint-dir", str(blocker), *(["--composed"] * composed)],
                          env=ros_environment(tmp_path / "log"), capture_output=True, text=True, timeout=120)
     assert run.returncode == 1, run.stdout + run.stderr
     assert f"cannot write the checkpoint in {blocker}" in run.stderr, run.stderr
-    assert "stack: learner exited with code 1" in run.stderr and "Traceback" not in run.stderr, run.stderr
+    assert ("a node of the stack's process stopped for a fault" if composed else "stack: learner exited with code 1") \
+        in run.stderr and "Traceback" not in run.stderr, run.stderr
     assert blocker.read_text() == "a file where the checkpoint folder should be"
 
 
@@ -381,6 +388,8 @@ def test_on_an_open_map_the_stack_learns_and_says_what_happens_between_collision
     (["--params-file", "/nonexistent.yaml"], "argument --params-file: no such file '/nonexistent.yaml'"),
     (["--record", "."], "argument --record: '.' exists already; bags are never overwritten"),
     (["--no-rerun", "--rerun-spawn"], "not allowed with argument"),
+    (["--composed", "--uavs", "2"], "argument --composed: runs one UAV's nodes in this process, not a fleet's"),
+    (["--uavs", "65"], "argument --uavs: expected a number of UAVs from 1 to 64, got 65"),
 ])
 def test_bad_stack_options_are_named_before_any_node_starts(arguments, message, capsys):
     from collision_learner.ros.stack import main

@@ -93,8 +93,9 @@ class UavLink:
 
 
 class LearnerNode(Node):
-    def __init__(self):
-        super().__init__("learner")
+    def __init__(self, cli_args=None):
+        """``cli_args``: this node's own ROS arguments, when it shares its process (``composition``)."""
+        super().__init__("learner", cli_args=cli_args)
         model_defaults, training_defaults = ModelConfig(), TrainingConfig()
         model = ModelConfig(
             window_length=declare(self, "window_length", model_defaults.window_length, "readings per event (n)",
@@ -210,7 +211,10 @@ class LearnerNode(Node):
         with self._lock:
             if self._holding or self._finished():     # finished: the fleet stops where its last round left it
                 return
+            left_out = self.rounds.left_out
             deliveries = self.rounds.take(time.monotonic())
+            if deliveries and self.rounds.left_out != left_out:
+                self._say_who_is_left_out(left_out)
             steps, learnt = [], []
             for uav, delivery in deliveries:
                 if isinstance(delivery, tuple):
@@ -222,6 +226,13 @@ class LearnerNode(Node):
                 return
             self._holding = True
         self._start_training(held=steps, collided=learnt)
+
+    def _say_who_is_left_out(self, before: set) -> None:
+        for uav in sorted(self.rounds.left_out - before):
+            self.get_logger().warning(f"nothing{self.links[uav].of} for {self.rounds.timeout} s: the fleet goes on "
+                                      f"without it until it sends again")
+        for uav in sorted(before - self.rounds.left_out):
+            self.get_logger().info(f"the fleet's rounds wait{self.links[uav].of} again")
 
     def _collision(self, link: "UavLink", collision) -> bool:
         """Learnt if it fits what the learner saw (the step after the last reading, the pose the UAV stayed at,

@@ -32,8 +32,9 @@ from uav_grid_sim.ros.wire import Command, fill_twist, message_step
 
 
 class RandomWalkNode(Node):
-    def __init__(self):
-        super().__init__("random_walk")
+    def __init__(self, cli_args=None):
+        """``cli_args``: this node's own ROS arguments, when it shares its process (``composition``)."""
+        super().__init__("random_walk", cli_args=cli_args)
         seed = declare(self, "seed", 0, "seed of the walk", low=0, high=2**31 - 1)
         self.cell_size = declare(self, "cell_size", 1.0, "metres per cell, as in grid_sim", low=0.001, high=1000.0)
         self.veto_timeout = declare(self, "veto_timeout", 1.0, (

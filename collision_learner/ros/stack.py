@@ -18,6 +18,8 @@ from pathlib import Path
 import rclpy
 import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix, get_package_share_directory
+from rclpy.exceptions import ParameterException
+from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import LearnerStatus
@@ -60,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--maps", choices=("same", "each"), default="same", help=(
         "a fleet's maps: all on the same map, or each on its own random map (grid_sim's seed plus the UAV's "
         "number)"))
+    parser.add_argument("--composed", action="store_true", help=(
+        "run grid_sim, learner and random_walk as nodes of this process (ROS 2 composition): each step's "
+        "messages stay in one process, about twice as fast in lockstep; one node's crash ends the others"))
     parser.add_argument("--record", metavar="PATH", help=(
         "record every topic to a rosbag2 MCAP bag in this new folder (a fifth node, record); read it with "
         "rosbags, or open it in Rerun: rerun mcap convert PATH/PATH.mcap -o run.rrd"))
@@ -116,18 +121,27 @@ def package_params_file() -> str:
     return str(Path(get_package_share_directory(PACKAGE)) / "config" / "stack.yaml")
 
 
-def start_node(name: str, params_file: str, namespace: str, *parameters: str, log=None,
-               clock: str = "clock") -> subprocess.Popen:
-    """``log``: a file for the node's output (stdout and stderr); by default it shares the stack's."""
+def node_arguments(params_file: str, namespace: str, *parameters: str, clock: str = "clock") -> list:
+    """The ROS arguments of one of the stack's nodes."""
+    return ["--params-file", params_file, *namespace_arguments(namespace, clock), *parameters]
+
+
+def start_node(name: str, params_file: str, namespace: str, *parameters: str, log=None, clock: str = "clock",
+               composition=None):
+    """A node's process, or with ``composition`` the node in this one (then None). ``log``: a file for the
+    process's output (stdout and stderr); by default it shares the stack's."""
+    arguments = node_arguments(params_file, namespace, *parameters, clock=clock)
+    if composition is not None:
+        composition.add(name, arguments)
+        return None
     executable = Path(get_package_prefix(PACKAGE)) / "lib" / PACKAGE / name
-    return subprocess.Popen([str(executable), "--ros-args", "--params-file", params_file,
-                             *namespace_arguments(namespace, clock), *parameters],
+    return subprocess.Popen([str(executable), "--ros-args", *arguments],
                             stdout=log, stderr=subprocess.STDOUT if log is not None else None)
 
 
-def start_world(arguments, params_file: str, sink) -> list:
-    """[controllers (started later), simulators and learner, viewer and recorder]: the groups in the order
-    they stop."""
+def start_world(arguments, params_file: str, sink, composition=None) -> list:
+    """[controllers (started later), simulators and learner, viewer and recorder]: the groups of processes
+    in the order they stop; with ``composition`` the simulator and learner are nodes of this process."""
     namespace, uavs = arguments.namespace, arguments.uavs
     fleet = ["-p", f"uavs:={uavs}"]
     clock = f"{uav_prefix(0, uavs)}clock"       # a fleet's learner and watchers follow uav0's simulated time
@@ -138,18 +152,20 @@ def start_world(arguments, params_file: str, sink) -> list:
                                    f"path:={Path(arguments.record).resolve()}", *fleet, clock=clock))
     learner = start_node("learner", params_file, namespace, "-p", f"checkpoint_dir:={arguments.checkpoint_dir}",
                          "-p", f"iterations:={arguments.iterations}", "-p", f"fresh:={str(arguments.fresh).lower()}",
-                         *fleet, clock=clock)
-    return [[], [*start_uav_nodes("grid_sim", arguments, params_file), learner], watchers]
+                         *fleet, clock=clock, composition=composition)
+    simulators = start_uav_nodes("grid_sim", arguments, params_file, composition)
+    return [[], [process for process in (*simulators, learner) if process is not None], watchers]
 
 
-def start_uav_nodes(name: str, arguments, params_file: str) -> list:
-    """Each UAV's ``grid_sim`` or ``random_walk`` (``uav_node``)."""
+def start_uav_nodes(name: str, arguments, params_file: str, composition=None) -> list:
+    """Each UAV's ``grid_sim`` or ``random_walk`` (``uav_node``): their processes (none with ``composition``)."""
     started = []
     for index in range(arguments.uavs):
         uav, parameters, remappings = uav_node(name, arguments.namespace, index, arguments.uavs, params_file,
                                                arguments.maps)
-        started.append(start_node(name, params_file, uav, *ros_arguments(parameters, remappings)))
-    return started
+        started.append(start_node(name, params_file, uav, *ros_arguments(parameters, remappings),
+                                  composition=composition))
+    return [process for process in started if process is not None]
 
 
 def exited(processes: list) -> int:
@@ -186,6 +202,9 @@ def main(argv=None) -> int:
         parser.error(f"argument --iterations: expected a positive integer, got {arguments.iterations}")
     if not 1 <= arguments.uavs <= MAX_UAVS:
         parser.error(f"argument --uavs: expected a number of UAVs from 1 to {MAX_UAVS}, got {arguments.uavs}")
+    if arguments.composed and arguments.uavs > 1:
+        parser.error(f"argument --composed: runs one UAV's nodes in this process, not a fleet's; drop --composed "
+                     f"or --uavs {arguments.uavs}")
     if not arguments.progress_every > 0:      # also NaN
         parser.error(f"argument --progress-every: expected a positive number of seconds, got "
                      f"{arguments.progress_every}")
@@ -243,9 +262,31 @@ def main(argv=None) -> int:
     subscription(node, "learner/status", on_status)
     save_client = client(node, "learner/save")
     sink = sink_of(arguments)
-    groups = start_world(arguments, params_file, sink)
+    executor = EventsExecutor()
+    executor.add_node(node)
+    composition = None
+    if arguments.composed:      # it imports torch, which the stack's own process otherwise never needs
+        from collision_learner.ros.composition import Composition
+        composition = Composition(executor)
+    try:
+        groups = start_world(arguments, params_file, sink, composition)
+    except (ValueError, ParameterException) as error:      # a node of this process refused its parameters
+        print(f"stack: {error}", file=sys.stderr)
+        composition.stop()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return 2
     processes = [process for group in groups for process in group]
     target = arguments.iterations * len(SPEEDS)
+
+    def failed() -> int:
+        """A process that exited, or a node of this process that stopped itself for a fault."""
+        if composition is not None and composition.exit_code():
+            print("stack: a node of the stack's process stopped for a fault (its line above says which)",
+                  file=sys.stderr)
+            return composition.exit_code()
+        return 0 if interrupted.is_set() else exited(processes)
+
     try:
         # The controller starts once the learner, the viewer and the recorder listen on every topic they
         # need: one discovered late would miss the first steps or phases.
@@ -256,8 +297,8 @@ def main(argv=None) -> int:
         deadline = time.monotonic() + LISTEN_TIMEOUT_SECONDS
         while not interrupted.is_set() and any(node.count_subscribers(topic) < count
                                                for topic, count in listeners.items()):
-            rclpy.spin_once(node, timeout_sec=0.05)
-            code = 0 if interrupted.is_set() else exited(processes)
+            executor.spin_once(timeout_sec=0.05)
+            code = failed()
             if code:
                 return code
             if not interrupted.is_set() and time.monotonic() > deadline:
@@ -265,14 +306,17 @@ def main(argv=None) -> int:
                       f"stopping", file=sys.stderr)
                 return 1
         if not interrupted.is_set():
-            groups[0].extend(start_uav_nodes("random_walk", arguments, params_file))
+            groups[0].extend(start_uav_nodes("random_walk", arguments, params_file, composition))
             processes.extend(groups[0])
         while not interrupted.is_set() and learnt < target:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
             say_what_the_learner_does()
-            code = 0 if interrupted.is_set() else exited(processes)
+            code = failed()
             if code:
                 return code
+        code = failed()
+        if code:
+            return code
         if records and records[0]["collisions"] > target:        # a resumed learner that is past the target
             print(f"stack: the checkpoint in {arguments.checkpoint_dir} is at iteration {records[0]['iteration']} "
                   f"({records[0]['collisions']} collisions learnt), past --iterations {arguments.iterations}; "
@@ -282,10 +326,12 @@ def main(argv=None) -> int:
             print("\nstack: interrupted", file=sys.stderr)
         elif save_client.wait_for_service(timeout_sec=5):
             future = save_client.call_async(Trigger.Request())
-            rclpy.spin_until_future_complete(node, future, timeout_sec=30)
+            executor.spin_until_future_complete(future, timeout_sec=30)
             if future.result() is not None:
                 print(future.result().message)
     finally:
+        if composition is not None:
+            composition.stop()
         stop_nodes(groups)
         node.destroy_node()
         rclpy.try_shutdown()

@@ -33,8 +33,9 @@ FIELD_OF_VIEW = 0.01         # radians: the simulated sensor is a ray along the 
 
 
 class GridSimNode(Node):
-    def __init__(self):
-        super().__init__("grid_sim")
+    def __init__(self, cli_args=None):
+        """``cli_args``: this node's own ROS arguments, when it shares its process (``composition``)."""
+        super().__init__("grid_sim", cli_args=cli_args)
         width = declare(self, "width", 25, "grid width in cells", low=3, high=1000)
         height = declare(self, "height", 25, "grid height in cells", low=3, high=1000)
         obstacles = declare(self, "obstacle_count", 8, "rectangular obstacles", low=0, high=10000)

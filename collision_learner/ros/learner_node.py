@@ -219,7 +219,7 @@ class LearnerNode(Node):
             for uav, delivery in deliveries:
                 if isinstance(delivery, tuple):
                     steps.append((uav, delivery))
-                elif self._collision(self.links[uav], delivery):
+                elif self._collision(self.links[uav], delivery, self.core.collisions + len(learnt) + 1):
                     learnt.append(uav)
             if not learnt:
                 self._answer(steps)
@@ -234,15 +234,15 @@ class LearnerNode(Node):
         for uav in sorted(before - self.rounds.left_out):
             self.get_logger().info(f"the fleet's rounds wait{self.links[uav].of} again")
 
-    def _collision(self, link: "UavLink", collision) -> bool:
-        """Learnt if it fits what the learner saw (the step after the last reading, the pose the UAV stayed at,
-        the run's speed). One that cannot be learnt but may be real (a few steps after the last reading: lost
-        readings) still resets the world so the run goes on; any other is ignored: a second publisher."""
+    def _collision(self, link: "UavLink", collision, number: int) -> bool:
+        """Learnt, as the fleet's collision ``number``, if it fits what the learner saw (the step after the last
+        reading, the pose the UAV stayed at, the run's speed). One that cannot be learnt but may be real (a few
+        steps after the last reading: lost readings) still resets the world so the run goes on; any other is
+        ignored: a second publisher."""
         where = Pose(collision.x, collision.y, collision.heading)
         last_step = self.core.labellers[link.index].last_step
         if not self._training and self.core.collided(collision.step, where, collision.speed, link.index) is not None:
-            self.get_logger().info(f"collision {self.core.collisions + 1}{link.of} at speed {collision.speed}: "
-                                   f"training")
+            self.get_logger().info(f"collision {number}{link.of} at speed {collision.speed}: training")
             return True
         if self._training or last_step is None or not last_step < collision.step <= last_step + LOST_STEPS:
             self.get_logger().warning(f"ignored a collision{link.of} at step {collision.step} that does not fit what "

@@ -342,10 +342,12 @@ def test_a_node_that_refuses_its_parameters_stops_the_stack_at_once_with_its_own
     params.write_text((ROOT / "config" / "stack.yaml").read_text().replace(
         "    width: 25\n", f"    map_file: {tmp_path / 'missing.txt'}\n"))
     started = time.monotonic()
-    run = subprocess.run([str(EXECUTABLES / "stack"), "--no-rerun", "--params-file", str(params),
-                          "--checkpoint-dir", str(tmp_path / "checkpoint"), *(["--composed"] * composed)],
+    run = subprocess.run([str(EXECUTABLES / "stack"), "--rerun-save", str(tmp_path / "run.rrd"), "--params-file",
+                          str(params), "--checkpoint-dir", str(tmp_path / "checkpoint"), *(["--composed"] * composed)],
                          env=ros_environment(tmp_path / "log"), capture_output=True, text=True, timeout=120)
     assert run.returncode == 2, run.stdout + run.stderr
+    left = subprocess.run(["pgrep", "-af", str(tmp_path)], capture_output=True, text=True).stdout
+    assert not left, f"processes of the stack outlived it:\n{left}"
     assert "grid_sim: cannot read map file" in run.stderr
     assert ("stack: grid_sim: cannot read map file" if composed else "stack: grid_sim exited with code 2") \
         in run.stderr

@@ -101,9 +101,9 @@ def uav_node(name: str, namespace: str, index: int, uavs: int, params_file: str,
     return uav, parameters, remappings
 
 
-def ros_arguments(parameters: dict, remappings: dict = {}) -> list:
+def ros_arguments(parameters: dict, remappings: dict = None) -> list:
     return [*(argument for name, value in parameters.items() for argument in ("-p", f"{name}:={value}")),
-            *(argument for name, value in remappings.items() for argument in ("-r", f"{name}:={value}"))]
+            *(argument for name, value in (remappings or {}).items() for argument in ("-r", f"{name}:={value}"))]
 
 
 def node_seed(params_file: str, node: str) -> int:
@@ -145,15 +145,17 @@ def start_world(arguments, params_file: str, sink, composition=None) -> list:
     namespace, uavs = arguments.namespace, arguments.uavs
     fleet = ["-p", f"uavs:={uavs}"]
     clock = f"{uav_prefix(0, uavs)}clock"       # a fleet's learner and watchers follow uav0's simulated time
+    # the learner and simulators first: a node of this process that refuses its parameters then stops the
+    # stack before any process has started
+    learner = start_node("learner", params_file, namespace, "-p", f"checkpoint_dir:={arguments.checkpoint_dir}",
+                         "-p", f"iterations:={arguments.iterations}", "-p", f"fresh:={str(arguments.fresh).lower()}",
+                         *fleet, clock=clock, composition=composition)
+    simulators = start_uav_nodes("grid_sim", arguments, params_file, composition)
     watchers = [start_node("rerun_viz", params_file, namespace, *sink.parameters(), *fleet, clock=clock)] \
         if sink is not None else []
     if arguments.record:
         watchers.append(start_node("record", params_file, namespace, "-p",
                                    f"path:={Path(arguments.record).resolve()}", *fleet, clock=clock))
-    learner = start_node("learner", params_file, namespace, "-p", f"checkpoint_dir:={arguments.checkpoint_dir}",
-                         "-p", f"iterations:={arguments.iterations}", "-p", f"fresh:={str(arguments.fresh).lower()}",
-                         *fleet, clock=clock, composition=composition)
-    simulators = start_uav_nodes("grid_sim", arguments, params_file, composition)
     return [[], [process for process in (*simulators, learner) if process is not None], watchers]
 
 

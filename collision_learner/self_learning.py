@@ -114,9 +114,9 @@ class SelfLearner(LearnerCore):
                 result = uav.world.step(action)
                 uav.run_moves += 1
                 moves += 1
+                self.moves += 1
                 uav.step += 1
                 (collided if result.collided else stepped).append((index, uav, result))
-            self.moves += sum(1 for _, _, result in collided + stepped if result is not None)
             records = self._learn(collided) if collided else []
             for index, uav, result in stepped:
                 uav.decision = self.observe(uav.step, uav.world.reading(), uav.world.pose, uav=index)

@@ -13,7 +13,7 @@ import sys
 from rclpy.node import Node
 
 from collision_learner.ros.recording import BagWriter
-from uav_grid_sim.ros.interface import fleet_topics, table_name
+from uav_grid_sim.ros.interface import fleet_topics, split_uav, table_name
 from uav_grid_sim.ros.node_main import available, declare, run_node, steady_timer, subscription
 
 FLUSH_SECONDS = 1.0       # a kill -9 loses at most this much of the run (salvage_bag copies the rest)
@@ -30,8 +30,8 @@ class RecordNode(Node):
         topics = [name for name in fleet_topics(uavs) if available(table_name(name))]
         self.bag = BagWriter(path, topics)
         for topic in topics:
-            prefix = topic[:len(topic) - len(table_name(topic))]
-            subscription(self, table_name(topic), self._writer_of(topic), catch_up=True, raw=True, uav=prefix)
+            prefix, name = split_uav(topic)
+            subscription(self, name, self._writer_of(topic), catch_up=True, raw=True, uav=prefix)
         steady_timer(self, FLUSH_SECONDS, self.bag.flush)
         self.get_logger().info(f"recording {', '.join(topics)} to {path}")
 

@@ -20,7 +20,7 @@ from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 
 from collision_learner.labelling import EventLabeller
 from collision_learner.memory import EventMemory
-from uav_grid_sim.ros.interface import INTERFACES, TOPICS, table_name, uav_prefix
+from uav_grid_sim.ros.interface import INTERFACES, TOPICS, split_uav, table_name, uav_prefix
 from uav_grid_sim.motion import Pose
 from uav_grid_sim.ros.wire import StepHalves, cells_of, message_step, pose_of, ray_step
 
@@ -217,7 +217,7 @@ def replay_memory(path: Path, window_length: int, cell_size: float = 1.0, uavs: 
     halves = {prefix: StepHalves() for prefix in prefixes}
     stretches = dict.fromkeys(prefixes, 0)
     for topic, _, message in read_bag(path):
-        prefix, name = topic[:len(topic) - len(table_name(topic))], table_name(topic)
+        prefix, name = split_uav(topic)
         if prefix not in labellers:
             continue
         if name == "collision":

@@ -52,9 +52,16 @@ def fleet_topics(uavs: int) -> list:
             for name, topic in TOPICS.items() for index in range(1 if topic.private or name.startswith("/") else uavs)]
 
 
+def split_uav(name: str) -> tuple:
+    """A fleet's topic as (its UAV's prefix, the table's name): ``uav1/range`` -> (``uav1/``, ``range``);
+    (``""``, the name) for one that belongs to no UAV."""
+    prefix, table = re.fullmatch(r"(uav[0-9]+/)?(.*)", name).groups()
+    return prefix or "", table
+
+
 def table_name(name: str) -> str:
     """The table's name of a fleet's topic: ``uav1/range`` -> ``range``."""
-    return re.sub(r"^uav[0-9]+/", "", name)
+    return split_uav(name)[1]
 
 
 def own_name(name: str) -> str:

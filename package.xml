@@ -11,6 +11,7 @@
   <!-- Every ROS package the code imports (test/test_layout.py checks it), so rosdep and colcon's build
        order work. The Python packages that have no rosdep key come from requirements.txt. -->
   <depend>uav_collision_msgs</depend>
+  <depend>uav_collision_common</depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>

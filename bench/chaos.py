@@ -28,10 +28,10 @@ from uav_collision_msgs.msg import LearnerStatus
 from collision_learner.checkpoint import FILE_NAME, events_lost, read_checkpoint
 from collision_learner.events import true_labels
 from collision_learner.experiment import write_json
-from collision_learner.ros.stack import package_params_file, start_node, stop_nodes
+from collision_learner.ros.supervision import package_params_file, start_node, stop_nodes
 from collision_learner.self_learning import SelfLearner
 from uav_grid_sim.grid import generate_map
-from uav_grid_sim.ros.node_main import sensor_qos
+from uav_collision_common.endpoints import sensor_qos
 from uav_grid_sim.world import World
 
 NODES = ("grid_sim", "learner", "random_walk")

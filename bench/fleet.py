@@ -66,8 +66,8 @@ def stack_run(uavs: int, collisions: int) -> dict:
     error any more); its statuses give the time walking."""
     import rclpy
     from uav_collision_msgs.msg import CollisionEvent, LearnerStatus
-    from uav_grid_sim.ros.interface import uav_prefix
-    from uav_grid_sim.ros.node_main import latched_qos
+    from uav_collision_common.interface import uav_prefix
+    from uav_collision_common.endpoints import latched_qos
     node = rclpy.create_node("bench_fleet_probe")
     heard, training, learnt = [], {}, {}
 
@@ -124,9 +124,9 @@ def probe_main(seconds: float, prefix: str) -> None:
 def latency_run(uavs: int, seconds: float, learner_host: list, uav_host: list, environment: dict) -> dict:
     """The learner started with prefix ``learner_host``, every UAV's nodes and the probe with ``uav_host``."""
     from ament_index_python.packages import get_package_prefix
-    from collision_learner.ros.stack import (PACKAGE, namespace_arguments, package_params_file, ros_arguments,
-                                             stop_nodes, uav_node)
-    from uav_grid_sim.ros.interface import uav_prefix
+    from collision_learner.ros.fleet_layout import namespace_arguments, ros_arguments, uav_node
+    from collision_learner.ros.supervision import PACKAGE, package_params_file, stop_nodes
+    from uav_collision_common.interface import uav_prefix
     executables, params_file = Path(get_package_prefix(PACKAGE)) / "lib" / PACKAGE, package_params_file()
     with tempfile.TemporaryDirectory() as folder:
         def start(host, name, *arguments):

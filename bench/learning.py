@@ -27,8 +27,9 @@ from pathlib import Path
 
 import matplotlib
 
-from collision_learner.experiment import MapSpec, build_parser, run_trials, specs_from_arguments, write_json
+from collision_learner.experiment import build_parser, run_trials, specs_from_arguments, write_json
 from collision_learner.report import first_perfect_iteration
+from uav_grid_sim.grid import MapSpec
 
 matplotlib.use("Agg")
 from matplotlib import pyplot  # noqa: E402

@@ -17,39 +17,25 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import numpy as np
 import torch
 from tqdm import tqdm
 
 from collision_learner.checkpoint import aside_name
 from collision_learner.model import ModelConfig
 from collision_learner.plots import plot_map, plot_metrics, plot_movements
-from collision_learner.policy import SafetyVeto
+from collision_learner.policy import VETO_SCOPE
+from collision_learner.run_settings import RUN_ITERATIONS
 from collision_learner.rerun_sink import RerunSink, add_sink_options, sink_of
 from collision_learner.report import first_perfect_iteration, table_one, table_one_markdown
 from collision_learner.self_learning import DEFAULT_MAX_MOVES_PER_COLLISION, SelfLearner, evaluation_walk
 from collision_learner.training import TrainingConfig
-from uav_grid_sim.grid import GridMap, MapError, generate_map, load_map
+from uav_collision_common.settings import add_options, config_from_options, settings_of
+from uav_grid_sim.grid import MapError, MapSpec
 from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.world import World
 
 
 MAX_SEED = 2**32 - 1      # what every generator seeded from it (numpy, torch) takes
-
-
-@dataclass(frozen=True)
-class MapSpec:
-    width: int = 25
-    height: int = 25
-    obstacle_count: int = 8
-    min_size: int = 1
-    max_size: int = 4
-    file: str = ""          # a text map; overrides the random map when given
-
-    def build(self, seed: int) -> GridMap:
-        if self.file:
-            return load_map(self.file)
-        return generate_map(self.width, self.height, self.obstacle_count, self.min_size, self.max_size, seed)
 
 
 @dataclass(frozen=True)
@@ -129,26 +115,14 @@ def _seed(text: str) -> int:
     return value
 
 
-def _number(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not np.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
-    model, training = ModelConfig(), TrainingConfig()
     parser = argparse.ArgumentParser(
         prog="experiment", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         description="Run independent trials of the self-learning collision avoider (no ROS needed) and "
                     "write results.json, Table I, the Fig. 3 and metric plots, the map, models and memories.")
     run = parser.add_argument_group("run")
     run.add_argument("--trials", type=_positive, default=3, help="independent trials (the paper ran 3)")
-    run.add_argument("--iterations", type=_positive, default=50,
-                     help="iterations per trial; one iteration = one collision learnt at each speed 1, 2, 3")
+    add_options(run, (RUN_ITERATIONS,))
     run.add_argument("--seed", type=_seed, default=0, help="base seed; trial k (from 0) uses seed+k")
     run.add_argument("--out", default="results", help=(
         "output folder; the run is written beside it and moved into place once complete, so a failed run "
@@ -164,43 +138,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--max-moves-per-collision", type=_positive, default=DEFAULT_MAX_MOVES_PER_COLLISION,
                      help="a trial stops early when no collision comes within this many moves")
     world = parser.add_argument_group("world")
-    world.add_argument("--map", dest="map_file", default="", metavar="FILE",
-                       help="text map ('#' obstacle, '.' free, 'S' start; first line is north) instead of a random one")
+    add_options(world, settings_of(MapSpec))
     world.add_argument("--map-per-trial", action="store_true",
                        help="draw a new random map for each trial from its seed, instead of one map from --seed "
                             "for all")
-    world.add_argument("--width", type=_positive, default=MapSpec.width, help="grid width in cells")
-    world.add_argument("--height", type=_positive, default=MapSpec.height, help="grid height in cells")
-    world.add_argument("--obstacles", type=_non_negative, default=MapSpec.obstacle_count,
-                       help="rectangular obstacles on a random map")
-    world.add_argument("--min-size", type=_positive, default=MapSpec.min_size, help="smallest obstacle side in cells")
-    world.add_argument("--max-size", type=_positive, default=MapSpec.max_size, help="largest obstacle side in cells")
-    world.add_argument("--max-range", type=_positive, default=model.max_range, help="sensor range in cells")
-    net = parser.add_argument_group("model and training (paper's values by default)")
-    net.add_argument("--window", type=_positive, default=model.window_length, help="readings per event (n)")
-    net.add_argument("--hidden", type=_positive, default=model.hidden_size, help="LSTM units")
-    net.add_argument("--threshold", type=_number, default=model.threshold, help="collision probability threshold")
-    net.add_argument("--input-scale", type=_number, default=model.input_scale,
-                     help="readings and speed (both in cells) are divided by this before the LSTM")
-    net.add_argument("--learning-rate", type=_number, default=training.learning_rate, help="Adam learning rate")
-    net.add_argument("--batch-size", type=_positive, default=training.batch_size, help="mini-batch size")
-    net.add_argument("--min-epochs", type=_non_negative, default=training.min_epochs,
-                     help="epochs each training phase runs at least")
-    net.add_argument("--min-steps", type=_non_negative, default=training.min_steps,
-                     help="...or this many mini-batch steps, whichever comes first (0: epochs only)")
-    net.add_argument("--max-epochs", type=_positive, default=training.max_epochs,
-                     help="epochs after which a training phase stops even if memory is not fitted")
-    net.add_argument("--fit-margin", type=_number, default=training.fit_margin,
-                     help="a phase stops once every memory event is this far on the right side of 0.5")
-    net.add_argument("--balance-classes", action=argparse.BooleanOptionalAction, default=training.balance_classes,
-                     help="weigh collision events by the safe/collision ratio of memory in the loss")
-    net.add_argument("--weight-decay", type=_number, default=training.weight_decay,
-                     help="decoupled weight decay (AdamW) per step, times the learning rate; 0: plain Adam")
-    net.add_argument("--veto-scope", choices=SafetyVeto.SCOPES, default="trained", help=(
-        "events the veto judges while gathering: those the model was trained on, or every event in memory (the "
-        "paper's wording, which can freeze the UAV before the first phase); others are explored"))
-    net.add_argument("--cold-start", action="store_true",
-                     help="re-initialise the network before every training phase instead of continuing from the last")
+    net = parser.add_argument_group("model and training")
+    add_options(net, settings_of(ModelConfig) + settings_of(TrainingConfig) + (VETO_SCOPE,))
     add_sink_options(parser, "live view in Rerun (trial 1)")
     return parser
 
@@ -208,15 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
 def specs_from_arguments(arguments, out: str = None) -> list:
     """TrialSpecs for parsed arguments, writing into ``out`` (default ``--out``); raises ValueError (or MapError)
     naming any bad value."""
-    map_spec = MapSpec(arguments.width, arguments.height, arguments.obstacles, arguments.min_size,
-                       arguments.max_size, arguments.map_file)
-    model = ModelConfig(window_length=arguments.window, max_range=arguments.max_range, hidden_size=arguments.hidden,
-                        threshold=arguments.threshold, input_scale=arguments.input_scale)
-    training = TrainingConfig(learning_rate=arguments.learning_rate, batch_size=arguments.batch_size,
-                              min_epochs=arguments.min_epochs, min_steps=arguments.min_steps,
-                              max_epochs=arguments.max_epochs,
-                              fit_margin=arguments.fit_margin, warm_start=not arguments.cold_start,
-                              balance_classes=arguments.balance_classes, weight_decay=arguments.weight_decay)
+    map_spec = config_from_options(MapSpec, arguments)
+    model = config_from_options(ModelConfig, arguments)
+    training = config_from_options(TrainingConfig, arguments)
     map_spec.build(arguments.seed)  # fail before any work on a map that cannot be built
     if arguments.seed + arguments.trials - 1 > MAX_SEED:
         raise ValueError(f"--seed {arguments.seed} with {arguments.trials} trials needs seeds up to "

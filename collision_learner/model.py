@@ -6,34 +6,37 @@ import numpy as np
 import torch
 from torch import nn
 
+from uav_collision_common.settings import Setting, check_settings
 from uav_grid_sim.motion import SPEEDS
+from uav_grid_sim.sensor import MAX_RANGE
 
 
 # Every phase evaluates the whole test set; past this size it would stall the loop (docs/design-notes.md).
 MAX_TEST_EVENTS = 1_000_000
 
 
+WINDOW_LENGTH = Setting("window_length", 3, "readings per event (n; the paper's Fig. 1 draws n = 3)", low=1, high=20,
+                        flag="--window")
+HIDDEN_SIZE = Setting("hidden_size", 10, "LSTM units", low=1, high=1024, flag="--hidden")
+THRESHOLD = Setting("threshold", 0.5, "collision probability at or above which an event is called a collision and "
+                    "forward is vetoed; takes effect at once", low=0.0, high=1.0, above_low=True, below_high=True,
+                    runtime=True)
+# Cells per input unit, for readings and speed alike, so "reading <= speed" stays a straight line in input space;
+# 0.5 learnt fastest of the scales tried (docs/design-notes.md).
+INPUT_SCALE = Setting("input_scale", 0.5, "cells per network input unit: readings and speed (both in cells) are "
+                      "divided by it before the LSTM", low=0.0, high=1000.0, above_low=True)
+
+
 @dataclass(frozen=True)
 class ModelConfig:
-    window_length: int = 3      # n readings per event (the paper's Fig. 1 draws n = 3)
-    max_range: int = 20         # sensor cap in cells; readings are 1..max_range
-    hidden_size: int = 10       # LSTM units
-    threshold: float = 0.5      # probability at or above which an event is called a collision
-    # Cells per input unit, for readings and speed alike, so "reading <= speed" stays a straight line in
-    # input space; 0.5 learnt fastest of the scales tried (docs/design-notes.md).
-    input_scale: float = 0.5
+    window_length: int = WINDOW_LENGTH.field()
+    max_range: int = MAX_RANGE.field()
+    hidden_size: int = HIDDEN_SIZE.field()
+    threshold: float = THRESHOLD.field()
+    input_scale: float = INPUT_SCALE.field()
 
     def __post_init__(self):
-        if self.window_length < 1:
-            raise ValueError(f"window_length n must be at least 1, got {self.window_length!r}")
-        if self.max_range < 1:
-            raise ValueError(f"max_range must be at least 1 cell, got {self.max_range!r}")
-        if self.hidden_size < 1:
-            raise ValueError(f"hidden_size must be at least 1, got {self.hidden_size!r}")
-        if not 0.0 < self.threshold < 1.0:
-            raise ValueError(f"threshold must lie strictly between 0 and 1, got {self.threshold!r}")
-        if not self.input_scale > 0:
-            raise ValueError(f"input_scale must be positive, got {self.input_scale!r}")
+        check_settings(self)
         size = self.max_range ** self.window_length * len(SPEEDS)
         if size > MAX_TEST_EVENTS:
             raise ValueError(f"the all-events test set of window_length {self.window_length} and max_range "

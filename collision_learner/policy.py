@@ -14,12 +14,16 @@ import numpy as np
 
 from collision_learner.events import Event
 from collision_learner.memory import EventMemory
+from uav_collision_common.settings import Setting
 from uav_grid_sim.motion import ROTATIONS, Action
 
 if TYPE_CHECKING:   # the controller node imports this module and needs no torch
     from collision_learner.classifier import CollisionClassifier
 
 ALL_ACTIONS = (*ROTATIONS, Action.FORWARD)
+VETO_SCOPE = Setting("veto_scope", "trained", "events the veto judges while gathering: those the model was trained on, "
+                     "or every event in memory (the paper's wording, which can freeze the UAV before the first "
+                     "phase); others are explored", choices=("trained", "known"))
 
 
 @dataclass(frozen=True)
@@ -42,7 +46,7 @@ class SafetyVeto:
     thousand events many times and one batched forward pass is far cheaper than many single ones.
     """
 
-    SCOPES = ("trained", "known")
+    SCOPES = VETO_SCOPE.choices
 
     def __init__(self, classifier: CollisionClassifier, memory: EventMemory, judge_all: bool = False,
                  scope: str = "trained"):

@@ -6,6 +6,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from uav_collision_common.settings import Setting
+
 
 @dataclass(frozen=True)
 class RerunSink:
@@ -65,18 +67,26 @@ def _new_file(text: str) -> str:
     return text
 
 
-def add_sink_options(parser, title: str, default_save: str = None) -> None:
-    """``--rerun-save/--rerun-spawn/--rerun-connect/--rerun-serve``, one at most; with ``default_save`` the view
-    is on by default, saving there, and ``--no-rerun`` turns it off."""
+SAVE = Setting("save", "rerun_run.rrd", "record the run to this .rrd file (when no other sink is set); open it with: "
+               "rerun PATH", flag="--rerun-save")
+SPAWN = Setting("spawn", False, "spawn a Rerun viewer and stream to it", flag="--rerun-spawn")
+CONNECT = Setting("connect", "", "stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy",
+                  flag="--rerun-connect")
+SERVE = Setting("serve", False, "serve the recording on loopback over gRPC and log its URL (for rerun or a browser)",
+                flag="--rerun-serve")
+SINK_SETTINGS = (SAVE, SPAWN, CONNECT, SERVE)      # rerun_viz's parameters, the --rerun-* options
+
+
+def add_sink_options(parser, title: str, view_by_default: bool = False) -> None:
+    """``--rerun-save/--rerun-spawn/--rerun-connect/--rerun-serve``, one at most; with ``view_by_default`` the view
+    is on by default, saving to SAVE's default, and ``--no-rerun`` turns it off."""
     group = parser.add_argument_group(title).add_mutually_exclusive_group()
-    group.add_argument("--rerun-save", metavar="PATH", default=default_save, type=_new_file,
-                       help="record the run to this .rrd file; open it with: rerun PATH")
-    group.add_argument("--rerun-spawn", action="store_true", help="spawn a Rerun viewer and stream to it")
-    group.add_argument("--rerun-connect", metavar="URL",
-                       help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
-    group.add_argument("--rerun-serve", action="store_true",
-                       help="serve the recording on loopback over gRPC and print its URL (for rerun or a browser)")
-    if default_save is not None:
+    group.add_argument(SAVE.option, dest=SAVE.name, metavar="PATH", default=SAVE.default if view_by_default else None,
+                       type=_new_file, help=SAVE.description)
+    for flag in (SPAWN, SERVE):
+        group.add_argument(flag.option, dest=flag.name, action="store_true", help=flag.description)
+    group.add_argument(CONNECT.option, dest=CONNECT.name, metavar="URL", help=CONNECT.description)
+    if view_by_default:
         group.add_argument("--no-rerun", action="store_true", help="no live view")
 
 
@@ -84,10 +94,10 @@ def sink_of(arguments) -> "RerunSink | None":
     """The sink the options of ``add_sink_options`` chose, or None for no view."""
     if getattr(arguments, "no_rerun", False):
         return None
-    if arguments.rerun_spawn:
+    if arguments.spawn:
         return RerunSink(spawn=True)
-    if arguments.rerun_connect:
-        return RerunSink(connect=arguments.rerun_connect)
-    if arguments.rerun_serve:
+    if arguments.connect:
+        return RerunSink(connect=arguments.connect)
+    if arguments.serve:
         return RerunSink(serve=True)
-    return RerunSink(save=arguments.rerun_save) if arguments.rerun_save else None
+    return RerunSink(save=arguments.save) if arguments.save else None

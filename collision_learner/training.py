@@ -17,39 +17,48 @@ import torch
 from torch import nn
 
 from collision_learner.model import CollisionLSTM, scale_events
+from uav_collision_common.settings import Setting, check_settings
+
+
+LEARNING_RATE = Setting("learning_rate", 0.001, "Adam learning rate", low=0.0, high=1.0, above_low=True)
+BATCH_SIZE = Setting("batch_size", 128, "mini-batch size", low=1, high=1_000_000)
+MIN_EPOCHS = Setting("min_epochs", 30, "epochs each training phase runs at least", low=0, high=100_000)
+MIN_STEPS = Setting("min_steps", 120, "...or this many mini-batch steps, whichever comes first (0: epochs only)",
+                    low=0, high=10_000_000)
+MAX_EPOCHS = Setting("max_epochs", 300, "epochs after which a training phase stops even if memory is not fitted",
+                     low=1, high=100_000)
+FIT_MARGIN = Setting("fit_margin", 0.2, "a phase stops once every memory event is this far on the right side of 0.5",
+                     low=0.0, high=0.5, below_high=True)
+WARM_START = Setting("warm_start", True, "each training phase continues from the last one's weights and optimiser "
+                     "state (--no-warm-start re-initialises the network before every phase)")
+# Collisions are the rare class (~1 in 8), and the events wrongly called safe are what the veto must not miss.
+BALANCE_CLASSES = Setting("balance_classes", True, "weigh collision events by the safe/collision ratio of memory in "
+                          "the loss")
+# It keeps the network from leaning on older readings that one map's experience happens to correlate with the
+# outcome (docs/design-notes.md).
+WEIGHT_DECAY = Setting("weight_decay", 0.3, "decoupled weight decay (AdamW) per step, times the learning rate (0: the "
+                       "paper's plain Adam)", low=0.0, high=1000.0)
 
 
 @dataclass(frozen=True)
 class TrainingConfig:
-    learning_rate: float = 0.001
-    batch_size: int = 128
-    min_epochs: int = 30
-    min_steps: int = 120        # 0: no step budget, min_epochs alone
-    max_epochs: int = 300
-    fit_margin: float = 0.2
-    warm_start: bool = True
-    # Weigh collisions by safe/collision events in memory: collisions are the rare class (~1 in 8),
-    # and the events wrongly called safe are what the veto must not miss.
-    balance_classes: bool = True
-    # Decoupled (AdamW) decay of every weight, per step, times the learning rate (0 is the paper's plain Adam):
-    # it keeps the network from leaning on older readings that one map's experience happens to correlate with
-    # the outcome (docs/design-notes.md).
-    weight_decay: float = 0.3
+    learning_rate: float = LEARNING_RATE.field()
+    batch_size: int = BATCH_SIZE.field()
+    min_epochs: int = MIN_EPOCHS.field()
+    min_steps: int = MIN_STEPS.field()
+    max_epochs: int = MAX_EPOCHS.field()
+    fit_margin: float = FIT_MARGIN.field()
+    warm_start: bool = WARM_START.field()
+    balance_classes: bool = BALANCE_CLASSES.field()
+    weight_decay: float = WEIGHT_DECAY.field()
 
     def __post_init__(self):
-        if not self.learning_rate > 0:
-            raise ValueError(f"learning_rate must be positive, got {self.learning_rate!r}")
-        if self.batch_size < 1:
-            raise ValueError(f"batch_size must be at least 1, got {self.batch_size!r}")
-        if self.min_steps < 0:
-            raise ValueError(f"min_steps must be 0 or more, got {self.min_steps!r}")
-        if not 0 <= self.min_epochs <= self.max_epochs or self.max_epochs < 1:
-            raise ValueError(f"need 0 <= min_epochs <= max_epochs and max_epochs >= 1, "
-                             f"got min_epochs={self.min_epochs!r}, max_epochs={self.max_epochs!r}")
-        if not 0.0 <= self.fit_margin < 0.5:
-            raise ValueError(f"fit_margin must lie in [0, 0.5), got {self.fit_margin!r}")
-        if not 0.0 <= self.weight_decay < 1.0 / self.learning_rate:
-            raise ValueError(f"weight_decay must lie in [0, 1/learning_rate), got {self.weight_decay!r}")
+        check_settings(self)
+        if self.min_epochs > self.max_epochs:
+            raise ValueError(f"min_epochs ({self.min_epochs}) must not exceed max_epochs ({self.max_epochs})")
+        if self.weight_decay * self.learning_rate >= 1.0:
+            raise ValueError(f"weight_decay times learning_rate must be below 1 (each step would shrink the weights "
+                             f"past zero), got {self.weight_decay} x {self.learning_rate}")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -18,7 +18,8 @@ from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
-from collision_learner.ros.stack import MAX_UAVS, uav_node
+from collision_learner.ros.fleet_layout import uav_node
+from uav_collision_common.interface import UAVS
 
 PACKAGE = "uav_collision_learning"
 
@@ -33,7 +34,7 @@ def generate_launch_description():
         "frame_prefix": ("", "prefix of grid_sim's frames (odom, base_link, range_sensor), e.g. uav1/"),
         "checkpoint_dir": ("learner_checkpoint", "the learner's checkpoint folder"),
         "record": ("", "a new folder to record every topic to (rosbag2 MCAP); empty: no bag"),
-        "uavs": ("1", f"UAVs learning together, 1 to {MAX_UAVS}: each in <namespace>/uav<i>, one learner for all"),
+        "uavs": ("1", f"UAVs learning together, 1 to {UAVS.high}: each in <namespace>/uav<i>, one learner for all"),
         "maps": ("same", "a fleet's maps: 'same' for all, or 'each' its own (grid_sim's seed plus the UAV's number)"),
     }
     config = {name: LaunchConfiguration(name) for name in arguments}
@@ -55,8 +56,8 @@ def generate_launch_description():
     def uav_nodes(context):
         """The simulators and controllers: how many there are depends on uavs, so it is read here."""
         given, maps = config["uavs"].perform(context), config["maps"].perform(context)
-        if not given.isdigit() or not 1 <= int(given) <= MAX_UAVS or maps not in ("same", "each"):
-            raise ValueError(f"uavs:={given} maps:={maps}: expected uavs from 1 to {MAX_UAVS}, maps same or each")
+        if not given.isdigit() or not 1 <= int(given) <= UAVS.high or maps not in ("same", "each"):
+            raise ValueError(f"uavs:={given} maps:={maps}: expected uavs from 1 to {UAVS.high}, maps same or each")
         uavs = int(given)
         params_file, namespace = config["params_file"].perform(context), config["namespace"].perform(context)
         if uavs == 1:

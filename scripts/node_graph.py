@@ -1,4 +1,4 @@
-"""Draws docs/node_graph.svg, the stack's node graph, from the interface table (uav_grid_sim.ros.interface),
+"""Draws docs/node_graph.svg, the stack's node graph, from the interface table (uav_collision_common.interface),
 so the picture cannot drift from the code: test/test_layout.py fails when the committed file differs.
 
 Run: .venv/bin/python scripts/node_graph.py [--out docs/node_graph.svg]
@@ -12,7 +12,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from uav_grid_sim.ros.interface import SERVICES, TOPICS, WATCHERS  # noqa: E402
+from uav_collision_common.interface import SERVICES, TOPICS, WATCHERS  # noqa: E402
 
 WIDTH, HEIGHT = 960, 620
 # Where each node sits: the learning loop across the top half, the watchers below it, the safety filter and
@@ -76,6 +76,25 @@ def box(centre, size, text: str, fill: str, stroke: str, dashed: bool = False, b
             f'{dash}/>\n<text x="{centre[0]}" y="{centre[1] + 4.5}" text-anchor="middle"{weight}>{text}</text>')
 
 
+def edges(places: dict) -> list:
+    """Publisher -> topic -> subscriber arrows (grey to a watcher), client -> service -> server dashed ones."""
+    drawn = []
+    for topic in TOPICS.values():
+        here = places[topic.name]
+        drawn += [line(NODE_PLACES[publisher], NODE_SIZE, here, TOPIC_SIZE, COLOURS["edge"])
+                  for publisher in topic.publishers]
+        drawn += [line(here, TOPIC_SIZE, NODE_PLACES[subscriber], NODE_SIZE,
+                       COLOURS["watch"] if subscriber in WATCHERS else COLOURS["edge"])
+                  for subscriber in topic.subscribers]
+    for service in SERVICES.values():
+        here = places[service.name]
+        drawn += [line(NODE_PLACES[caller], NODE_SIZE, here, TOPIC_SIZE, COLOURS["service"], dashed=True)
+                  for caller in service.clients]
+        drawn += [line(here, TOPIC_SIZE, NODE_PLACES[server], NODE_SIZE, COLOURS["service"], dashed=True)
+                  for server in service.servers]
+    return drawn
+
+
 def svg() -> str:
     places = box_places()
     parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{WIDTH}" height="{HEIGHT}" '
@@ -86,19 +105,7 @@ def svg() -> str:
                      f'markerHeight="7" orient="auto-start-reverse"><path d="M 0 0 L 10 5 L 0 10 z" '
                      f'fill="{colour}"/></marker>')
     parts += ['</defs>', f'<rect width="{WIDTH}" height="{HEIGHT}" fill="white"/>']
-    for topic in TOPICS.values():
-        here = places[topic.name]
-        for publisher in topic.publishers:
-            parts.append(line(NODE_PLACES[publisher], NODE_SIZE, here, TOPIC_SIZE, COLOURS["edge"]))
-        for subscriber in topic.subscribers:
-            colour = COLOURS["watch"] if subscriber in WATCHERS else COLOURS["edge"]
-            parts.append(line(here, TOPIC_SIZE, NODE_PLACES[subscriber], NODE_SIZE, colour))
-    for service in SERVICES.values():
-        here = places[service.name]
-        for caller in service.clients:
-            parts.append(line(NODE_PLACES[caller], NODE_SIZE, here, TOPIC_SIZE, COLOURS["service"], dashed=True))
-        for server in service.servers:
-            parts.append(line(here, TOPIC_SIZE, NODE_PLACES[server], NODE_SIZE, COLOURS["service"], dashed=True))
+    parts += edges(places)
     for topic in TOPICS.values():
         parts.append(box(places[topic.name], TOPIC_SIZE, topic.name, "white", COLOURS["edge"]))
     for service in SERVICES.values():
@@ -106,8 +113,9 @@ def svg() -> str:
                          dashed=True))
     for name, centre in NODE_PLACES.items():
         parts.append(box(centre, NODE_SIZE, name, COLOURS["node"], "#2f5d8a", bold=True))
-    parts.append(f'<text x="12" y="{HEIGHT - 12}" font-size="11" fill="#555">nodes (blue), topics (white), services '
-                 f'(dashed); grey: the watchers, which only listen. Drawn from uav_grid_sim/ros/interface.py.</text>')
+    parts.append(f'<text x="12" y="{HEIGHT - 12}" font-size="11" fill="#555">nodes (blue), topics (white), '
+                 f'services (dashed); grey: the watchers, which only listen. Drawn from '
+                 f'uav_collision_common/interface.py.</text>')
     parts.append("</svg>")
     return "\n".join(parts) + "\n"
 

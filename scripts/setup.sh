@@ -1,15 +1,16 @@
 #!/usr/bin/env bash
 # Sets up a project-local venv (.venv) with the pinned packages (PyTorch CPU, ROS 2 Jazzy from PyPI,
-# colcon), installs this package editable, the real `ros2` command line and launch when their sources are
-# beside the project (../shared/ros2cli: a full ROS install has them already), and builds colcon_ws (the
-# interface package and this package, installed where `ros2 run` looks). Idempotent: when nothing changed
-# it only checks.
+# colcon), installs this package and uav_collision_common editable, the real `ros2` command line and launch
+# when their sources are beside the project (../shared/ros2cli: a full ROS install has them already), and
+# builds colcon_ws (the interface package, uav_collision_common and this package, installed where `ros2 run`
+# looks). Idempotent: when nothing changed it only checks.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 venv="$PWD/.venv"
 stamp="$venv/.setup-stamp"
 ros2cli="$PWD/../shared/ros2cli/install.sh"
-want="$(cat requirements.txt setup.py setup.cfg package.xml msgs/package.xml msgs/CMakeLists.txt msgs/msg/*.msg msgs/srv/*.srv \
+common=colcon_ws/src/uav_collision_common
+want="$(cat requirements.txt setup.py setup.cfg package.xml "$common/setup.py" "$common/package.xml" msgs/package.xml msgs/CMakeLists.txt msgs/msg/*.msg msgs/srv/*.srv \
         scripts/setup.sh | sha256sum | cut -d' ' -f1)"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/experiment" ] \
    && [ -f colcon_ws/install/setup.bash ] && { [ ! -f "$ros2cli" ] || [ -x "$venv/bin/ros2" ]; }; then
@@ -21,7 +22,7 @@ quiet_pip() {
 }
 python3 -m venv "$venv"
 quiet_pip -r requirements.txt
-quiet_pip --no-deps --editable .
+quiet_pip --no-deps --editable . --editable "$common"
 "$venv/bin/python" scripts/fix_ros_wheel_cmake.py
 if ! command -v tmux >/dev/null && [ "$(id -u)" = 0 ]; then
     apt-get update -qq && apt-get install -y -qq tmux >/dev/null    # teleop_key's test drives a real terminal

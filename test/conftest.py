@@ -30,3 +30,32 @@ def domain_node(tmp_path):
     yield environment, node
     node.destroy_node()
     rclpy.shutdown()
+
+
+class ThreeNodes:
+    """grid_sim, learner and random_walk as processes on a test's DDS domain, the learner's checkpoint in the
+    test's folder; ``stop`` ends them controller first and returns their exit codes."""
+
+    def __init__(self, environment: dict, checkpoint, sim=(), learner=(), walker=()):
+        from ros_processes import NodeProcess
+        self.sim = NodeProcess("grid_sim", environment, *sim)
+        self.learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={checkpoint}", *learner)
+        self.walker = NodeProcess("random_walk", environment, *walker)
+
+    def stop(self) -> list:
+        return [process.stop() for process in (self.walker, self.learner, self.sim)]
+
+
+@pytest.fixture
+def three_nodes(tmp_path, domain_node):
+    """Starts ``ThreeNodes`` with the given ROS arguments (``sim``, ``learner``, ``walker``); whatever a test left
+    running is stopped after it."""
+    started = []
+
+    def start(**arguments) -> ThreeNodes:
+        started.append(ThreeNodes(domain_node[0], tmp_path / "checkpoint", **arguments))
+        return started[-1]
+
+    yield start
+    for nodes in started:
+        nodes.stop()

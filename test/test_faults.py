@@ -17,7 +17,7 @@ from collision_learner.events import true_labels  # noqa: E402
 from ros_processes import NodeProcess, assert_nothing_lost, range_reading, spin_until  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
-from uav_grid_sim.ros.node_main import sensor_qos  # noqa: E402
+from uav_collision_common.endpoints import sensor_qos  # noqa: E402
 from uav_grid_sim.ros.wire import message_step  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
@@ -166,15 +166,14 @@ def test_the_stack_goes_on_after_the_controller_and_the_simulator_are_killed_and
             process.stop()
 
 
-def test_a_fake_collision_from_a_second_publisher_stalls_nothing(tmp_path, domain_node):
+def test_a_fake_collision_from_a_second_publisher_stalls_nothing(domain_node, three_nodes):
     """One stray CollisionEvent (another node on the topic) used to stop the controller for good."""
     environment, node = domain_node
     statuses = []
     node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
     fakes = node.create_publisher(CollisionEvent, "collision", 10)
-    sim = NodeProcess("grid_sim", environment)
-    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}")
-    walker = NodeProcess("random_walk", environment)
+    nodes = three_nodes()
+    learner, walker = nodes.learner, nodes.walker
     try:
         assert spin_until(node, lambda: statuses and statuses[-1].collisions >= 1), learner.output()
         def received_by_both() -> bool:
@@ -189,23 +188,21 @@ def test_a_fake_collision_from_a_second_publisher_stalls_nothing(tmp_path, domai
         assert spin_until(node, lambda: statuses[-1].collisions >= learnt + 2, timeout=60), walker.output()
         learner.wait_for_output("ignored a collision at step 1000000000 that does not fit what the learner saw")
     finally:
-        for process in (walker, learner, sim):
-            assert process.stop() == 0, process.output()
+        assert nodes.stop() == [0, 0, 0], walker.output() + learner.output()
 
 
 def is_forward(command) -> bool:
     return command.linear.x > 0
 
 
-def test_vetoes_are_obeyed_only_from_the_learner_and_other_publishers_are_named(tmp_path, domain_node):
+def test_vetoes_are_obeyed_only_from_the_learner_and_other_publishers_are_named(domain_node, three_nodes):
     """A second node answering every reading with "forward is safe" used to be obeyed."""
     environment, node = domain_node
     statuses, commands = [], []
     node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
     node.create_subscription(Twist, "cmd_vel", commands.append, 1000)
-    sim = NodeProcess("grid_sim", environment)
-    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}")
-    walker = NodeProcess("random_walk", environment)
+    nodes = three_nodes()
+    learner, walker = nodes.learner, nodes.walker
     try:
         assert spin_until(node, lambda: sum(map(is_forward, commands)) >= 5), walker.output()
         fake_vetoes = node.create_publisher(SafetyVeto, "veto", 10)
@@ -226,8 +223,7 @@ def test_vetoes_are_obeyed_only_from_the_learner_and_other_publishers_are_named(
         sent = len(commands)
         assert spin_until(node, lambda: sum(map(is_forward, commands[sent:])) >= 5), walker.output()
     finally:
-        for process in (walker, learner, sim):
-            assert process.stop() == 0, process.output()
+        assert nodes.stop() == [0, 0, 0], walker.output() + learner.output()
 
 
 def test_a_reset_that_never_comes_after_a_collision_is_given_by_the_controller_unless_the_learner_finished(

@@ -18,7 +18,7 @@ from uav_grid_sim.ros.wire import (Command, fill_twist, message_step, range_limi
                                    step_motion)
 from uav_grid_sim.grid import parse_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
-from uav_grid_sim.ros.node_main import latched_qos  # noqa: E402
+from uav_collision_common.endpoints import latched_qos  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
 MAP = "..#....\n.......\n.......\n.S.....\n.......\n"   # 7 x 5, start (1, 1) facing east, one block at (2, 4)
@@ -246,7 +246,7 @@ def test_install_layout_is_what_ros2_run_expects(ros):
     ("grid_sim", ["max_range:=0"], "Parameter max_range out of range. Min: 1, Max: 1000, value: 0"),
     ("learner", ["window_length:=0"], "Parameter window_length out of range. Min: 1, Max: 20, value: 0"),
     ("learner", ["max_range:=0"], "Parameter max_range out of range. Min: 1, Max: 1000, value: 0"),
-    ("learner", ["threshold:=1.0"], "threshold must lie strictly between 0 and 1, got 1.0"),
+    ("learner", ["threshold:=1.0"], "threshold must be a number above 0 and below 1, got 1.0"),
     ("learner", ["batch_size:=0"], "Parameter batch_size out of range. Min: 1"),
     ("random_walk", ["veto_timeout:=-1.0"], "Parameter veto_timeout out of range Min: 0.001, Max: 3600.0, value: -1.0"),
     ("random_walk", ["world_timeout:=0.0"], "Parameter world_timeout out of range Min: 0.001, Max: 3600.0, value: 0.0"),

@@ -5,7 +5,8 @@ import sys
 import time
 
 from collision_learner.checkpoint import read_checkpoint
-from collision_learner.ros.stack import namespace_arguments, package_params_file, ros_arguments, uav_node
+from collision_learner.ros.fleet_layout import namespace_arguments, ros_arguments, uav_node
+from collision_learner.ros.supervision import package_params_file
 from hosts import hosts, in_host, kill_everything_in
 from ros_processes import NodeProcess, assert_nothing_lost, ros_environment
 

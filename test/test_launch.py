@@ -14,7 +14,7 @@ from uav_collision_msgs.msg import LearnerStatus  # noqa: E402
 
 from collision_learner.checkpoint import read_checkpoint  # noqa: E402
 from ros_processes import ros2_cli, spin_until  # noqa: E402
-from uav_grid_sim.ros.node_main import latched_qos  # noqa: E402
+from uav_collision_common.endpoints import latched_qos  # noqa: E402
 
 NAMESPACES = ("/uav1", "/uav2")
 NODES = ("grid_sim", "learner", "rerun_viz", "random_walk")

@@ -98,3 +98,77 @@ def test_every_ros_package_the_code_imports_is_declared_in_package_xml():
     assert "rclpy" in imported and imported <= declared, f"not declared: {sorted(imported - declared)}"
     imported_by_tests = imported_top_level(("test",)) & ros_packages
     assert imported_by_tests <= tests, f"not declared for the tests: {sorted(imported_by_tests - tests)}"
+
+
+COMMON = ROOT / "colcon_ws" / "src" / "uav_collision_common"
+SOURCE_FOLDERS = (ROOT / "uav_grid_sim", ROOT / "collision_learner", COMMON / "uav_collision_common", ROOT / "bench",
+                  ROOT / "scripts", ROOT / "launch")
+
+
+def test_the_shared_plumbing_imports_neither_the_world_nor_the_learning():
+    pytest.importorskip("rclpy")
+    shared = [f"uav_collision_common.{path.stem}" for path in sorted((COMMON / "uav_collision_common").glob("*.py"))]
+    assert "uav_collision_common.endpoints" in shared
+    run = import_with_blocked(shared, ("uav_grid_sim", "collision_learner"))
+    assert run.returncode == 0, run.stderr
+
+
+def test_the_worlds_ros_room_holds_the_simulator_and_takes_from_the_shared_plumbing_what_a_simulator_needs():
+    assert {path.stem for path in (ROOT / "uav_grid_sim" / "ros").glob("*.py")} == {"__init__", "entry", "sim_node",
+                                                                                   "wire"}
+    taken = set()
+    for path in (ROOT / "uav_grid_sim").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("uav_collision_common."):
+                taken.update(f"{node.module.split('.')[1]}.{alias.name}" for alias in node.names)
+    assert taken <= {"settings.Setting", "endpoints.available", "endpoints.publisher", "endpoints.service",
+                     "endpoints.steady_timer", "endpoints.subscription", "node_runner.run_node", "parameters.declare",
+                     "parameters.declare_config", "parameters.on_change", "stop_signals.run"}, taken
+
+
+def project_settings() -> dict:
+    """Every Setting a module of the three packages defines: {description: [where], ...}."""
+    import pkgutil
+    from uav_collision_common.settings import Setting
+    found = {}
+    for package in ("uav_collision_common", "uav_grid_sim", "collision_learner"):
+        root = importlib.import_module(package)
+        for info in pkgutil.walk_packages(root.__path__, package + "."):
+            module = importlib.import_module(info.name)
+            for name, value in vars(module).items():
+                if isinstance(value, Setting) and getattr(module, "__name__", "") == info.name:
+                    found.setdefault(id(value), (value, f"{info.name}.{name}"))
+    return {setting: where for setting, where in found.values()}
+
+
+def calls(path: Path):
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Call):
+            yield node, getattr(node.func, "id", getattr(node.func, "attr", ""))
+
+
+def test_every_setting_is_written_once_and_every_parameter_and_option_is_made_from_one():
+    """A setting's description and range live in its Setting alone: no second Setting says the same, no
+    parameter is declared but from a Setting, and no option added with a copy of its text or of its option."""
+    pytest.importorskip("rclpy")
+    settings = project_settings()
+    assert len(settings) > 40, "the settings were not found"
+    descriptions = [setting.description for setting in settings]
+    assert len(set(descriptions)) == len(descriptions), \
+        sorted(where for setting, where in settings.items() if descriptions.count(setting.description) > 1)
+    # experiment's --seed is the base seed of its trials, not the learner's: an option of its own
+    options = {setting.option for setting in settings} - {"--seed"}
+    texts = []
+    for path in (path for folder in SOURCE_FOLDERS for path in folder.rglob("*.py")):
+        texts += [node.value for node in ast.walk(ast.parse(path.read_text()))
+                  if isinstance(node, ast.Constant) and isinstance(node.value, str)]
+        for call, name in calls(path):
+            keywords = {keyword.arg for keyword in call.keywords}
+            where = f"{path.relative_to(ROOT)}:{call.lineno}"
+            assert name != "declare" or (len(call.args) == 2 and not keywords), f"declare without a Setting at {where}"
+            assert name != "declare_parameter" or path.name == "parameters.py", f"a parameter declared at {where}"
+            if name == "add_argument" and path.is_relative_to(ROOT / "collision_learner"):     # the benches' own
+                literal = {arg.value for arg in call.args if isinstance(arg, ast.Constant)}
+                assert not literal & options, f"a setting's option {literal & options} added by hand at {where}"
+    copied = [text for text in set(descriptions) if texts.count(text) > 1]
+    assert not copied, f"a setting's description written again: {copied}"

@@ -15,7 +15,7 @@ from sensor_msgs.msg import Range  # noqa: E402
 
 from collision_learner.ros.recording import RecordingError, read_bag, salvage_bag, salvage_main  # noqa: E402
 from ros_processes import NodeProcess, spin_until  # noqa: E402
-from uav_grid_sim.ros.interface import BACKLOG  # noqa: E402
+from uav_collision_common.interface import BACKLOG  # noqa: E402
 
 WRITER = textwrap.dedent("""
     import sys, time

@@ -152,5 +152,5 @@ def test_a_threshold_out_of_its_open_range_is_refused_at_run_time_as_at_start(no
     environment, _ = nodes
     before = ros2(environment, "param", "get", "/learner", "threshold")
     refused = ros2(environment, "param", "set", "/learner", "threshold", "1.0")
-    assert "Setting parameter failed" in refused and "threshold must lie strictly between 0 and 1" in refused
+    assert "Setting parameter failed" in refused and "threshold must be a number above 0 and below 1" in refused
     assert ros2(environment, "param", "get", "/learner", "threshold") == before

@@ -23,8 +23,8 @@ from collision_learner.checkpoint import read_checkpoint  # noqa: E402
 from collision_learner.classifier import load_classifier  # noqa: E402
 from collision_learner.memory import load_memory  # noqa: E402
 from collision_learner.ros.recording import read_bag, replay_memory  # noqa: E402
-from uav_grid_sim.ros.interface import TOPICS  # noqa: E402
-from uav_grid_sim.ros.node_main import available  # noqa: E402
+from uav_collision_common.interface import TOPICS  # noqa: E402
+from uav_collision_common.endpoints import available  # noqa: E402
 from collision_learner.self_learning import SelfLearner  # noqa: E402
 from ros_processes import (EXECUTABLES, ROOT, NodeProcess, assert_nothing_lost, call_service,  # noqa: E402
                            range_reading, ros_environment, spin_until)
@@ -231,15 +231,16 @@ def test_learner_refuses_a_corrupted_checkpoint_and_a_fresh_start_moves_it_aside
     assert [p.read_bytes() for p in folder.glob("checkpoint.pt.old-*")] == [b"not a checkpoint"]
 
 
-def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_goes_on(tmp_path, domain_node):
+def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_goes_on(tmp_path, domain_node,
+                                                                                          three_nodes):
     environment, node = domain_node
     folder = tmp_path / "checkpoint"
     learner_arguments = ("-p", f"checkpoint_dir:={folder}", "-p", "iterations:=2")
     statuses, commands = [], []
     node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
     node.create_subscription(Twist, "cmd_vel", commands.append, 50)
-    sim, learner = NodeProcess("grid_sim", environment), NodeProcess("learner", environment, *learner_arguments)
-    walker = NodeProcess("random_walk", environment)
+    nodes = three_nodes(learner=learner_arguments[2:])
+    learner = nodes.learner
 
     try:
         assert spin_until(node, lambda: statuses and statuses[-1].phase == LearnerStatus.PHASE_TRAINING
@@ -265,8 +266,7 @@ def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_g
         assert final["run"]["collisions"] == 6
         assert_nothing_lost(saved, final)                  # nothing learnt before the kill is lost
     finally:
-        for process in (walker, learner, sim):
-            process.stop()
+        learner.stop()
 
 
 def test_ctrl_c_to_every_node_at_once_mid_training_stops_each_cleanly(tmp_path, domain_node):
@@ -385,13 +385,13 @@ def test_on_an_open_map_the_stack_learns_and_says_what_happens_between_collision
 
 
 @pytest.mark.parametrize("arguments, message", [
-    (["--iterations", "0"], "argument --iterations: expected a positive integer, got 0"),
-    (["--progress-every", "nan"], "argument --progress-every: expected a positive number of seconds, got nan"),
+    (["--iterations", "0"], "argument --iterations: expected an integer from 1 to 1000000, got '0'"),
+    (["--progress-every", "nan"], "argument --progress-every: expected a number above 0 and at most 86400, got 'nan'"),
     (["--params-file", "/nonexistent.yaml"], "argument --params-file: no such file '/nonexistent.yaml'"),
     (["--record", "."], "argument --record: '.' exists already; bags are never overwritten"),
     (["--no-rerun", "--rerun-spawn"], "not allowed with argument"),
     (["--composed", "--uavs", "2"], "argument --composed: runs one UAV's nodes in this process, not a fleet's"),
-    (["--uavs", "65"], "argument --uavs: expected a number of UAVs from 1 to 64, got 65"),
+    (["--uavs", "65"], "argument --uavs: expected an integer from 1 to 64, got '65'"),
 ])
 def test_bad_stack_options_are_named_before_any_node_starts(arguments, message, capsys):
     from collision_learner.ros.stack import main

@@ -92,8 +92,8 @@ def test_generated_map_is_seeded_and_keeps_start_neighbourhood_free():
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"width": 0}, "width must be a positive integer, got 0"),
-    ({"obstacle_count": -1}, "obstacle_count must be 0 or more, got -1"),
+    ({"width": 0}, "width must be an integer from 3 to 1000, got 0"),
+    ({"obstacle_count": -1}, "obstacle_count must be an integer from 0 to 10000, got -1"),
     ({"min_size": 5, "max_size": 2}, "min_size \\(5\\) must not exceed max_size \\(2\\)"),
     ({"width": 5, "height": 5, "obstacle_count": 50}, "could place only"),
 ])
@@ -125,7 +125,7 @@ def test_map_file_round_trips_and_unreadable_file_is_named(tmp_path):
 
 
 def test_step_halves_pair_reading_and_odometry_and_drop_orphans():
-    from uav_grid_sim.ros.wire import StepHalves
+    from collision_learner.ros.step_pairing import StepHalves
     halves = StepHalves()
     assert halves.add(5, reading="r5") == []
     assert halves.add(6, odometry="o6") == []
@@ -136,7 +136,7 @@ def test_step_halves_pair_reading_and_odometry_and_drop_orphans():
 
 
 def test_step_halves_start_over_with_a_restarted_simulator_clock():
-    from uav_grid_sim.ros.wire import StepHalves
+    from collision_learner.ros.step_pairing import StepHalves
     halves = StepHalves()
     assert halves.add(9, reading="r9") == [] and halves.add(9, odometry="o9") == [(9, "r9", "o9")]
     assert halves.add(10, reading="old r10") == []                  # its odometry never came: the sim died

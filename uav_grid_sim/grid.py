@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from uav_collision_common.settings import Setting
 from uav_grid_sim.motion import Pose
 
 OBSTACLE, FREE, START = "#", ".", "S"
@@ -49,24 +50,25 @@ class GridMap:
         return "\n".join(rows) + "\n"
 
 
-def _check_positive(name: str, value: int) -> None:
-    if not isinstance(value, (int, np.integer)) or value < 1:
-        raise MapError(f"{name} must be a positive integer, got {value!r}")
+WIDTH = Setting("width", 25, "grid width in cells (a random map)", low=3, high=1000)
+HEIGHT = Setting("height", 25, "grid height in cells (a random map)", low=3, high=1000)
+OBSTACLE_COUNT = Setting("obstacle_count", 8, "rectangular obstacles on a random map", low=0, high=10_000,
+                         flag="--obstacles")
+MIN_SIZE = Setting("min_size", 1, "smallest obstacle side in cells", low=1, high=1000)
+MAX_SIZE = Setting("max_size", 4, "largest obstacle side in cells", low=1, high=1000)
+MAP_FILE = Setting("map_file", "", f"text map ('{OBSTACLE}' obstacle, '{FREE}' free, '{START}' start; the first line "
+                   f"is north) instead of a random one", flag="--map")
 
 
 def generate_map(width: int = 25, height: int = 25, obstacle_count: int = 8,
                  min_size: int = 1, max_size: int = 4, seed: int = 0) -> GridMap:
     """Random non-overlapping rectangles; the start (the centre, facing east) and its 8 neighbours stay free."""
-    _check_positive("width", width)
-    _check_positive("height", height)
-    _check_positive("min_size", min_size)
-    _check_positive("max_size", max_size)
-    if obstacle_count < 0:
-        raise MapError(f"obstacle_count must be 0 or more, got {obstacle_count!r}")
+    for setting, value in ((WIDTH, width), (HEIGHT, height), (OBSTACLE_COUNT, obstacle_count), (MIN_SIZE, min_size),
+                           (MAX_SIZE, max_size)):
+        if not setting.fits(int(value) if isinstance(value, np.integer) else value):
+            raise MapError(f"{setting.name} must be {setting.expected()}, got {value!r}")
     if min_size > max_size:
         raise MapError(f"min_size ({min_size}) must not exceed max_size ({max_size})")
-    if width < 3 or height < 3:
-        raise MapError(f"the grid must be at least 3 x 3 to keep the start's neighbours free, got {width} x {height}")
     start = Pose(width // 2, height // 2, 0)
     rng = np.random.default_rng(seed)
     blocked = np.zeros((height, width), dtype=bool)
@@ -111,6 +113,22 @@ def parse_map(text: str, source: str = "map text") -> GridMap:
     if len(starts) != 1:
         raise MapError(f"{source}: found {len(starts)} start cells 'S', expected exactly one")
     return GridMap(blocked, starts[0])
+
+
+@dataclass(frozen=True)
+class MapSpec:
+    """A random map's parameters, or a map file, built for a seed (``generate_map`` checks them)."""
+    width: int = WIDTH.field()
+    height: int = HEIGHT.field()
+    obstacle_count: int = OBSTACLE_COUNT.field()
+    min_size: int = MIN_SIZE.field()
+    max_size: int = MAX_SIZE.field()
+    map_file: str = MAP_FILE.field()
+
+    def build(self, seed: int) -> GridMap:
+        if self.map_file:
+            return load_map(self.map_file)
+        return generate_map(self.width, self.height, self.obstacle_count, self.min_size, self.max_size, seed)
 
 
 def load_map(path) -> GridMap:

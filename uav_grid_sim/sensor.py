@@ -2,8 +2,12 @@
 
 import numpy as np
 
+from uav_collision_common.settings import Setting
 from uav_grid_sim.grid import GridMap
 from uav_grid_sim.motion import HEADING_COUNT, HEADING_VECTORS
+
+MAX_RANGE = Setting("max_range", 20, "sensor range in cells: a reading is 1..max_range, max_range when nothing is "
+                    "nearer", low=1, high=1000)
 
 
 def range_reading(grid: GridMap, x: int, y: int, heading: int, max_range: int) -> int:

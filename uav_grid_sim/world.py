@@ -4,9 +4,9 @@ from dataclasses import dataclass
 
 from uav_grid_sim.grid import GridMap
 from uav_grid_sim.motion import Action, Pose, check_speed
-from uav_grid_sim.sensor import range_table
+from uav_grid_sim.sensor import MAX_RANGE, range_table
 
-DEFAULT_MAX_RANGE = 20
+DEFAULT_MAX_RANGE = MAX_RANGE.default
 
 
 @dataclass(frozen=True)

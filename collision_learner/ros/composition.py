@@ -35,7 +35,7 @@ class Composition:
         return node
 
     def exit_code(self) -> int:
-        """Nonzero once a node stopped itself for a fault (as ``node_main.run_node`` would exit with)."""
+        """Nonzero once a node stopped itself for a fault (as ``node_runner.run_node`` would exit with)."""
         return max((getattr(node, "exit_code", 0) for node in self.nodes), default=0)
 
     def stop(self) -> None:

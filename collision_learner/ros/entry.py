@@ -1,8 +1,9 @@
-"""Entry points of the learning's executables: see ``uav_grid_sim.ros.entry``."""
+"""Entry points of the learning's executables: Ctrl-C and SIGTERM caught before anything heavy loads
+(``uav_collision_common.stop_signals``)."""
 
 from functools import partial
 
-from uav_grid_sim.ros.entry import run
+from uav_collision_common.stop_signals import run
 
 learner = partial(run, "collision_learner.ros.learner_node")
 random_walk = partial(run, "collision_learner.ros.random_walk_node")

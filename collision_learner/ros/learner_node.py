@@ -19,21 +19,24 @@ import time
 from pathlib import Path
 
 import torch
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from uav_collision_msgs.msg import LearnerStatus, SafetyVeto
 from uav_collision_msgs.srv import Reset
 
 from collision_learner.checkpoint import FILE_NAME, move_aside
 from collision_learner.learner import LearnerCore
-from collision_learner.model import ModelConfig
+from collision_learner.model import THRESHOLD, ModelConfig
+from collision_learner.policy import VETO_SCOPE
+from collision_learner.run_settings import CHECKPOINT_DIR, FRESH, ITERATIONS, SEED, UAV_TIMEOUT
 from collision_learner.rounds import Rounds
 from collision_learner.training import TrainingConfig
 from uav_grid_sim.motion import SPEEDS, Pose
-from uav_grid_sim.ros.node_main import (client, declare, publisher, request_stop, run_node, service, steady_timer,
-                                        subscription)
-from uav_grid_sim.ros.interface import uav_prefix
-from uav_grid_sim.ros.wire import StepHalves, cells_of, message_step, pose_of
+from uav_collision_common.endpoints import client, publisher, service, steady_timer, subscription
+from uav_collision_common.parameters import declare, declare_config, on_change
+from uav_collision_common.node_runner import request_stop, run_node
+from uav_collision_common.interface import UAVS, uav_prefix
+from collision_learner.ros.step_pairing import StepHalves
+from uav_grid_sim.ros.wire import CELL_SIZE, cells_of, message_step, pose_of
 
 RESET_RETRY_SECONDS = 2.0
 LOST_STEPS = 10       # a collision this many steps after the last reading may be real: readings were lost
@@ -96,54 +99,12 @@ class LearnerNode(Node):
     def __init__(self, cli_args=None):
         """``cli_args``: this node's own ROS arguments, when it shares its process (``composition``)."""
         super().__init__("learner", cli_args=cli_args)
-        model_defaults, training_defaults = ModelConfig(), TrainingConfig()
-        model = ModelConfig(
-            window_length=declare(self, "window_length", model_defaults.window_length, "readings per event (n)",
-                                  low=1, high=20),
-            max_range=declare(self, "max_range", model_defaults.max_range, "sensor range in cells", low=1, high=1000),
-            hidden_size=declare(self, "hidden_size", model_defaults.hidden_size, "LSTM units", low=1, high=1024),
-            threshold=declare(self, "threshold", model_defaults.threshold, (
-                "collision probability at or above which forward is vetoed; takes effect at once"),
-                low=0.0, high=1.0, read_only=False),
-            input_scale=declare(self, "input_scale", model_defaults.input_scale, "cells per network input unit",
-                                low=0.001, high=1000.0))
-        training = TrainingConfig(
-            learning_rate=declare(self, "learning_rate", training_defaults.learning_rate, "Adam learning rate",
-                                  low=0.0, high=1.0),
-            batch_size=declare(self, "batch_size", training_defaults.batch_size, "mini-batch size",
-                               low=1, high=1_000_000),
-            min_epochs=declare(self, "min_epochs", training_defaults.min_epochs, "epochs a phase trains at least",
-                               low=0, high=100_000),
-            min_steps=declare(self, "min_steps", training_defaults.min_steps,
-                              "...or mini-batch steps, whichever first (0: epochs only)", low=0, high=10_000_000),
-            max_epochs=declare(self, "max_epochs", training_defaults.max_epochs, "epochs a phase trains at most",
-                               low=1, high=100_000),
-            fit_margin=declare(self, "fit_margin", training_defaults.fit_margin,
-                               "margin that counts memory as fitted", low=0.0, high=0.5),
-            balance_classes=declare(self, "balance_classes", training_defaults.balance_classes,
-                                    "weigh collisions by the safe/collision ratio of memory"),
-            weight_decay=declare(self, "weight_decay", training_defaults.weight_decay,
-                                 "decoupled weight decay (AdamW) per step, times the learning rate", low=0.0,
-                                 high=1000.0))
-        seed = declare(self, "seed", 0, "seed of the weight initialisation and batch order", low=0, high=2**31 - 1)
-        veto_scope = declare(self, "veto_scope", "trained", (
-            "events the veto judges while gathering: 'trained' (those the model was trained on) or 'known' (every "
-            "event in memory, the paper's wording); others are explored"))
-        self.iterations = declare(self, "iterations", 0, (
-            "after this many iterations the learner stops resetting the world, so the run ends there (0: never)"),
-            low=0, high=1_000_000, read_only=False)
-        self.cell_size = declare(self, "cell_size", 1.0, "metres per cell, as in grid_sim", low=0.001, high=1000.0)
-        self.checkpoint_dir = Path(declare(self, "checkpoint_dir", "learner_checkpoint", (
-            "folder of checkpoint.pt (written after every training phase, resumed from at start) and of the "
-            "model.pt and memory.npz that learner/save writes")))
-        fresh = declare(self, "fresh", False, "start over: move an existing checkpoint.pt aside instead of resuming")
-
-        uavs = declare(self, "uavs", 1, (
-            "UAVs this learner serves: 1, the UAV's topics beside the learner's (range, veto, reset, ...); N > 1, "
-            "a fleet, UAV i's in the namespace uav<i> below the learner's (uav0/range, ...)"), low=1, high=64)
-        timeout = declare(self, "uav_timeout", 10.0, (
-            "seconds a fleet's round waits for a UAV that sent nothing since its last answer before going on "
-            "without it (the controllers' veto_timeout must be longer)"), low=0.001, high=3600.0)
+        model, training = declare_config(self, ModelConfig), declare_config(self, TrainingConfig)
+        seed, veto_scope = declare(self, SEED), declare(self, VETO_SCOPE)
+        self.iterations = declare(self, ITERATIONS)
+        self.cell_size = declare(self, CELL_SIZE)
+        self.checkpoint_dir = Path(declare(self, CHECKPOINT_DIR))
+        fresh, uavs, timeout = declare(self, FRESH), declare(self, UAVS), declare(self, UAV_TIMEOUT)
 
         self.core = LearnerCore(model, training, seed, veto_scope, uavs)
         resumed = self._resume(fresh)
@@ -159,24 +120,18 @@ class LearnerNode(Node):
         service(self, "learner/save", self._on_save)
         steady_timer(self, 0.1, self._on_tick)
         steady_timer(self, 0.5, self.publish_status)
-        self.add_on_set_parameters_callback(self._on_parameters)
+        on_change(self, {THRESHOLD: self._set_threshold, ITERATIONS: self._set_iterations})
         self.publish_status()
         if resumed:      # the runs it left may have ended in collisions that nobody will reset now
             for link in self.links:
                 self._reset(link)
 
-    def _on_parameters(self, parameters) -> SetParametersResult:
-        """``threshold`` and ``iterations`` take effect at once; the others are read-only."""
-        for parameter in parameters:
-            if parameter.name == "threshold":
-                try:
-                    with self._lock:
-                        self.core.set_threshold(parameter.value)     # ModelConfig checks it, as at start
-                except ValueError as error:
-                    return SetParametersResult(successful=False, reason=str(error))
-            elif parameter.name == "iterations":
-                self.iterations = parameter.value
-        return SetParametersResult(successful=True)
+    def _set_threshold(self, threshold: float) -> None:
+        with self._lock:
+            self.core.set_threshold(threshold)
+
+    def _set_iterations(self, iterations: int) -> None:
+        self.iterations = iterations
 
     def _resume(self, fresh: bool) -> bool:
         """Before any ROS entity exists: a checkpoint that cannot be read stops the node, never half-loaded."""

@@ -5,10 +5,14 @@ Without DDS security the node names in the ROS graph are all there is to go by; 
 stops and what it does not.
 """
 
-from uav_grid_sim.ros.interface import TOPICS
-from uav_grid_sim.ros.node_main import declare, steady_timer
+from uav_collision_common.interface import TOPICS
+from uav_collision_common.endpoints import steady_timer
+from uav_collision_common.parameters import declare
+from uav_collision_common.settings import Setting
 
 CHECK_SECONDS = 1.0
+LEARNER_NODE = Setting("learner_node", "learner", "the node whose vetoes are obeyed, relative to this node's namespace "
+                       "or absolute; forward is forbidden while any other node publishes on veto")
 
 
 def full_name(node, name: str) -> str:
@@ -24,9 +28,7 @@ class PublisherWatch:
 
     def __init__(self, node, also: tuple = ()):
         self.node = node
-        self.learner = full_name(node, declare(node, "learner_node", "learner", (
-            "the node whose vetoes are obeyed, relative to this node's namespace or absolute; forward is forbidden "
-            "while any other node publishes on veto")))
+        self.learner = full_name(node, declare(node, LEARNER_NODE))
         self.expected = {"veto": {self.learner}, "cmd_vel": {node.get_fully_qualified_name()},
                          **{topic: {full_name(node, name) for name in TOPICS[topic].publishers} for topic in also}}
         self.strangers = {topic: [] for topic in self.expected}

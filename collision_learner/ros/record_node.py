@@ -1,6 +1,6 @@
 """``record``: every topic of the stack into a rosbag2 MCAP bag, for users without rosbag2.
 
-Subscribes every topic of the interface table (``uav_grid_sim.ros.interface.TOPICS``) and writes each message's
+Subscribes every topic of the interface table (``uav_collision_common.interface.TOPICS``) and writes each message's
 serialized bytes as received, stamped with the receive time. Parameter ``path``: the bag folder to create (it
 must not exist); ``uavs`` > 1: a fleet's, each UAV's topics under ``uav<i>/``. The bag is closed (index and
 metadata.yaml written) on exit; ``rosbags`` reads it back, and ``rerun mcap convert`` turns it into a Rerun
@@ -13,20 +13,23 @@ import sys
 from rclpy.node import Node
 
 from collision_learner.ros.recording import BagWriter
-from uav_grid_sim.ros.interface import fleet_topics, split_uav, table_name
-from uav_grid_sim.ros.node_main import available, declare, run_node, steady_timer, subscription
+from uav_collision_common.interface import UAVS, fleet_topics, split_uav, table_name
+from uav_collision_common.endpoints import available, steady_timer, subscription
+from uav_collision_common.parameters import declare
+from uav_collision_common.node_runner import run_node
+from uav_collision_common.settings import Setting
 
+PATH = Setting("path", "", "folder of the rosbag2 MCAP bag to create; must not exist")
 FLUSH_SECONDS = 1.0       # a kill -9 loses at most this much of the run (salvage_bag copies the rest)
 
 
 class RecordNode(Node):
     def __init__(self):
         super().__init__("record")
-        path = declare(self, "path", "", "folder of the rosbag2 MCAP bag to create; must not exist")
+        path = declare(self, PATH)
         if not path:
             raise ValueError("record: set path to the bag folder to create, e.g. -p path:=runs/run1")
-        uavs = declare(self, "uavs", 1, "UAVs to record: 1, the topics beside this node's; N > 1, a fleet's "
-                       "uav<i>/...", low=1, high=64)
+        uavs = declare(self, UAVS)
         topics = [name for name in fleet_topics(uavs) if available(table_name(name))]
         self.bag = BagWriter(path, topics)
         for topic in topics:

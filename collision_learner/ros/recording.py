@@ -20,9 +20,10 @@ from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 
 from collision_learner.labelling import EventLabeller
 from collision_learner.memory import EventMemory
-from uav_grid_sim.ros.interface import INTERFACES, TOPICS, split_uav, table_name, uav_prefix
+from uav_collision_common.interface import INTERFACES, TOPICS, split_uav, table_name, uav_prefix
 from uav_grid_sim.motion import Pose
-from uav_grid_sim.ros.wire import StepHalves, cells_of, message_step, pose_of, ray_step
+from collision_learner.ros.step_pairing import StepHalves
+from uav_grid_sim.ros.wire import cells_of, message_step, pose_of, ray_step
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 

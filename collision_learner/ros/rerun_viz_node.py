@@ -17,14 +17,16 @@ from rclpy.node import Node
 from uav_collision_msgs.msg import LearnerStatus
 
 from collision_learner.labelling import follows
-from collision_learner.rerun_sink import RerunSink
+from collision_learner.rerun_sink import SINK_SETTINGS, RerunSink
 from collision_learner.rerun_view import RunView
 from uav_grid_sim.motion import Pose
-from uav_grid_sim.ros.interface import uav_prefix
-from uav_grid_sim.ros.node_main import declare, run_node, subscription
-from uav_grid_sim.ros.wire import StepHalves, cells_of, message_step, pose_of
+from uav_collision_common.interface import UAVS, uav_prefix
+from uav_collision_common.endpoints import subscription
+from uav_collision_common.parameters import declare
+from uav_collision_common.node_runner import run_node
+from collision_learner.ros.step_pairing import StepHalves
+from uav_grid_sim.ros.wire import CELL_SIZE, cells_of, message_step, pose_of
 
-DEFAULT_RECORDING = "rerun_run.rrd"
 
 
 class UavTrack:
@@ -92,14 +94,9 @@ class UavTrack:
 class RerunVizNode(Node):
     def __init__(self):
         super().__init__("rerun_viz")
-        sink = RerunSink.from_parameters(
-            save=declare(self, "save", DEFAULT_RECORDING, "the .rrd file to write (when no other sink is set)"),
-            spawn=declare(self, "spawn", False, "spawn a Rerun viewer and stream to it"),
-            connect=declare(self, "connect", "", "URL of a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy"),
-            serve=declare(self, "serve", False, "serve the recording over gRPC on loopback (the URL is logged)"))
-        self.cell_size = declare(self, "cell_size", 1.0, "metres per cell, as in grid_sim", low=0.001, high=1000.0)
-        uavs = declare(self, "uavs", 1, "UAVs to show: 1, the topics beside this node's; N > 1, a fleet's uav<i>/...",
-                       low=1, high=64)
+        sink = RerunSink.from_parameters(**{setting.name: declare(self, setting) for setting in SINK_SETTINGS})
+        self.cell_size = declare(self, CELL_SIZE)
+        uavs = declare(self, UAVS)
         recording = sink.open()
         self.get_logger().info(f"logging the run to Rerun: {sink}")
         self.tracks = [UavTrack(self, recording, index, uav_prefix(index, uavs)) for index in range(uavs)]

@@ -14,8 +14,10 @@ from rclpy.node import Node
 
 from collision_learner.ros.publisher_watch import PublisherWatch
 from uav_grid_sim.motion import Action
-from uav_grid_sim.ros.node_main import declare, publisher, run_node, subscription
-from uav_grid_sim.ros.wire import CommandError, decode_twist, message_step
+from uav_collision_common.endpoints import publisher, subscription
+from uav_collision_common.parameters import declare
+from uav_collision_common.node_runner import run_node
+from uav_grid_sim.ros.wire import CELL_SIZE, CommandError, decode_twist, message_step
 
 LOG_EVERY_SECONDS = 2.0
 
@@ -23,7 +25,7 @@ LOG_EVERY_SECONDS = 2.0
 class SafetyFilterNode(Node):
     def __init__(self):
         super().__init__("safety_filter")
-        self.cell_size = declare(self, "cell_size", 1.0, "metres per cell, as in grid_sim", low=0.001, high=1000.0)
+        self.cell_size = declare(self, CELL_SIZE)
         self.latest_step = None          # of the latest reading
         self.veto = None                 # the latest veto
         self.passed = self.dropped = 0

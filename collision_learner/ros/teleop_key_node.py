@@ -19,8 +19,10 @@ from rclpy.node import Node
 from uav_collision_msgs.srv import Reset
 
 from uav_grid_sim.motion import Action
-from uav_grid_sim.ros.node_main import client, declare, publisher, run_node, subscription
-from uav_grid_sim.ros.wire import Command, fill_twist
+from uav_collision_common.endpoints import client, publisher, subscription
+from uav_collision_common.parameters import declare
+from uav_collision_common.node_runner import run_node
+from uav_grid_sim.ros.wire import CELL_SIZE, Command, fill_twist
 
 KEYS = {"\x1b[D": "left", "a": "left", "\x1b[C": "right", "d": "right", "\x1b[A": "forward", "w": "forward",
         "r": "reset", "q": "quit"}
@@ -32,7 +34,7 @@ class TeleopKeyNode(Node):
         super().__init__("teleop_key")
         if not os.isatty(sys.stdin.fileno()):
             raise ValueError("teleop_key reads the keyboard: run it in a terminal (ros2 run, not ros2 launch)")
-        self.cell_size = declare(self, "cell_size", 1.0, "metres per cell, as in grid_sim", low=0.001, high=1000.0)
+        self.cell_size = declare(self, CELL_SIZE)
         self.speed = 1
         self.commands = publisher(self, "cmd_vel_in")
         self.reset_client = client(self, "reset")

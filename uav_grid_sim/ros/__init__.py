@@ -1,2 +1,2 @@
-"""ROS 2 adapters of the world, and what every node of the stack shares: the interface table
-(``interface``), the wire format of its messages (``wire``) and the node main loop (``node_main``)."""
+"""The world's ROS room: the ``grid_sim`` node (``sim_node``), its entry point and the wire format of its
+messages (``wire``). What every node shares is in the ``uav_collision_common`` package."""

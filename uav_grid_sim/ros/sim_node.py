@@ -13,49 +13,47 @@ import sys
 
 from geometry_msgs.msg import TransformStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Range
 from uav_collision_msgs.msg import CollisionEvent
 
-from uav_grid_sim.grid import generate_map, load_map
+from uav_collision_common.endpoints import available, publisher, service, steady_timer, subscription
+from uav_collision_common.node_runner import run_node
+from uav_collision_common.parameters import declare, declare_config, on_change
+from uav_collision_common.settings import Setting
+from uav_grid_sim.grid import MapSpec
 from uav_grid_sim.motion import Action
-from uav_grid_sim.ros.node_main import available, declare, publisher, run_node, service, steady_timer, subscription
-from uav_grid_sim.ros.wire import (CommandError, decode_twist, range_limits, range_metres, step_motion,
+from uav_grid_sim.ros.wire import (CELL_SIZE, CommandError, decode_twist, range_limits, range_metres, step_motion,
                                    step_stamp)
+from uav_grid_sim.sensor import MAX_RANGE
 from uav_grid_sim.world import World
 
 MAP_FRAME = "map"
 LOG_EVERY_SECONDS = 5.0      # a repeated warning (every ignored or refused cmd_vel) at most this often
 FIELD_OF_VIEW = 0.01         # radians: the simulated sensor is a ray along the heading
 
+SEED = Setting("seed", 0, "seed of the random map", low=0, high=2**31 - 1)
+FRAME_PREFIX = Setting("frame_prefix", "", "prefix of this UAV's frames (odom, base_link, range_sensor), e.g. uav1/; "
+                       "map is shared")
+STEP_RATE = Setting("step_rate", 0.0, "0: lockstep, each command steps the world at once; > 0: steps per second, the "
+                    "latest command received since the last step is applied, and the sensor stream is published at "
+                    "that rate", low=0.0, high=1000.0, runtime=True)
+SPEED = Setting("speed", 1, "cells per forward move; a forward cmd_vel sets it too, and this shows it", low=1, high=3,
+                runtime=True)
+
 
 class GridSimNode(Node):
     def __init__(self, cli_args=None):
         """``cli_args``: this node's own ROS arguments, when it shares its process (``composition``)."""
         super().__init__("grid_sim", cli_args=cli_args)
-        width = declare(self, "width", 25, "grid width in cells", low=3, high=1000)
-        height = declare(self, "height", 25, "grid height in cells", low=3, high=1000)
-        obstacles = declare(self, "obstacle_count", 8, "rectangular obstacles", low=0, high=10000)
-        min_size = declare(self, "min_size", 1, "smallest obstacle side, cells", low=1, high=1000)
-        max_size = declare(self, "max_size", 4, "largest obstacle side, cells", low=1, high=1000)
-        seed = declare(self, "seed", 0, "seed of the random map", low=0, high=2**31 - 1)
-        map_file = declare(self, "map_file", "", (
-            "text map ('#' obstacle, '.' free, 'S' start, first line north); overrides the random map"))
-        max_range = declare(self, "max_range", 20, "sensor range in cells", low=1, high=1000)
-        self.cell_size = declare(self, "cell_size", 1.0, "metres per cell", low=0.001, high=1000.0)
-        prefix = declare(self, "frame_prefix", "", (
-            "prefix of this UAV's frames (odom, base_link, range_sensor), e.g. uav1/; map is shared"))
-        step_rate = declare(self, "step_rate", 0.0, (
-            "0: lockstep, each command steps the world at once; > 0: steps per second, the latest command "
-            "received since the last step is applied, and the sensor stream is published at that rate"),
-            low=0.0, high=1000.0, read_only=False)
-        speed = declare(self, "speed", 1, "cells per forward move; a forward cmd_vel sets it too, and this shows it",
-                        low=1, high=3, read_only=False)
-        grid = load_map(map_file) if map_file else generate_map(width, height, obstacles, min_size, max_size, seed)
-        self.world = World(grid, max_range, speed)
+        seed = declare(self, SEED)
+        grid = declare_config(self, MapSpec).build(seed)
+        self.cell_size = declare(self, CELL_SIZE)
+        prefix = declare(self, FRAME_PREFIX)
+        step_rate = declare(self, STEP_RATE)
+        self.world = World(grid, declare(self, MAX_RANGE), declare(self, SPEED))
         self.frames = {name: prefix + name for name in ("odom", "base_link", "range_sensor")}
         self.step = 0
         self._motion = (0.0, 0.0)        # of the last step, for odometry
@@ -71,7 +69,7 @@ class GridSimNode(Node):
         subscription(self, "cmd_vel", self._on_command)
         service(self, "reset", self._on_reset)
         self._set_step_rate(step_rate)
-        self.add_on_set_parameters_callback(self._on_parameters)
+        on_change(self, {SPEED: self.world.set_speed, STEP_RATE: self._set_step_rate})
         self.map_publisher.publish(self._map_message())
         if self.tf_publisher is not None:
             self.tf_static_publisher = publisher(self, "/tf_static")     # kept: it serves late subscribers
@@ -79,16 +77,6 @@ class GridSimNode(Node):
         self._publish_state()
         self.get_logger().info(f"{grid.width} x {grid.height} map, start {grid.start}, "
                                f"{'lockstep' if step_rate == 0 else f'{step_rate} steps/s'}")
-
-    def _on_parameters(self, parameters) -> SetParametersResult:
-        """``speed`` and ``step_rate`` take effect at once (their ranges are in their descriptors); the others
-        are read-only."""
-        for parameter in parameters:
-            if parameter.name == "speed":
-                self.world.set_speed(parameter.value)
-            elif parameter.name == "step_rate":
-                self._set_step_rate(parameter.value)
-        return SetParametersResult(successful=True)
 
     def _set_step_rate(self, rate: float) -> None:
         if self._tick_timer is not None:

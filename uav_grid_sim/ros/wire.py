@@ -1,6 +1,5 @@
 """The wire format of the stack's messages: one discrete action in a ``geometry_msgs/Twist`` on ``cmd_vel``,
-a reading, a pose and a step read back from grid_sim's ``Range`` and ``Odometry``, the simulated clock, and
-``StepHalves``, which pairs a step's reading with its odometry.
+a reading, a pose and a step read back from grid_sim's ``Range`` and ``Odometry``, and the simulated clock.
 
 Plain numbers and duck-typed messages (no ROS import), so the simulator, the nodes, the recorder and the tests
 share one codec, and it is tested without rclpy.
@@ -17,6 +16,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional
 
+from uav_collision_common.settings import Setting
 from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Action, Pose
 
 TURN = math.pi / 4
@@ -25,6 +25,9 @@ TOLERANCE = 1e-6
 # so a reading's stamp also names its step.
 STEP_PERIOD_NS = 100_000_000
 STEP_SECONDS = STEP_PERIOD_NS / 1e9
+
+CELL_SIZE = Setting("cell_size", 1.0, "metres per cell: grid_sim's, and every node that reads or sends its messages "
+                    "must use the same", low=0.001, high=1000.0)
 
 
 class CommandError(ValueError):
@@ -127,38 +130,6 @@ def pose_of(odom, cell_size: float) -> Pose:
     yaw = 2 * math.atan2(orientation.z, orientation.w)
     return Pose(math.floor(position.x / cell_size), math.floor(position.y / cell_size),
                 round(yaw / (math.pi / 4)) % HEADING_COUNT)
-
-
-class StepHalves:
-    """A step's reading and odometry travel on two topics; ``add`` returns the steps whose halves are both
-    in, in step order, as (step, reading, odometry). Halves up to a step already handled are dropped:
-    their other half was lost, or they are duplicates, and they must not be glued to a later step. A step
-    before the last one handled means the simulator started its clock over: what is pending from the old
-    clock is dropped."""
-
-    def __init__(self):
-        self._readings, self._odometry = {}, {}
-        self._handled = None
-
-    def add(self, step: int, reading=None, odometry=None) -> list:
-        if self._handled is not None and step <= self._handled:
-            if step == self._handled:
-                return []
-            self._readings.clear()
-            self._odometry.clear()
-            self._handled = None
-        if reading is not None:
-            self._readings[step] = reading
-        if odometry is not None:
-            self._odometry[step] = odometry
-        complete = sorted(s for s in self._readings if s in self._odometry)
-        steps = [(s, self._readings.pop(s), self._odometry.pop(s)) for s in complete]
-        if steps:
-            self._handled = steps[-1][0]
-            for pending in (self._readings, self._odometry):
-                for stale in [s for s in pending if s <= self._handled]:
-                    del pending[stale]
-        return steps
 
 
 def step_stamp(step: int) -> tuple:

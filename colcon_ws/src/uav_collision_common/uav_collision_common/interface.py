@@ -1,5 +1,5 @@
 """The stack's ROS interface in one table: every topic and service, its type, its QoS, which node serves or
-publishes it and which nodes use it. The nodes create their endpoints from it (``node_main.publisher`` and
+publishes it and which nodes use it. The nodes create their endpoints from it (``endpoints.publisher`` and
 ``subscription``), the recorder records its topics, and docs/node_graph.svg is drawn from it.
 
 Plain data, no ROS import: the table is read by the docs and tests without a ROS environment.
@@ -7,6 +7,8 @@ Plain data, no ROS import: the table is read by the docs and tests without a ROS
 
 import re
 from dataclasses import dataclass
+
+from uav_collision_common.settings import Setting
 
 # Messages a watcher (viewer, recorder) may lag behind on a topic; the walk never waits for it. Both ends need
 # it: a reliable keep-last publisher overwrites what a lagging reader has not yet acknowledged.
@@ -37,6 +39,10 @@ class Service:
     clients: tuple
     private: bool = False        # "<node>/<service>": the server's own name, ~/<service>
     what: str = ""
+
+
+UAVS = Setting("uavs", 1, "UAVs of the stack: 1, the UAV's topics beside this node's (range, veto, reset, ...); "
+               "N > 1, a fleet, UAV i's in the namespace uav<i> below this node's (uav0/range, ...)", low=1, high=64)
 
 
 def uav_prefix(index: int, uavs: int) -> str:

@@ -1,0 +1,1 @@
+"""What every node of the stack shares; it imports neither the world nor the learning."""

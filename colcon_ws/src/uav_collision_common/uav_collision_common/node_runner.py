@@ -1,0 +1,56 @@
+"""``run_node``: start a node, spin it, stop it cleanly on Ctrl-C and SIGTERM, and turn a bad parameter or
+input into one line and exit code 2."""
+
+import sys
+import threading
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.signals import SignalHandlerOptions
+
+from uav_collision_common.stop_signals import STOP, catch_stop_signals
+
+WAIT_SLICE_SECONDS = 1.0
+
+
+def stop_requests() -> threading.Event:
+    """The event that Ctrl-C (SIGINT) and SIGTERM set, and nothing else (set already if one came while the
+    process imported): for a process that called ``rclpy.init(signal_handler_options=SignalHandlerOptions.NO)``
+    and stops by itself when it sees it."""
+    return catch_stop_signals()
+
+
+def request_stop() -> None:
+    """Ends ``run_node``'s loop as a Ctrl-C would; from any thread."""
+    STOP.set()
+
+
+def run_node(name: str, make_node, args=None) -> int:
+    """Spin the node ``make_node()`` builds; a bad parameter or map is one line on stderr and exit code 2, and a
+    node that stops itself for a fault sets ``exit_code``.
+
+    It spins rclpy's events executor in bounded slices (its unbounded spin never ran a timer; see
+    docs/design-notes.md). Ctrl-C and SIGTERM only ask the loop to stop; the node is destroyed, then rclpy
+    shut down, after the slice: rclpy's own handlers would raise inside the executor and shut the context
+    down under a training phase still to publish."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = stop_requests()       # before the node exists: a Ctrl-C while it starts ends it once it is whole
+    try:
+        node = make_node()
+    except (ValueError, ParameterException) as error:   # MapError and CheckpointError are ValueErrors
+        print(f"{name}: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = EventsExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok() and not stop.is_set():
+            executor.spin_once(timeout_sec=WAIT_SLICE_SECONDS)
+    except ExternalShutdownException:
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return getattr(node, "exit_code", 0)

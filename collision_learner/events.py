@@ -22,3 +22,8 @@ def all_events(window_length: int, max_range: int, speeds=SPEEDS) -> np.ndarray:
     readings = range(1, max_range + 1)
     return np.array([(*window, speed) for window in product(readings, repeat=window_length) for speed in speeds],
                     dtype=np.int64)
+
+
+def at_speed(event: Event, speed: int) -> Event:
+    """The event of the same window at another speed."""
+    return (*event[:-1], speed)

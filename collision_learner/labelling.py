@@ -10,9 +10,9 @@ event mixes readings from before and after it.
 from dataclasses import dataclass
 from typing import Optional
 
-from collision_learner.events import COLLISION, SAFE, Event
+from collision_learner.events import COLLISION, SAFE, Event, at_speed
 from collision_learner.memory import EventMemory
-from uav_grid_sim.motion import Pose, one_action_apart
+from uav_grid_sim.motion import SPEEDS, Pose, one_action_apart
 from uav_grid_sim.runs import ReadingWindow
 
 
@@ -35,12 +35,14 @@ class EventLabeller:
         self._last = None
 
     def step(self, number: int, reading: int, pose: Pose, speed: int, judging: bool = True) -> Optional[Event]:
-        """The event of this step (None while the window fills, or when not ``judging``: while training).
-        A forward move from the previous step's event that arrived (``speed`` cells on) labels it safe."""
+        """The event of this step at ``speed`` (None while the window fills, or when not ``judging``: while
+        training). A forward move from the previous step that arrived labels the previous window safe at the speed
+        it moved (``speed`` for the learner's own controller; any speed for another behind safety_filter)."""
         last = self._last
         continues = last is not None and follows(last.number, last.pose, number, pose)
-        if continues and last.event is not None and pose == last.pose.advanced(last.event[-1]):
-            self.memory.store(last.event, SAFE)
+        moved = next((speed for speed in SPEEDS if continues and pose == last.pose.advanced(speed)), None)
+        if moved is not None and last.event is not None:
+            self.memory.store(at_speed(last.event, moved), SAFE)
         if not continues:
             self.window.clear()
         self.window.push(reading)
@@ -49,18 +51,24 @@ class EventLabeller:
         return event
 
     @property
+    def last_event(self) -> Optional[Event]:
+        """The event of the last step seen (None while the window fills, after a collision, or not judging)."""
+        return self._last.event if self._last is not None else None
+
+    @property
     def last_step(self) -> Optional[int]:
         """The number of the last step seen, or None after a collision."""
         return self._last.number if self._last is not None else None
 
     def collision(self, number: int, pose: Pose = None, speed: int = None) -> Optional[Event]:
-        """Labels the previous step's event a collision if the collision fits it: the step right after it and,
-        when given, the pose the UAV stayed at and the speed of the event. Returns the event, or None when
-        the collision fits no known event (nothing is stored, and the run's window is kept)."""
+        """Labels the previous step's window a collision at the collision's speed (the event's when not given) if
+        the collision fits it: the step right after it and, when given, the pose the UAV stayed at. Returns the
+        event, or None when the collision fits no known event (nothing is stored, and the run's window is kept)."""
         last = self._last
         if last is None or last.event is None or number != last.number + 1 \
-                or (pose is not None and pose != last.pose) or (speed is not None and speed != last.event[-1]):
+                or (pose is not None and pose != last.pose) or (speed is not None and speed not in SPEEDS):
             return None
         self._last = None
-        self.memory.store(last.event, COLLISION)
-        return last.event
+        event = at_speed(last.event, speed) if speed is not None else last.event
+        self.memory.store(event, COLLISION)
+        return event

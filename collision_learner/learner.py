@@ -84,6 +84,11 @@ class LearnerCore:
         event = self.labellers[uav].step(number, reading, pose, self.speed(uav), judging)
         return self.veto.decide(event) if event is not None else None
 
+    def decide_every_speed(self, uav: int = 0) -> tuple:
+        """The veto's decision on UAV ``uav``'s last event's window at every speed 1, 2, 3; () with no event."""
+        event = self.labellers[uav].last_event
+        return self.veto.decide_every_speed(event) if event is not None else ()
+
     def collided(self, number: int, pose: Pose = None, speed: int = None, uav: int = 0) -> Optional[Event]:
         """A collision of UAV ``uav`` at step ``number`` (where it stayed, at which speed): the event it labels,
         or None if it fits no known event. The next training phase counts it."""

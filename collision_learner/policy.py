@@ -12,10 +12,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from collision_learner.events import Event
+from collision_learner.events import Event, at_speed
 from collision_learner.memory import EventMemory
 from uav_collision_common.settings import Setting
-from uav_grid_sim.motion import ROTATIONS, Action
+from uav_grid_sim.motion import ROTATIONS, SPEEDS, Action
 
 if TYPE_CHECKING:   # the controller node imports this module and needs no torch
     from collision_learner.classifier import CollisionClassifier
@@ -31,6 +31,7 @@ class VetoDecision:
     veto: bool           # forward is forbidden
     probability: float   # the model's collision probability (nan where the model was not asked)
     known: bool          # the event was in memory
+    judged: bool = True  # the model judged the event; false: it is explored (or could not be judged)
 
 
 class SafetyVeto:
@@ -85,12 +86,16 @@ class SafetyVeto:
         known = event in self.memory
         judged = event in self._trained if self.scope == "trained" else known
         if not (judged or self.judge_all):
-            return VetoDecision(False, float("nan"), known)
+            return VetoDecision(False, float("nan"), known, judged=False)
         try:
             probability = self.probability(event)
         except ValueError:
-            return VetoDecision(True, float("nan"), known)
+            return VetoDecision(True, float("nan"), known, judged=False)
         return VetoDecision(probability >= self.classifier.config.threshold, probability, known)
+
+    def decide_every_speed(self, event: Event) -> tuple:
+        """The decision on the event's window at each speed (``SPEEDS``), as ``decide`` gives it."""
+        return tuple(self.decide(at_speed(event, speed)) for speed in SPEEDS)
 
 
 def allowed_actions(veto: bool) -> tuple:

@@ -9,6 +9,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CollisionEvent.msg"
   "msg/SafetyVeto.msg"
   "msg/LearnerStatus.msg"
+  "msg/SafetyFilterState.msg"
   "srv/Reset.srv"
   DEPENDENCIES std_msgs
 )

@@ -21,7 +21,7 @@ NODE_PLACES = {"grid_sim": (130, 250), "learner": (480, 90), "random_walk": (830
                "rerun_viz": (330, 540), "record": (570, 540), "stack": (830, 60),
                "safety_filter": (830, 420), "teleop_key": (830, 560)}
 # Where the boxes that link a node to nobody in the stack (its /clock, a service only users call) sit.
-LONELY = {"grid_sim": (0, -150), "learner": (-190, -45)}
+LONELY = {"grid_sim": (0, -150), "learner": (-190, -45), "safety_filter": (-230, 40)}
 NODE_SIZE, TOPIC_SIZE = (130, 40), (150, 24)
 SPREAD = 30                   # pixels between topics that link the same two nodes
 COLOURS = {"node": "#dbe8f7", "edge": "#333333", "watch": "#9aa5b1", "service": "#7a4fa0"}

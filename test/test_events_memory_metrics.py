@@ -5,7 +5,7 @@ from collision_learner.events import COLLISION, SAFE, all_events, true_labels
 from uav_grid_sim.runs import ReadingWindow
 from collision_learner.memory import EventMemory
 from collision_learner.metrics import Metrics
-from uav_grid_sim.motion import Action
+from uav_grid_sim.motion import Action, Pose
 
 
 def test_paper_test_set_has_24000_events_2400_collisions():
@@ -92,3 +92,16 @@ def test_labeller_stores_the_outcome_of_each_forward_move_and_never_glues_across
         labeller.step(step, reading, Pose(1, 1, step % 8), 1)
     assert labeller.collision(18) is None           # step 17 was lost: which event collided is unknown
     assert memory.collision_count == 1 and len(memory) == 2
+
+
+def test_a_move_at_another_speed_than_the_learners_labels_the_window_at_the_speed_it_moved():
+    """A controller behind safety_filter picks its own speed: its moves teach the learner those events."""
+    from collision_learner.labelling import EventLabeller
+    memory = EventMemory()
+    labeller = EventLabeller(2, memory)
+    east = Pose(5, 5, 0)
+    labeller.step(1, 9, east.rotated(Action.ROTATE_LEFT), 1)
+    assert labeller.step(2, 8, east, 1) == (9, 8, 1)
+    labeller.step(3, 5, east.advanced(3), 1)                     # moved 3 cells while the learner's speed is 1
+    assert memory.label((9, 8, 3)) == SAFE and (9, 8, 1) not in memory
+    assert labeller.collision(4, east.advanced(3), speed=2) == (8, 5, 2) and memory.label((8, 5, 2)) == COLLISION

@@ -11,9 +11,10 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Twist  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
-from uav_collision_msgs.msg import SafetyVeto  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
+from uav_collision_msgs.msg import SafetyFilterState, SafetyVeto  # noqa: E402
 
-from ros_processes import EXECUTABLES, NodeProcess, range_reading, require, spin_until  # noqa: E402
+from ros_processes import EXECUTABLES, NodeProcess, call_service, range_reading, require, spin_until  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
 from uav_grid_sim.ros.wire import Command, fill_twist  # noqa: E402
 
@@ -24,58 +25,100 @@ def forward(speed):
     return Command(Action.FORWARD, speed)
 
 
-def test_the_filter_passes_turns_and_only_the_forward_moves_the_veto_allows(domain_node):
+def allowed(step: int, at_speed=(False, False, False), speed: int = 1) -> SafetyVeto:
+    return SafetyVeto(step=step, veto=at_speed[speed - 1], speed=speed, judged=True, veto_at_speed=list(at_speed),
+                      probability_at_speed=[0.9 if vetoed else 0.1 for vetoed in at_speed],
+                      judged_at_speed=[True] * 3)
+
+
+def test_the_filter_judges_each_command_at_its_speed_once_per_reading_and_says_why(domain_node):
     environment, node = domain_node
     ranges = node.create_publisher(Range, "range", 10)
     vetoes = node.create_publisher(SafetyVeto, "veto", 10)
     commands = node.create_publisher(Twist, "cmd_vel_in", 10)
-    passed = []
+    passed, states = [], []
     node.create_subscription(Twist, "cmd_vel", passed.append, 10)
-    safety = NodeProcess("safety_filter", environment, "-p", "learner_node:=/test_probe")
+    node.create_subscription(SafetyFilterState, "safety_filter/state", states.append, 100)
+    enable = node.create_client(SetBool, "safety_filter/enable")
+    safety = NodeProcess("safety_filter", environment, "-p", "learner_node:=/test_probe", "-p", "veto_timeout:=5.0")
 
     def settle():
         spin_until(node, lambda: False, timeout=0.4)       # what was published reaches the filter first
 
-    def send(command):
-        commands.publish(fill_twist(Twist(), command, 1.0))
+    def send(command, cell_size=1.0):
+        commands.publish(fill_twist(Twist(), command, cell_size))
         settle()
 
     try:
         assert spin_until(node, lambda: all(node.count_subscribers(topic) >= 1 for topic in
                                             ("range", "veto", "cmd_vel_in")) and node.count_publishers("cmd_vel"),
                           timeout=20), safety.output()
-        ranges.publish(range_reading(5, 0, step=5))
+        for step in range(1, 40):                 # until the filter hears all three: one command passes
+            ranges.publish(range_reading(5, 0, step=step))
+            vetoes.publish(allowed(step))
+            send(forward(1))
+            if passed:
+                break
+        assert passed and spin_until(node, lambda: states and states[-1].passed == 1), safety.output()
+        passed.clear()
+        dropped_before = states[-1].dropped
+        ranges.publish(range_reading(5, 0, step=100))
         settle()
-        send(forward(1))                          # no veto yet for this reading: dropped
-        send(LEFT)                                # a turn always passes
-        vetoes.publish(SafetyVeto(step=5, veto=False, speed=1))
+        send(forward(2))                          # no veto yet for this reading: held until it comes
+        assert states[-1].action == SafetyFilterState.HELD, states[-1]
+        vetoes.publish(allowed(100, at_speed=(False, False, True), speed=1))
+        settle()                                  # the learner's run is at speed 1; speed 2 is allowed: passes
+        send(forward(3))                          # a second command on the same reading: held
+        ranges.publish(range_reading(4, 0, step=101))
+        vetoes.publish(allowed(101, at_speed=(False, False, True)))
+        settle()                                  # judged against step 101 at speed 3: dropped
+        assert states[-1].action == SafetyFilterState.DROPPED and "at speed 3 at step 101" in states[-1].reason
+        send(forward(1))                          # on step 101, allowed at speed 1: passes
+        send(Command(Action.ROTATE_LEFT), cell_size=2.0)     # 2-m cells: a turn decodes all the same, but held
+        ranges.publish(range_reading(4, 1, step=102))
+        vetoes.publish(allowed(102))
         settle()
-        send(forward(1))                          # allowed: passes
-        send(forward(2))                          # the veto answered for speed 1: dropped
-        ranges.publish(range_reading(4, 0, step=6))
+        send(forward(1), cell_size=2.0)           # 2 m, which is 2 cells of grid_sim's 1 m: not speed 1 ...
+        ranges.publish(range_reading(4, 1, step=103))
+        vetoes.publish(allowed(103, at_speed=(False, True, False)))
+        settle()                                  # ... but speed 2, which the veto of step 103 forbids: dropped
+        assert states[-1].action == SafetyFilterState.DROPPED and "speed 2" in states[-1].reason
+        commands.publish(Twist())                 # not one action: dropped
         settle()
-        send(forward(1))                          # the veto is for step 5, the reading is step 6: dropped
-        vetoes.publish(SafetyVeto(step=6, veto=True, speed=1, collision_probability=0.9))
-        settle()
-        send(forward(1))                          # vetoed: dropped
-        send(RIGHT)
+        assert states[-1].action == SafetyFilterState.DROPPED and "cannot decode it" in states[-1].reason
         intruder = rclpy.create_node("intruder")
         intruder.create_publisher(SafetyVeto, "veto", 10)
         safety.wait_for_output("/intruder now publishing on veto")
-        vetoes.publish(SafetyVeto(step=6, veto=False, speed=1))
-        spin_until(node, lambda: False, timeout=2.5)        # past the throttle of the drops logged above
         send(forward(1))                          # allowed, but not only the learner publishes vetoes: dropped
+        assert "/intruder publish vetoes besides /test_probe" in states[-1].reason
         intruder.destroy_node()
         safety.wait_for_output("only the expected nodes publish on veto again")
-        vetoes.publish(SafetyVeto(step=6, veto=False, speed=1))
-        settle()
-        send(forward(1))                          # passes again
-        assert spin_until(node, lambda: len(passed) >= 4, timeout=5)
-        spin_until(node, lambda: False, timeout=0.5)
+        assert call_service(node, enable, SetBool.Request(data=False)).success
+        send(forward(3))                          # off: passes unjudged
+        assert not states[-1].enabled and states[-1].action == SafetyFilterState.PASSED
+        assert call_service(node, enable, SetBool.Request(data=True)).success
+        spin_until(node, lambda: len(passed) >= 5, timeout=5)
         assert [(t.linear.x, round(t.angular.z, 4)) for t in passed] == [
-            (0.0, round(math.pi / 4, 4)), (1.0, 0.0), (0.0, round(-math.pi / 4, 4)), (1.0, 0.0)]
-        safety.wait_for_output("dropped a forward move: no veto yet for the reading of step 5")
-        safety.wait_for_output("dropped a forward move: /intruder publish vetoes besides /test_probe")
+            (2.0, 0.0), (1.0, 0.0), (0.0, round(math.pi / 4, 4)), (3.0, 0.0)], passed
+        assert states[-1].dropped - dropped_before == 4 and states[-1].passed == 5
+    finally:
+        assert safety.stop() == 0, safety.output()
+
+
+def test_monitor_only_passes_every_command_and_says_what_it_would_have_dropped(domain_node):
+    environment, node = domain_node
+    commands = node.create_publisher(Twist, "cmd_vel_in", 10)
+    passed, states = [], []
+    node.create_subscription(Twist, "cmd_vel", passed.append, 10)
+    node.create_subscription(SafetyFilterState, "safety_filter/state", states.append, 100)
+    safety = NodeProcess("safety_filter", environment, "-p", "learner_node:=/test_probe", "-p", "monitor_only:=true")
+    try:
+        assert spin_until(node, lambda: node.count_subscribers("cmd_vel_in") and node.count_publishers("cmd_vel"),
+                          timeout=20), safety.output()
+        commands.publish(fill_twist(Twist(), forward(3), 1.0))       # no reading at all
+        assert spin_until(node, lambda: passed and states, timeout=5), safety.output()
+        assert states[-1].action == SafetyFilterState.WOULD_DROP and states[-1].monitor_only
+        safety.wait_for_output("would drop a command: no reading yet")
     finally:
         assert safety.stop() == 0, safety.output()
 

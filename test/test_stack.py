@@ -70,7 +70,8 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path,
 
     # the bag holds every topic; its range/odom/collision replay to the memory the learner built live
     recorded = Counter(topic for topic, _, _ in read_bag(bag))
-    published = {name for name in TOPICS if name != "cmd_vel_in" and available(name)}    # no teleop here
+    stack = {"grid_sim", "learner", "random_walk"}                          # no teleop or safety filter here
+    published = {name for name in TOPICS if available(name) and stack.intersection(TOPICS[name].publishers)}
     assert set(recorded) == published and recorded["collision"] == 9
     assert recorded["range"] in (records[-1].moves, records[-1].moves + 1)        # step 0's reading, or not
     assert recorded["odom"] in (records[-1].moves, records[-1].moves + 1)

@@ -191,9 +191,9 @@ class LearnerNode(Node):
 
     def _collision(self, link: "UavLink", collision, number: int) -> bool:
         """Learnt, as the fleet's collision ``number``, if it fits what the learner saw (the step after the last
-        reading, the pose the UAV stayed at, the run's speed). One that cannot be learnt but may be real (a few
-        steps after the last reading: lost readings) still resets the world so the run goes on; any other is
-        ignored: a second publisher."""
+        reading, the pose the UAV stayed at), at the speed it happened (a controller behind safety_filter picks its
+        own). One that cannot be learnt but may be real (a few steps after the last reading: lost readings)
+        still resets the world so the run goes on; any other is ignored: a second publisher."""
         where = Pose(collision.x, collision.y, collision.heading)
         last_step = self.core.labellers[link.index].last_step
         if not self._training and self.core.collided(collision.step, where, collision.speed, link.index) is not None:
@@ -220,11 +220,15 @@ class LearnerNode(Node):
             except ValueError as error:          # the step is not stored; the next one starts a new window
                 self.get_logger().error(f"step {step}{link.of} refused: {error}", throttle_duration_sec=5.0)
                 decision = None
-            answer = SafetyVeto(header=reading.header, step=step, veto=True,
+            answer = SafetyVeto(header=reading.header, step=step, veto=True, judged=False,
                                 collision_probability=float("nan"), known=False, speed=speed)
             if decision is not None:       # no answer yet (window filling, training) forbids forward: fail-safe
-                answer.veto, answer.known = decision.veto, decision.known
+                answer.veto, answer.known, answer.judged = decision.veto, decision.known, decision.judged
                 answer.collision_probability = decision.probability
+                every_speed = self.core.decide_every_speed(uav)
+                answer.veto_at_speed = [choice.veto for choice in every_speed]
+                answer.probability_at_speed = [choice.probability for choice in every_speed]
+                answer.judged_at_speed = [choice.judged for choice in every_speed]
             link.veto_publisher.publish(answer)
             self.rounds.answered(uav, time.monotonic())
 

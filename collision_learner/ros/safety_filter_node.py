@@ -1,79 +1,109 @@
-"""``safety_filter``: the learned veto as a safety layer between any controller and the UAV.
+"""``safety_filter``: the learned veto as a safety layer between any controller and the UAV, a
+``safety_gate.SafetyGate`` behind ROS topics.
 
-Takes ``cmd_vel_in`` from any controller (a planner, a script, a joystick, ``teleop_key``) and forwards each
-command to ``cmd_vel``, except a forward move that the learner's veto for the current reading does not allow:
-that one is dropped and logged (throttled). A forward move is allowed only by a veto that answers the latest
-``range`` reading, says "not vetoed" and is for the speed of the move; no answer yet counts as a veto, so the
-filter fails safe, and so does a veto while a node other than ``learner_node`` publishes on ``veto``. Turns
-always pass, and so does a message that is not one action (grid_sim refuses it with its own error).
+Takes ``cmd_vel_in`` from any controller (a planner, a script, a joystick, ``teleop_key``) and forwards to
+``cmd_vel`` what the gate passes: one command per reading, a forward move only on a fresh veto of the reading it
+will act on that allows forward at the move's own speed (``SafetyVeto.veto_at_speed``), and nothing it cannot
+decode. The cell size is grid_sim's, from the ``map`` it publishes (``cell_size`` until the map comes).
+``~/state`` says what it did with each command and why; ``~/enable`` (std_srvs/SetBool) switches it off and on,
+and ``monitor_only`` passes everything while saying what it would have dropped.
 """
 
+import math
 import sys
+import time
 
 from rclpy.node import Node
+from uav_collision_msgs.msg import SafetyFilterState
 
 from collision_learner.ros.publisher_watch import PublisherWatch
-from uav_grid_sim.motion import Action
-from uav_collision_common.endpoints import publisher, subscription
-from uav_collision_common.parameters import declare
+from collision_learner.safety_gate import DROPPED, HELD, PASSED, WOULD_DROP, SafetyGate
+from uav_collision_common.endpoints import publisher, service, steady_timer, subscription
 from uav_collision_common.node_runner import run_node
+from uav_collision_common.parameters import declare, on_change
+from uav_collision_common.settings import Setting
 from uav_grid_sim.ros.wire import CELL_SIZE, CommandError, decode_twist, message_step
 
 LOG_EVERY_SECONDS = 2.0
+TICK_SECONDS = 0.05
+FILTER_VETO_TIMEOUT = Setting("veto_timeout", 0.5, "seconds a reading's veto stays fresh: a forward move on an older "
+                              "one, or one that waited longer for its veto, is dropped", low=0.001, high=3600.0,
+                              runtime=True)
+MONITOR_ONLY = Setting("monitor_only", False, "pass every command, and say in ~/state and the log what would have "
+                       "been dropped", runtime=True)
+ACTIONS = {PASSED: SafetyFilterState.PASSED, HELD: SafetyFilterState.HELD, DROPPED: SafetyFilterState.DROPPED,
+           WOULD_DROP: SafetyFilterState.WOULD_DROP}
 
 
 class SafetyFilterNode(Node):
     def __init__(self):
         super().__init__("safety_filter")
         self.cell_size = declare(self, CELL_SIZE)
-        self.latest_step = None          # of the latest reading
-        self.veto = None                 # the latest veto
-        self.passed = self.dropped = 0
-        self.commands = publisher(self, "cmd_vel")
-        subscription(self, "cmd_vel_in", self._on_command)
-        subscription(self, "range", self._on_range)
-        subscription(self, "veto", self._on_veto)
         self.watch = PublisherWatch(self)
+        self.gate = SafetyGate(declare(self, FILTER_VETO_TIMEOUT), lambda: self.watch.obeyed("veto"),
+                               self._not_obeyed)
+        self.gate.monitor_only = declare(self, MONITOR_ONLY)
+        self.commands = publisher(self, "cmd_vel")
+        self.state_publisher = publisher(self, "safety_filter/state")
+        subscription(self, "cmd_vel_in", self._on_command)
+        subscription(self, "range", lambda reading: self.gate.reading(message_step(reading), time.monotonic()))
+        subscription(self, "veto", lambda veto: self._carry_out(self.gate.answer(veto, time.monotonic())))
+        subscription(self, "map", self._on_map, catch_up=True)
+        service(self, "safety_filter/enable", self._on_enable)
+        steady_timer(self, TICK_SECONDS, lambda: self._carry_out(self.gate.tick(time.monotonic())))
+        on_change(self, {FILTER_VETO_TIMEOUT: self._set_veto_timeout, MONITOR_ONLY: self._set_monitor_only})
 
-    def _on_range(self, reading) -> None:
-        self.latest_step = message_step(reading)
+    def _set_veto_timeout(self, seconds: float) -> None:
+        self.gate.veto_timeout = seconds
 
-    def _on_veto(self, veto) -> None:
-        self.veto = veto
+    def _set_monitor_only(self, monitor_only: bool) -> None:
+        self.gate.monitor_only = monitor_only
 
-    def refusal(self, speed: int):
-        """Why a forward move at ``speed`` may not go now, or None if it may."""
-        veto = self.veto
-        if self.latest_step is None:
-            return "no reading yet"
-        if veto is None or veto.step != self.latest_step:
-            return f"no veto yet for the reading of step {self.latest_step}"
-        if not self.watch.obeyed("veto"):
-            strangers = ", ".join(self.watch.strangers["veto"])
-            return f"{strangers} publish vetoes besides {self.watch.learner}" if strangers else \
-                f"{self.watch.learner} is not yet seen publishing the vetoes"
-        if veto.veto:
-            return f"the learner vetoes forward at step {veto.step} (collision probability " \
-                   f"{veto.collision_probability:.2f})"
-        if veto.speed != speed:
-            return f"the veto of step {veto.step} is for speed {veto.speed}, not {speed}"
-        return None
+    def _not_obeyed(self) -> str:
+        strangers = ", ".join(self.watch.strangers["veto"])
+        return f"{strangers} publish vetoes besides {self.watch.learner}" if strangers else \
+            f"{self.watch.learner} is not yet seen publishing the vetoes"
+
+    def _on_map(self, grid) -> None:
+        """grid_sim's cell size is what its commands are made of: a cell_size parameter that differs would decode
+        speed-3 moves as something else."""
+        resolution = float(grid.info.resolution)
+        if resolution > 0 and not math.isclose(resolution, self.cell_size):
+            self.get_logger().warning(f"cell_size is {self.cell_size} m but grid_sim's map has cells of {resolution} "
+                                      f"m: using the map's")
+            self.cell_size = resolution
 
     def _on_command(self, twist) -> None:
         try:
             command = decode_twist((twist.linear.x, twist.linear.y, twist.linear.z),
                                    (twist.angular.x, twist.angular.y, twist.angular.z), self.cell_size)
-        except CommandError:
-            command = None               # not one action: grid_sim refuses it and says why
-        if command is not None and command.action == Action.FORWARD:
-            reason = self.refusal(command.speed)
-            if reason is not None:
-                self.dropped += 1
-                self.get_logger().warning(f"dropped a forward move: {reason} ({self.dropped} dropped so far)",
+            action, speed, error = command.action, command.speed, ""
+        except CommandError as refused:
+            action, speed, error = None, None, str(refused)
+        self._carry_out(self.gate.command(twist, action, speed, error, time.monotonic()))
+
+    def _carry_out(self, verdicts: list) -> None:
+        for verdict in verdicts:
+            if verdict.command is not None:
+                self.commands.publish(verdict.command)
+            if verdict.action in (DROPPED, WOULD_DROP):
+                self.get_logger().warning(f"{'would drop' if verdict.action == WOULD_DROP else 'dropped'} a command: "
+                                          f"{verdict.reason} ({self.gate.dropped} dropped so far)",
                                           throttle_duration_sec=LOG_EVERY_SECONDS)
-                return
-        self.passed += 1
-        self.commands.publish(twist)
+            state = SafetyFilterState(action=ACTIONS[verdict.action], reason=verdict.reason,
+                                      step=verdict.step or 0, enabled=self.gate.enabled,
+                                      monitor_only=self.gate.monitor_only, passed=self.gate.passed,
+                                      dropped=self.gate.dropped)
+            state.header.stamp = self.get_clock().now().to_msg()
+            self.state_publisher.publish(state)
+
+    def _on_enable(self, request, response):
+        self.gate.enabled = request.data
+        response.success = True
+        response.message = "the filter judges every command" if request.data else \
+            "the filter is off: every command passes unjudged"
+        self.get_logger().info(response.message)
+        return response
 
 
 def main(args=None) -> int:

@@ -78,8 +78,8 @@ def own_name(name: str) -> str:
 WATCHERS = ("rerun_viz", "record")
 
 TOPICS = {topic.name: topic for topic in (
-    Topic("map", "nav_msgs/msg/OccupancyGrid", ("grid_sim",), WATCHERS, latched=1,
-          what="the static map: 100 obstacle, 0 free"),
+    Topic("map", "nav_msgs/msg/OccupancyGrid", ("grid_sim",), ("safety_filter", *WATCHERS), latched=1,
+          what="the static map: 100 obstacle, 0 free; its resolution is the cell size"),
     Topic("range", "sensor_msgs/msg/Range", ("grid_sim",), ("learner", "random_walk", "safety_filter", *WATCHERS),
           what="the forward reading of every step"),
     Topic("odom", "nav_msgs/msg/Odometry", ("grid_sim",), ("learner", *WATCHERS),
@@ -96,6 +96,8 @@ TOPICS = {topic.name: topic for topic in (
           what="one discrete action per message"),
     Topic("cmd_vel_in", "geometry_msgs/msg/Twist", ("teleop_key",), ("safety_filter", "record"),
           what="any controller's commands, for the safety filter to pass or drop"),
+    Topic("safety_filter/state", f"{INTERFACES}/msg/SafetyFilterState", ("safety_filter",), ("record",),
+          private=True, what="what the filter did with the last command, and why"),
     Topic("/clock", "rosgraph_msgs/msg/Clock", ("grid_sim",), (),
           what="simulated time: the stamp of the last step, for use_sim_time"),
     Topic("/tf", "tf2_msgs/msg/TFMessage", ("grid_sim",), (), what="odom -> base_link at every step"),
@@ -112,4 +114,6 @@ SERVICES = {service.name: service for service in (
             what="retrain on the whole memory now"),
     Service("learner/save", "std_srvs/srv/Trigger", ("learner",), ("stack",), private=True,
             what="write model.pt and memory.npz"),
+    Service("safety_filter/enable", "std_srvs/srv/SetBool", ("safety_filter",), (), private=True,
+            what="switch the filter on (true) or off (false: every command passes unjudged)"),
 )}

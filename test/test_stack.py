@@ -320,6 +320,21 @@ def test_a_signalled_stack_stops_its_nodes_and_prints_its_table(tmp_path, stop):
     assert "stack: interrupted" in printed and "The paper's Table I, for comparison" in printed, printed
     assert "Traceback" not in printed and "ERROR" not in printed, printed
     assert read_checkpoint(tmp_path / "checkpoint")["run"]["collisions"] >= 4
+    # the learner writes what a normal end writes, however it is stopped
+    assert (tmp_path / "checkpoint" / "model.pt").is_file() and (tmp_path / "checkpoint" / "memory.npz").is_file()
+
+
+def test_save_into_a_checkpoint_dir_that_is_a_file_answers_why_and_the_learner_goes_on(tmp_path, domain_node):
+    environment, node = domain_node
+    blocker = tmp_path / "not_a_folder"
+    blocker.write_text("")
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={blocker}")
+    try:
+        reply = call_service(node, node.create_client(Trigger, "learner/save"), Trigger.Request())
+        assert not reply.success and f"cannot save model.pt and memory.npz in {blocker}" in reply.message, reply
+        assert learner.process.poll() is None, learner.output()
+    finally:
+        assert learner.stop() == 0 and "Traceback" not in learner.output(), learner.output()
 
 
 def test_a_stack_resumed_past_its_iterations_says_so_in_one_line(tmp_path):
@@ -338,10 +353,12 @@ def test_a_stack_resumed_past_its_iterations_says_so_in_one_line(tmp_path):
 
 
 @pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
-def test_a_node_that_refuses_its_parameters_stops_the_stack_at_once_with_its_own_line(tmp_path, composed):
+@pytest.mark.parametrize("broken", ["a missing map", "not YAML"])
+def test_a_node_that_refuses_its_parameters_stops_the_stack_at_once_with_its_own_line(tmp_path, composed, broken):
     params = tmp_path / "stack.yaml"
-    params.write_text((ROOT / "config" / "stack.yaml").read_text().replace(
-        "    width: 25\n", f"    map_file: {tmp_path / 'missing.txt'}\n"))
+    text = (ROOT / "config" / "stack.yaml").read_text()
+    params.write_text(text.replace("    width: 25\n", f"    map_file: {tmp_path / 'missing.txt'}\n")
+                      if broken == "a missing map" else text + "  oops: [\n")
     started = time.monotonic()
     run = subprocess.run([str(EXECUTABLES / "stack"), "--rerun-save", str(tmp_path / "run.rrd"), "--params-file",
                           str(params), "--checkpoint-dir", str(tmp_path / "checkpoint"), *(["--composed"] * composed)],
@@ -349,9 +366,13 @@ def test_a_node_that_refuses_its_parameters_stops_the_stack_at_once_with_its_own
     assert run.returncode == 2, run.stdout + run.stderr
     left = subprocess.run(["pgrep", "-af", str(tmp_path)], capture_output=True, text=True).stdout
     assert not left, f"processes of the stack outlived it:\n{left}"
-    assert "grid_sim: cannot read map file" in run.stderr
-    assert ("stack: grid_sim: cannot read map file" if composed else "stack: grid_sim exited with code 2") \
-        in run.stderr
+    if broken == "a missing map":
+        assert "grid_sim: cannot read map file" in run.stderr
+        assert ("stack: grid_sim: cannot read map file" if composed else "stack: grid_sim exited with code 2") \
+            in run.stderr
+    else:      # every node refuses it; the first to exit stops the stack
+        assert f"Couldn't parse params file: '--params-file {params}'" in run.stderr, run.stderr
+        assert ("stack: learner: Failed to parse ROS arguments" if composed else "exited with code 2") in run.stderr
     assert "Traceback" not in run.stderr and "did not come up" not in run.stderr, run.stderr
     assert time.monotonic() - started < 30
 
@@ -383,6 +404,13 @@ def test_on_an_open_map_the_stack_learns_and_says_what_happens_between_collision
     assert run.returncode == 0, run.stdout + run.stderr
     assert "iteration   1  collisions    3" in run.stdout, run.stdout
     assert "no collision learnt in" in run.stdout and "new safe events" in run.stdout, run.stdout
+
+
+def test_a_relative_namespace_is_taken_from_the_root_as_ros_takes_it():
+    from collision_learner.ros.stack import parse_options
+    config = str(ROOT / "config" / "stack.yaml")
+    assert parse_options(["--namespace", "uav1", "--params-file", config]).namespace == "/uav1"
+    assert parse_options(["--namespace", "/a/b", "--params-file", config]).namespace == "/a/b"
 
 
 @pytest.mark.parametrize("arguments, message", [

@@ -10,7 +10,10 @@ remappings and namespace are the same, and so is what it learns. In lockstep eve
 import importlib
 
 import torch
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
+
+from uav_collision_common.node_runner import rcl_reason
 
 NODE_CLASSES = {"grid_sim": ("uav_grid_sim.ros.sim_node", "GridSimNode"),
                 "learner": ("collision_learner.ros.learner_node", "LearnerNode"),
@@ -28,8 +31,8 @@ class Composition:
         module, class_name = NODE_CLASSES[name]
         try:
             node = getattr(importlib.import_module(module), class_name)(cli_args=["--ros-args", *arguments])
-        except (ValueError, ParameterException) as error:      # MapError and CheckpointError are ValueErrors
-            raise ValueError(f"{name}: {error}") from None
+        except (ValueError, ParameterException, RCLError) as error:   # MapError, CheckpointError are ValueErrors
+            raise ValueError(f"{name}: {rcl_reason(error) if isinstance(error, RCLError) else error}") from None
         self.executor.add_node(node)
         self.nodes.append(node)
         return node

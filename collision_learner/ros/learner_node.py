@@ -278,15 +278,29 @@ class LearnerNode(Node):
         return response
 
     def destroy_node(self) -> None:
+        """A phase in flight finishes (its thread must not outlive rclpy); then, however the node stops (Ctrl-C,
+        SIGTERM, a finished stack), model.pt and memory.npz are written beside the checkpoint, unless the
+        checkpoint could not be written either."""
         if self._worker is not None:
-            self._worker.join()          # a phase in flight finishes; its thread must not outlive rclpy
+            self._worker.join()
+        if len(self.core.memory) and not getattr(self, "exit_code", 0):
+            self._export()
         super().destroy_node()
 
     def _on_save(self, request, response):
-        with self._lock:
-            self.core.export(self.checkpoint_dir)
-        response.success, response.message = True, f"saved model.pt and memory.npz in {self.checkpoint_dir}"
+        response.success, response.message = self._export()
         return response
+
+    def _export(self) -> tuple:
+        """(saved, what happened): model.pt and memory.npz written, or the reason they could not be."""
+        try:
+            with self._lock:
+                self.core.export(self.checkpoint_dir)
+        except OSError as error:
+            message = f"cannot save model.pt and memory.npz in {self.checkpoint_dir}: {error.strerror or error}"
+            self.get_logger().error(message)
+            return False, message
+        return True, f"saved model.pt and memory.npz in {self.checkpoint_dir}"
 
     def publish_status(self) -> None:
         core = self.core

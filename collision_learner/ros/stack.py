@@ -62,8 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_sink_options(parser, "live view in Rerun (a fourth node, rerun_viz)", view_by_default=True)
     add_options(parser, (PROGRESS_EVERY,))
     parser.add_argument("--namespace", default="", help=(
-        "run the whole stack in this ROS namespace, e.g. /uav1: its topics, services, /clock and frames "
-        "(frame_prefix uav1/) move there, so stacks in different namespaces share a domain without meeting"))
+        "run the whole stack in this ROS namespace, e.g. /uav1 (or uav1, from the root): its topics, services, "
+        "/clock and frames (frame_prefix uav1/) move there, so stacks in different namespaces share a domain "
+        "without meeting"))
     add_options(parser, (UAVS,))
     parser.add_argument("--maps", choices=("same", "each"), default="same", help=(
         "a fleet's maps: all on the same map, or each on its own random map (grid_sim's seed plus the UAV's "
@@ -93,10 +94,13 @@ def parse_options(argv=None) -> StackOptions:
     if arguments.record and Path(arguments.record).exists():
         parser.error(f"argument --record: {arguments.record!r} exists already; bags are never overwritten, "
                      f"give a new folder")
-    if arguments.namespace and not NAMESPACE.fullmatch(arguments.namespace):
-        parser.error(f"argument --namespace: {arguments.namespace!r} is not an absolute ROS namespace such as /uav1")
+    # relative, as ROS takes it (-r __ns:=uav1): below the root, where the stack's own nodes start
+    namespace = "/" + arguments.namespace if arguments.namespace and not arguments.namespace.startswith("/") \
+        else arguments.namespace
+    if namespace and not NAMESPACE.fullmatch(namespace):
+        parser.error(f"argument --namespace: {arguments.namespace!r} is not a ROS namespace such as /uav1 or uav1")
     return StackOptions(arguments.iterations, params_file, arguments.checkpoint_dir, arguments.fresh,
-                        arguments.progress_every, arguments.namespace, arguments.uavs, arguments.maps,
+                        arguments.progress_every, namespace, arguments.uavs, arguments.maps,
                         arguments.composed, arguments.record or "", sink_of(arguments))
 
 

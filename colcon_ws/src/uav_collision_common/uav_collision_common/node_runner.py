@@ -5,6 +5,7 @@ import sys
 import threading
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -27,6 +28,11 @@ def request_stop() -> None:
     STOP.set()
 
 
+def rcl_reason(error: RCLError) -> str:
+    """rcl's message without the C source locations it appends (", at /project/src/parse.c:782")."""
+    return str(error).split(", at /")[0]
+
+
 def run_node(name: str, make_node, args=None) -> int:
     """Spin the node ``make_node()`` builds; a bad parameter or map is one line on stderr and exit code 2, and a
     node that stops itself for a fault sets ``exit_code``.
@@ -35,12 +41,16 @@ def run_node(name: str, make_node, args=None) -> int:
     docs/design-notes.md). Ctrl-C and SIGTERM only ask the loop to stop; the node is destroyed, then rclpy
     shut down, after the slice: rclpy's own handlers would raise inside the executor and shut the context
     down under a training phase still to publish."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as error:      # a parameters file that is not YAML, a bad remapping
+        print(f"{name}: {rcl_reason(error)}", file=sys.stderr)
+        return 2
     stop = stop_requests()       # before the node exists: a Ctrl-C while it starts ends it once it is whole
     try:
         node = make_node()
-    except (ValueError, ParameterException) as error:   # MapError and CheckpointError are ValueErrors
-        print(f"{name}: {error}", file=sys.stderr)
+    except (ValueError, ParameterException, RCLError) as error:   # MapError, CheckpointError are ValueErrors
+        print(f"{name}: {rcl_reason(error) if isinstance(error, RCLError) else error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
     executor = EventsExecutor()

@@ -2,83 +2,91 @@
 
 Arguments: ``namespace`` (the whole stack moves there, its /clock too), ``use_sim_time`` (default true: every
 node follows grid_sim's /clock), ``params_file``, ``iterations`` (the learner stops resetting the world after
-that many; 0: never), ``frame_prefix`` (of grid_sim's frames, e.g. uav1/), ``checkpoint_dir`` and ``record``
-(a new folder to record every topic to; empty: no bag). rerun_viz records to rerun_run.rrd in the working
-directory. ``uavs`` (default 1): a fleet, a grid_sim and a random_walk for each UAV in ``<namespace>/uav<i>``
-(frames ``uav<i>/``; ``maps:=each`` gives each its own random map) and one learner for them all, following
-uav0's clock, as ``stack --uavs``."""
+that many; 0: never), ``frame_prefix`` (of grid_sim's frames, e.g. uav1/; by default the namespace's, so two
+launched UAVs never share a frame), ``checkpoint_dir`` and ``record`` (a new folder to record every topic to;
+empty: no bag). rerun_viz records to rerun_run.rrd in the working directory. ``uavs`` (default 1): a fleet, a
+grid_sim and a random_walk for each UAV in ``<namespace>/uav<i>`` (frames ``uav<i>/``; ``maps:=each`` gives each
+its own random map) and one learner for them all, following uav0's clock, as ``stack --uavs``.
+
+Every argument is read as text and checked here (never evaluated): a bad one stops the launch with one line
+before any node starts."""
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
-from launch_ros.parameter_descriptions import ParameterValue
 
-from collision_learner.ros.fleet_layout import uav_node
+from collision_learner.ros.fleet_layout import fleet_clock, uav_node
 from uav_collision_common.interface import UAVS
 
 PACKAGE = "uav_collision_learning"
+BOOLEANS = {"true": True, "false": False}
 
 
-def generate_launch_description():
-    default_parameters = os.path.join(get_package_share_directory(PACKAGE), "config", "stack.yaml")
-    arguments = {
+def arguments() -> dict:
+    return {
         "namespace": ("", "ROS namespace of the whole stack, e.g. /uav1"),
-        "use_sim_time": ("true", "follow grid_sim's /clock (simulated time) in every node"),
-        "params_file": (default_parameters, "parameters of every node"),
+        "use_sim_time": ("true", "follow grid_sim's /clock (simulated time) in every node: true or false"),
+        "params_file": (os.path.join(get_package_share_directory(PACKAGE), "config", "stack.yaml"),
+                        "parameters of every node"),
         "iterations": ("0", "iterations after which the learner stops resetting the world (0: never)"),
-        "frame_prefix": ("", "prefix of grid_sim's frames (odom, base_link, range_sensor), e.g. uav1/"),
+        "frame_prefix": ("", "prefix of grid_sim's frames (odom, base_link, range_sensor), e.g. uav1/; empty: the "
+                             "namespace's"),
         "checkpoint_dir": ("learner_checkpoint", "the learner's checkpoint folder"),
         "record": ("", "a new folder to record every topic to (rosbag2 MCAP); empty: no bag"),
         "uavs": ("1", f"UAVs learning together, 1 to {UAVS.high}: each in <namespace>/uav<i>, one learner for all"),
         "maps": ("same", "a fleet's maps: 'same' for all, or 'each' its own (grid_sim's seed plus the UAV's number)"),
     }
-    config = {name: LaunchConfiguration(name) for name in arguments}
-    sim_time = {"use_sim_time": ParameterValue(config["use_sim_time"], value_type=bool)}
-    fleet_size = {"uavs": ParameterValue(config["uavs"], value_type=int)}
-    extra = {
-        "learner": {"iterations": ParameterValue(config["iterations"], value_type=int),
-                    "checkpoint_dir": config["checkpoint_dir"], **fleet_size},
-        "rerun_viz": fleet_size,
-    }
-    # a fleet's learner and watchers follow uav0's simulated clock
-    clock = PythonExpression(["'uav0/clock' if int('", config["uavs"], "') > 1 else 'clock'"])
 
-    def node(name, condition=None, **parameters):
-        return Node(package=PACKAGE, executable=name, name=name, namespace=config["namespace"], output="screen",
-                    parameters=[config["params_file"], sim_time, extra.get(name, {}), parameters],
-                    remappings=[("/clock", clock)], condition=condition)
 
-    def uav_nodes(context):
-        """The simulators and controllers: how many there are depends on uavs, so it is read here."""
-        given, maps = config["uavs"].perform(context), config["maps"].perform(context)
-        if not given.isdigit() or not 1 <= int(given) <= UAVS.high or maps not in ("same", "each"):
-            raise ValueError(f"uavs:={given} maps:={maps}: expected uavs from 1 to {UAVS.high}, maps same or each")
-        uavs = int(given)
-        params_file, namespace = config["params_file"].perform(context), config["namespace"].perform(context)
-        if uavs == 1:
-            return [Node(package=PACKAGE, executable="grid_sim", name="grid_sim", namespace=namespace,
-                         output="screen", remappings=[("/clock", "clock")],
-                         parameters=[params_file, sim_time, {"frame_prefix": config["frame_prefix"]}]),
-                    node("random_walk")]
-        nodes = []
-        for index in range(uavs):
-            for name in ("grid_sim", "random_walk"):
-                uav, parameters, remappings = uav_node(name, namespace, index, uavs, params_file, maps)
-                nodes.append(Node(package=PACKAGE, executable=name, name=name, namespace=uav, output="screen",
-                                  parameters=[params_file, sim_time, parameters],
-                                  remappings=[("/clock", "clock"), *remappings.items()]))
-        return nodes
+def checked(context) -> dict:
+    """The launch arguments' text, the numbers and flags among them checked; ValueError names a bad one."""
+    given = {name: context.launch_configurations[name] for name in arguments()}
+    for name in ("uavs", "iterations"):
+        if not given[name].isdigit():
+            raise ValueError(f"{name}:={given[name]!r}: expected a whole number")
+    if not 1 <= int(given["uavs"]) <= UAVS.high:
+        raise ValueError(f"uavs:={given['uavs']}: expected 1 to {UAVS.high}")
+    if given["use_sim_time"] not in BOOLEANS or given["maps"] not in ("same", "each"):
+        raise ValueError(f"use_sim_time:={given['use_sim_time']!r} maps:={given['maps']!r}: expected true or false, "
+                         f"and same or each")
+    return given
 
+
+def stack_nodes(context) -> list:
+    """Every node: how many there are, and what each is told, depends on the arguments, so they are read here."""
+    given = checked(context)
+    uavs, namespace, params_file = int(given["uavs"]), given["namespace"], given["params_file"]
+    sim_time = {"use_sim_time": BOOLEANS[given["use_sim_time"]]}
+    clock = [("/clock", fleet_clock(uavs))]
+
+    def node(name, *parameters, node_namespace=namespace, remappings=clock):
+        return Node(package=PACKAGE, executable=name, name=name, namespace=node_namespace, output="screen",
+                    parameters=[params_file, sim_time, *parameters], remappings=remappings)
+
+    fleet = {"uavs": uavs}
+    nodes = [node("learner", {"iterations": int(given["iterations"]), "checkpoint_dir": given["checkpoint_dir"],
+                              **fleet}),
+             node("rerun_viz", fleet)]
+    if given["record"]:
+        nodes.append(node("record", {"path": given["record"], **fleet}))
+    if uavs == 1:
+        prefix = given["frame_prefix"] or (f"{namespace.strip('/')}/" if namespace.strip("/") else "")
+        return nodes + [node("grid_sim", {"frame_prefix": prefix}, remappings=[("/clock", "clock")]),
+                        node("random_walk")]
+    for index in range(uavs):
+        for name in ("grid_sim", "random_walk"):
+            uav, parameters, remappings = uav_node(name, namespace, index, uavs, params_file, given["maps"])
+            nodes.append(node(name, parameters, node_namespace=uav,
+                              remappings=[("/clock", "clock"), *remappings.items()]))
+    return nodes
+
+
+def generate_launch_description():
     return LaunchDescription([
         *[DeclareLaunchArgument(name, default_value=default, description=description)
-          for name, (default, description) in arguments.items()],
-        *[node(name) for name in ("learner", "rerun_viz")],
-        OpaqueFunction(function=uav_nodes),
-        node("record", condition=IfCondition(PythonExpression(["'", config["record"], "' != ''"])),
-             path=config["record"], **fleet_size),
+          for name, (default, description) in arguments().items()],
+        OpaqueFunction(function=stack_nodes),
     ])

@@ -78,3 +78,43 @@ def test_two_launched_stacks_in_two_namespaces_learn_independently_and_stop_on_c
         assert saved["run"]["collisions"] == 3
         assert np.array_equal(saved["events"].numpy(), expected[0])
         assert np.array_equal(saved["labels"].numpy(), expected[1])
+
+
+def launch(environment, folder, *launch_arguments):
+    folder.mkdir(exist_ok=True)
+    return subprocess.Popen([ros2_cli(), "launch", "uav_collision_learning", "learning.launch.py", *launch_arguments],
+                            cwd=folder, env=environment, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+
+def test_launch_arguments_are_never_run_as_python_and_a_bad_one_is_one_line_with_no_node_left(tmp_path, domain_node):
+    environment, node = domain_node
+    crafted = "x' + str(__import__('os').system('touch INJECTED')) + '"
+    process = launch(environment, tmp_path / "crafted", f"record:={crafted}", f"checkpoint_dir:={tmp_path / 'c'}")
+    try:
+        assert spin_until(node, lambda: node.count_publishers("veto") >= 1, timeout=60)
+        assert not (tmp_path / "crafted" / "INJECTED").exists(), "launch-argument text ran as Python"
+    finally:
+        os.killpg(process.pid, signal.SIGINT)
+        process.wait(timeout=60)
+    bad = launch(environment, tmp_path / "bad", "uavs:=two", f"checkpoint_dir:={tmp_path / 'bad_checkpoint'}")
+    printed, _ = bad.communicate(timeout=60)
+    assert bad.returncode != 0 and "uavs:='two': expected a whole number" in printed, printed
+    assert "Traceback" not in printed and "process started" not in printed, printed
+    assert not subprocess.run(["pgrep", "-f", str(tmp_path / "bad_checkpoint")], capture_output=True).stdout
+
+
+def test_a_namespaced_launch_prefixes_its_frames_with_the_namespace(tmp_path, domain_node):
+    from tf2_msgs.msg import TFMessage
+    environment, node = domain_node
+    frames = []
+    node.create_subscription(TFMessage, "/tf_static",
+                             lambda message: frames.extend(t.child_frame_id for t in message.transforms),
+                             latched_qos(1))
+    process = launch(environment, tmp_path / "ns", "namespace:=/uav7", f"checkpoint_dir:={tmp_path / 'c'}")
+    try:
+        assert spin_until(node, lambda: frames, timeout=60)
+        assert set(frames) == {"uav7/odom", "uav7/range_sensor"}, frames
+    finally:
+        os.killpg(process.pid, signal.SIGINT)
+        process.wait(timeout=60)

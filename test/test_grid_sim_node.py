@@ -240,6 +240,7 @@ def test_install_layout_is_what_ros2_run_expects(ros):
     ("grid_sim", ["map_file:={folder}/none.txt"], "cannot read map file"),
     ("grid_sim", ["map_file:={folder}/no_start.txt"], "found 0 start cells 'S', expected exactly one"),
     ("grid_sim", ["map_file:={folder}/ragged.txt"], "row 2 has 2 cells, expected 4 like row 1"),
+    ("grid_sim", ["map_file:={folder}/huge.txt"], "3000 rows of up to 3000 cells, more than the 1000 x 1000 cells"),
     ("grid_sim", ["width:=2"], "Parameter width out of range. Min: 3, Max: 1000, value: 2"),
     ("grid_sim", ["height:=-5"], "Parameter height out of range. Min: 3, Max: 1000, value: -5"),
     ("grid_sim", ["obstacle_count:=10000"], "could place only"),
@@ -254,6 +255,7 @@ def test_install_layout_is_what_ros2_run_expects(ros):
 def test_a_bad_parameter_stops_the_node_with_a_clear_error(ros, tmp_path, executable, parameters, message):
     (tmp_path / "no_start.txt").write_text("....\n.#..\n")
     (tmp_path / "ragged.txt").write_text("S...\n.#\n")
+    (tmp_path / "huge.txt").write_text("S" + "." * 2999 + ("\n" + "." * 3000) * 2999 + "\n")   # took minutes
     arguments = [a for p in parameters for a in ("-p", p.format(folder=tmp_path))]
     process = NodeProcess(executable, ros, *arguments, "-p", f"checkpoint_dir:={tmp_path}") \
         if executable == "learner" else NodeProcess(executable, ros, *arguments)

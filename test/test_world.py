@@ -146,3 +146,13 @@ def test_step_halves_start_over_with_a_restarted_simulator_clock():
         halves.add(step, odometry=f"o{step}")
     assert halves.add(10, odometry="o10") == []          # never glued to the old clock's reading
     assert halves.add(10, reading="r10") == [(10, "r10", "o10")]
+
+
+@pytest.mark.parametrize("max_range", [1, 2, 20])
+def test_the_range_table_holds_every_cell_s_reading_as_the_sensor_reads_it(max_range):
+    from uav_grid_sim.sensor import range_reading, range_table
+    for seed in range(3):
+        grid = generate_map(17, 11, 6, 1, 4, seed)
+        table = range_table(grid, max_range)
+        assert all(table[heading, y, x] == range_reading(grid, x, y, heading, max_range)
+                   for heading in range(8) for y in range(grid.height) for x in range(grid.width))

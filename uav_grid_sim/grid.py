@@ -95,6 +95,10 @@ def parse_map(text: str, source: str = "map text") -> GridMap:
     rows = [line.rstrip("\r") for line in text.splitlines() if line.strip()]
     if not rows:
         raise MapError(f"{source}: no rows; expected lines of '#', '.' and one 'S'")
+    longest = max(len(row) for row in rows)
+    if len(rows) > HEIGHT.high or longest > WIDTH.high:
+        raise MapError(f"{source}: {len(rows)} rows of up to {longest} cells, more than the {WIDTH.high} x "
+                       f"{HEIGHT.high} cells a map may have")
     width = len(rows[0])
     blocked = np.zeros((len(rows), width), dtype=bool)
     starts = []

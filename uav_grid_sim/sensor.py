@@ -20,12 +20,18 @@ def range_reading(grid: GridMap, x: int, y: int, heading: int, max_range: int) -
 
 
 def range_table(grid: GridMap, max_range: int) -> np.ndarray:
-    """Readings for every cell and heading, indexed [heading, y, x]; the map is static, so this is computed once."""
+    """Readings for every cell and heading, indexed [heading, y, x]; the map is static, so this is computed once,
+    k cells ahead at a time over the whole grid (outside it counts as blocked)."""
     if max_range < 1:
         raise ValueError(f"max_range must be at least 1 cell, got {max_range!r}")
-    table = np.empty((HEADING_COUNT, grid.height, grid.width), dtype=np.int64)
+    height, width = grid.blocked.shape
+    pad = max_range
+    padded = np.ones((height + 2 * pad, width + 2 * pad), dtype=bool)
+    padded[pad:pad + height, pad:pad + width] = grid.blocked
+    table = np.full((HEADING_COUNT, height, width), max_range, dtype=np.int64)
     for heading in range(HEADING_COUNT):
-        for y in range(grid.height):
-            for x in range(grid.width):
-                table[heading, y, x] = range_reading(grid, x, y, heading, max_range)
+        dx, dy = HEADING_VECTORS[heading]
+        for k in range(max_range - 1, 0, -1):        # the nearest blocked cell written last
+            ahead = padded[pad + k * dy:pad + k * dy + height, pad + k * dx:pad + k * dx + width]
+            table[heading][ahead] = k
     return table

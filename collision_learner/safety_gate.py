@@ -7,7 +7,7 @@ commands against the learner's veto of the reading each command will act on, at 
 - A forward move passes only on a fresh veto (its reading at most ``veto_timeout`` old) of the latest reading
   that allows forward at the move's speed, while only the given learner publishes vetoes. A forward move that
   arrives before its reading's veto waits for it; one that waits longer than ``veto_timeout`` is dropped.
-- A command it cannot decode is dropped: it fails closed.
+- A command it cannot decode is dropped: it fails closed. A stop (an all-zero Twist) always passes.
 - Disabled, it passes every command; in monitor-only mode it passes every command and says what it would have
   done. Either way its state says so.
 """
@@ -82,6 +82,16 @@ class SafetyGate:
         if reason == "waiting":
             reason = f"no veto yet for the reading of step {self.latest_step}"
         return self._refuse(message, reason) if reason else self._pass(message, "the veto allows it")
+
+    def stop(self, message) -> list:
+        """A stop always passes at once (it moves nothing), and replaces a command that waited."""
+        verdicts = []
+        if self.held is not None:
+            self.held = None
+            self.dropped += 1
+            verdicts.append(Verdict(DROPPED, "a stop came while it waited", step=self.latest_step))
+        self.passed += 1
+        return verdicts + [Verdict(PASSED, "a stop: the world does not step", message, self.latest_step)]
 
     def tick(self, now: float) -> list:
         """A held command that waited longer than ``veto_timeout`` is dropped."""

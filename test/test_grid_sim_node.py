@@ -153,7 +153,6 @@ def test_forward_into_a_wall_collides_and_freezes_the_world_until_reset(sim):
     ({"linear_x": -1.0}, "linear.x=-1.0 is not 1, 2 or 3 cells"),
     ({"angular_z": math.pi / 2}, "angular.z=1.57"),
     ({"linear_y": 1.0}, "linear.y=1.0 must be 0"),
-    ({}, "cmd_vel is all zero"),
 ])
 def test_a_bad_cmd_vel_is_rejected_and_the_world_does_not_step(sim, fields, logged):
     probe, process = sim
@@ -164,6 +163,17 @@ def test_a_bad_cmd_vel_is_rejected_and_the_world_does_not_step(sim, fields, logg
     reading, odom = probe.step(LEFT)                # the next valid command is the very next step
     assert message_step(reading) == message_step(before) + 1
     assert reading.range == pytest.approx(4 * math.sqrt(2)) and yaw(odom) == pytest.approx(math.pi / 4)
+
+
+def test_a_zero_twist_is_a_stop_the_world_does_not_step_and_nothing_is_refused(sim):
+    """Nav2 and every teleop send a stop routinely: it used to be logged as a refused command, an ERROR."""
+    probe, process = sim
+    before = probe.ranges[-1]
+    probe.send()
+    assert not probe.spin_until(lambda: probe.ranges[-1] is not before, timeout=0.5)
+    reading, odom = probe.step(LEFT)
+    assert message_step(reading) == message_step(before) + 1
+    assert "rejected" not in process.output() and "ERROR" not in process.output(), process.output()
 
 
 def test_at_a_fixed_step_rate_only_the_latest_command_of_a_tick_is_applied(ros, tmp_path):

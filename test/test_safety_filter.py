@@ -83,7 +83,9 @@ def test_the_filter_judges_each_command_at_its_speed_once_per_reading_and_says_w
         vetoes.publish(allowed(103, at_speed=(False, True, False)))
         settle()                                  # ... but speed 2, which the veto of step 103 forbids: dropped
         assert states[-1].action == SafetyFilterState.DROPPED and "speed 2" in states[-1].reason
-        commands.publish(Twist())                 # not one action: dropped
+        half = Twist()
+        half.linear.x = 0.5
+        commands.publish(half)                    # half a cell: not one action, dropped
         settle()
         assert states[-1].action == SafetyFilterState.DROPPED and "cannot decode it" in states[-1].reason
         intruder = rclpy.create_node("intruder")

@@ -97,3 +97,11 @@ def test_disabled_it_passes_everything_and_monitor_only_passes_everything_saying
     filter_.answer(veto(5, at_speed=(True, True, True)), now=0.0)
     verdicts = filter_.command("f", FORWARD, 1, "", now=0.0)
     assert actions(verdicts) == [WOULD_DROP] and verdicts[0].command == "f"
+
+
+def test_a_stop_passes_at_once_and_replaces_a_command_that_waited():
+    filter_ = gate()
+    filter_.reading(5, now=0.0)
+    filter_.command("f", FORWARD, 1, "", now=0.0)          # waits for step 5's veto
+    verdicts = filter_.stop("stop")
+    assert actions(verdicts) == [DROPPED, PASSED] and verdicts[-1].command == "stop" and filter_.held is None

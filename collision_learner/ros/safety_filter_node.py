@@ -22,7 +22,7 @@ from uav_collision_common.endpoints import publisher, service, steady_timer, sub
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare, on_change
 from uav_collision_common.settings import Setting
-from uav_grid_sim.ros.wire import CELL_SIZE, CommandError, decode_twist, message_step
+from uav_grid_sim.ros.wire import CELL_SIZE, CommandError, decode_twist, is_stop, message_step
 
 LOG_EVERY_SECONDS = 2.0
 TICK_SECONDS = 0.05
@@ -74,9 +74,13 @@ class SafetyFilterNode(Node):
             self.cell_size = resolution
 
     def _on_command(self, twist) -> None:
+        linear, angular = (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y,
+                                                                             twist.angular.z)
+        if is_stop(linear, angular):
+            self._carry_out(self.gate.stop(twist))
+            return
         try:
-            command = decode_twist((twist.linear.x, twist.linear.y, twist.linear.z),
-                                   (twist.angular.x, twist.angular.y, twist.angular.z), self.cell_size)
+            command = decode_twist(linear, angular, self.cell_size)
             action, speed, error = command.action, command.speed, ""
         except CommandError as refused:
             action, speed, error = None, None, str(refused)

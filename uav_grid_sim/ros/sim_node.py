@@ -25,8 +25,8 @@ from uav_collision_common.parameters import declare, declare_config, on_change
 from uav_collision_common.settings import Setting
 from uav_grid_sim.grid import MapSpec
 from uav_grid_sim.motion import Action
-from uav_grid_sim.ros.wire import (CELL_SIZE, CommandError, decode_twist, range_limits, range_metres, step_motion,
-                                   step_stamp)
+from uav_grid_sim.ros.wire import (CELL_SIZE, CommandError, decode_twist, is_stop, range_limits, range_metres,
+                                   step_motion, step_stamp)
 from uav_grid_sim.sensor import MAX_RANGE
 from uav_grid_sim.world import World
 
@@ -95,9 +95,14 @@ class GridSimNode(Node):
             self._apply(command)
 
     def _on_command(self, twist) -> None:
+        linear, angular = (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y,
+                                                                             twist.angular.z)
+        if is_stop(linear, angular):          # the latest command wins: a stop cancels one waiting for a tick
+            self._pending = None
+            self.get_logger().debug("a stop (all-zero cmd_vel): the world does not step")
+            return
         try:
-            command = decode_twist((twist.linear.x, twist.linear.y, twist.linear.z),
-                                   (twist.angular.x, twist.angular.y, twist.angular.z), self.cell_size)
+            command = decode_twist(linear, angular, self.cell_size)
         except CommandError as error:
             self.get_logger().error(f"rejected: {error}", throttle_duration_sec=LOG_EVERY_SECONDS)
             return

@@ -8,8 +8,8 @@ A cmd_vel message is exactly one action, all other components zero:
   rotate left   angular.z = +pi/4 (one 45-degree turn counter-clockwise)
   rotate right  angular.z = -pi/4
   forward       linear.x  = speed * cell_size, speed 1, 2 or 3 cells (metres per step); it also sets the speed
-Anything else (NaN or infinite values, a turn and a move at once, another angle or speed, nothing at
-all) is refused with a ``CommandError`` naming the value.
+An all-zero Twist is a stop (``is_stop``): no action, no step. Anything else (NaN or infinite values, a turn
+and a move at once, another angle or speed) is refused with a ``CommandError`` naming the value.
 """
 
 import math
@@ -67,6 +67,12 @@ def decode_twist(linear: tuple, angular: tuple, cell_size: float) -> Command:
                                f"(expected one of {[s * cell_size for s in SPEEDS]})")
         return Command(Action.FORWARD, speed)
     raise CommandError("cmd_vel is all zero: no action; send a turn (angular.z) or a forward move (linear.x)")
+
+
+def is_stop(linear: tuple, angular: tuple) -> bool:
+    """An all-zero Twist: a stop, which Nav2 and every teleop send routinely. It is no action: the world does not
+    step (in lockstep nothing moves until the next action), and nothing is refused."""
+    return not any(linear) and not any(angular)
 
 
 def encode_twist(command: Command, cell_size: float) -> tuple:

@@ -14,6 +14,7 @@
     max_range: 20
     cell_size: 1.0
     step_rate: 0.0        # lockstep
+    use_stamped: false
 /**/learner:
   ros__parameters:
     use_sim_time: true
@@ -28,6 +29,7 @@
     cell_size: 1.0
     veto_timeout: 1.0
     world_timeout: 5.0    # no reading for this long after a command: the simulator restarted
+    use_stamped: false
 /**/rerun_viz:
   ros__parameters:
     use_sim_time: true
@@ -36,3 +38,4 @@
   ros__parameters:
     use_sim_time: true
     cell_size: 1.0
+    use_stamped: false

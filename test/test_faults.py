@@ -255,3 +255,17 @@ def test_a_reset_that_never_comes_after_a_collision_is_given_by_the_controller_u
     finally:
         for process in (walker, sim):
             assert process.stop() == 0, process.output()
+
+
+def test_with_use_stamped_the_commands_are_twist_stamped_end_to_end(domain_node, three_nodes):
+    """ros2_control's diff_drive_controller takes only TwistStamped in Jazzy, and Nav2 is moving to it."""
+    from geometry_msgs.msg import TwistStamped
+    environment, node = domain_node
+    statuses, commands = [], []
+    node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
+    node.create_subscription(TwistStamped, "cmd_vel", commands.append, 1000)
+    stamped = ("-p", "use_stamped:=true")
+    nodes = three_nodes(sim=stamped, walker=stamped)
+    assert spin_until(node, lambda: statuses and statuses[-1].collisions >= 2, timeout=60), nodes.learner.output()
+    assert len(commands) > 20 and all(c.header.stamp.sec or c.header.stamp.nanosec for c in commands)
+    assert nodes.stop() == [0, 0, 0]

@@ -146,12 +146,12 @@ def test_teleop_key_in_a_terminal_sends_one_action_per_key(domain_node):
                           timeout=20), tmux(socket, "capture-pane", "-p")
         vetoes.publish(SafetyVeto(step=1, veto=False, speed=2))       # the run's speed: forward goes at 2
         spin_until(node, lambda: False, timeout=0.5)
-        for key in ("Left", "Up", "d"):
+        for key in ("Left", "Up", "d", "3", "w"):
             tmux(socket, "send-keys", key)
             spin_until(node, lambda: False, timeout=0.3)
-        assert spin_until(node, lambda: len(sent) >= 3, timeout=5), tmux(socket, "capture-pane", "-p")
+        assert spin_until(node, lambda: len(sent) >= 4, timeout=5), tmux(socket, "capture-pane", "-p")
         assert [(t.linear.x, round(t.angular.z, 4)) for t in sent] == [
-            (0.0, round(math.pi / 4, 4)), (2.0, 0.0), (0.0, round(-math.pi / 4, 4))]
+            (0.0, round(math.pi / 4, 4)), (2.0, 0.0), (0.0, round(-math.pi / 4, 4)), (3.0, 0.0)]
         tmux(socket, "send-keys", "q")
         deadline = time.monotonic() + 15
         while "teleop_key exited" not in tmux(socket, "capture-pane", "-p") and time.monotonic() < deadline:
@@ -161,3 +161,25 @@ def test_teleop_key_in_a_terminal_sends_one_action_per_key(domain_node):
         assert "teleop_key exited 0" in screen and "Traceback" not in screen, screen
     finally:
         subprocess.run(["tmux", "-L", socket, "kill-server"], capture_output=True, timeout=10)
+
+
+def test_a_stamped_filter_takes_and_passes_twist_stamped(domain_node):
+    from geometry_msgs.msg import TwistStamped
+    environment, node = domain_node
+    commands = node.create_publisher(TwistStamped, "cmd_vel_in", 10)
+    passed = []
+    node.create_subscription(TwistStamped, "cmd_vel", passed.append, 10)
+    safety = NodeProcess("safety_filter", environment, "-p", "use_stamped:=true")
+    try:
+        assert spin_until(node, lambda: node.count_subscribers("cmd_vel_in") and node.count_publishers("cmd_vel"),
+                          timeout=20), safety.output()
+        turn = TwistStamped()
+        turn.header.frame_id = "base_link"
+        fill_twist(turn.twist, LEFT, 1.0)
+        for _ in range(20):                    # until the filter hears it: a turn passes at once
+            commands.publish(turn)
+            if spin_until(node, lambda: passed, timeout=0.5):
+                break
+        assert passed and passed[0].header.frame_id == "base_link" and passed[0].twist.angular.z > 0
+    finally:
+        assert safety.stop() == 0, safety.output()

@@ -16,18 +16,18 @@ import sys
 import time
 
 import numpy as np
-from geometry_msgs.msg import Twist
 from rclpy.node import Node
 from uav_collision_msgs.msg import LearnerStatus
 from uav_collision_msgs.srv import Reset
 
 from collision_learner.controller import CALL_RESET, WAIT_FOR_LEARNER, Send, Timer, Warn, WalkController
+from collision_learner.ros.commands import command_message
 from collision_learner.ros.publisher_watch import PublisherWatch
 from uav_collision_common.endpoints import client, publisher, steady_timer, subscription
 from uav_collision_common.parameters import declare, on_change
 from uav_collision_common.settings import Setting
 from uav_collision_common.node_runner import run_node
-from uav_grid_sim.ros.wire import CELL_SIZE, fill_twist, message_step
+from uav_grid_sim.ros.wire import CELL_SIZE, USE_STAMPED, message_step
 
 THROTTLE_SECONDS = 5.0
 SEED = Setting("seed", 0, "seed of the walk", low=0, high=2**31 - 1)
@@ -43,11 +43,11 @@ class RandomWalkNode(Node):
         """``cli_args``: this node's own ROS arguments, when it shares its process (``composition``)."""
         super().__init__("random_walk", cli_args=cli_args)
         seed = declare(self, SEED)
-        self.cell_size = declare(self, CELL_SIZE)
+        self.cell_size, self.stamped = declare(self, CELL_SIZE), declare(self, USE_STAMPED)
         self.veto_timeout, self.world_timeout = declare(self, VETO_TIMEOUT), declare(self, WORLD_TIMEOUT)
         self.learner_seen = False
         self._warned = {}               # when each kind of throttled warning was last logged
-        self.commands = publisher(self, "cmd_vel")
+        self.commands = publisher(self, "cmd_vel", stamped=self.stamped)
         subscription(self, "range", lambda reading: self._do(self.control.reading(message_step(reading))))
         subscription(self, "veto", lambda veto: self._do(self.control.veto(veto)))
         subscription(self, "collision", lambda collision: self._do(self.control.collision(collision.step)))
@@ -73,7 +73,8 @@ class RandomWalkNode(Node):
         """Carries out what the controller decided."""
         for effect in effects:
             if isinstance(effect, Send):
-                self.commands.publish(fill_twist(Twist(), effect.command, self.cell_size))
+                self.commands.publish(command_message(self, self.commands, effect.command, self.cell_size,
+                                                      self.stamped))
             elif isinstance(effect, Timer):
                 (self._watchdogs[effect.name].reset if effect.on else self._watchdogs[effect.name].cancel)()
             elif isinstance(effect, Warn):

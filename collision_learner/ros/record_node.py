@@ -18,6 +18,7 @@ from uav_collision_common.endpoints import available, steady_timer, subscription
 from uav_collision_common.parameters import declare
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.settings import Setting
+from uav_grid_sim.ros.wire import USE_STAMPED
 
 PATH = Setting("path", "", "folder of the rosbag2 MCAP bag to create; must not exist")
 FLUSH_SECONDS = 1.0       # a kill -9 loses at most this much of the run (salvage_bag copies the rest)
@@ -29,12 +30,12 @@ class RecordNode(Node):
         path = declare(self, PATH)
         if not path:
             raise ValueError("record: set path to the bag folder to create, e.g. -p path:=runs/run1")
-        uavs = declare(self, UAVS)
+        uavs, stamped = declare(self, UAVS), declare(self, USE_STAMPED)
         topics = [name for name in fleet_topics(uavs) if available(table_name(name))]
-        self.bag = BagWriter(path, topics)
+        self.bag = BagWriter(path, topics, stamped)
         for topic in topics:
             prefix, name = split_uav(topic)
-            subscription(self, name, self._writer_of(topic), catch_up=True, raw=True, uav=prefix)
+            subscription(self, name, self._writer_of(topic), catch_up=True, raw=True, uav=prefix, stamped=stamped)
         steady_timer(self, FLUSH_SECONDS, self.bag.flush)
         self.get_logger().info(f"recording {', '.join(topics)} to {path}")
 

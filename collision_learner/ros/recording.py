@@ -64,9 +64,10 @@ def recorded_name(topic: str):
 
 class BagWriter:
     """Writes serialized CDR messages of ``topics`` (names of the interface table, a fleet's under their UAV's
-    prefix, ``interface.fleet_topics``; the table's by default) to a new MCAP bag folder ``path``."""
+    prefix, ``interface.fleet_topics``; the table's by default) to a new MCAP bag folder ``path``; with
+    ``stamped``, the commands as TwistStamped."""
 
-    def __init__(self, path: Path, topics=tuple(TOPICS)):
+    def __init__(self, path: Path, topics=tuple(TOPICS), stamped: bool = False):
         self.path = Path(path)
         if self.path.exists():
             raise RecordingError(f"{self.path} exists already: give --record a new folder, bags are never overwritten")
@@ -76,7 +77,8 @@ class BagWriter:
             self._writer.open()
         except OSError as error:
             raise RecordingError(f"cannot create the bag {self.path}: {error.strerror}") from None
-        self._connections = {name: self._writer.add_connection(bag_topic(name), TOPICS[table_name(name)].type,
+        self._connections = {name: self._writer.add_connection(bag_topic(name),
+                                                               TOPICS[table_name(name)].type_for(stamped),
                                                                typestore=store) for name in topics}
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:

@@ -22,7 +22,7 @@ from uav_collision_common.endpoints import publisher, service, steady_timer, sub
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare, on_change
 from uav_collision_common.settings import Setting
-from uav_grid_sim.ros.wire import CELL_SIZE, CommandError, decode_twist, is_stop, message_step
+from uav_grid_sim.ros.wire import CELL_SIZE, USE_STAMPED, CommandError, decode_twist, is_stop, message_step, twist_of
 
 LOG_EVERY_SECONDS = 2.0
 TICK_SECONDS = 0.05
@@ -38,14 +38,14 @@ ACTIONS = {PASSED: SafetyFilterState.PASSED, HELD: SafetyFilterState.HELD, DROPP
 class SafetyFilterNode(Node):
     def __init__(self):
         super().__init__("safety_filter")
-        self.cell_size = declare(self, CELL_SIZE)
+        self.cell_size, self.stamped = declare(self, CELL_SIZE), declare(self, USE_STAMPED)
         self.watch = PublisherWatch(self)
         self.gate = SafetyGate(declare(self, FILTER_VETO_TIMEOUT), lambda: self.watch.obeyed("veto"),
                                self._not_obeyed)
         self.gate.monitor_only = declare(self, MONITOR_ONLY)
-        self.commands = publisher(self, "cmd_vel")
+        self.commands = publisher(self, "cmd_vel", stamped=self.stamped)
         self.state_publisher = publisher(self, "safety_filter/state")
-        subscription(self, "cmd_vel_in", self._on_command)
+        subscription(self, "cmd_vel_in", self._on_command, stamped=self.stamped)
         subscription(self, "range", lambda reading: self.gate.reading(message_step(reading), time.monotonic()))
         subscription(self, "veto", lambda veto: self._carry_out(self.gate.answer(veto, time.monotonic())))
         subscription(self, "map", self._on_map, catch_up=True)
@@ -73,18 +73,20 @@ class SafetyFilterNode(Node):
                                       f"m: using the map's")
             self.cell_size = resolution
 
-    def _on_command(self, twist) -> None:
+    def _on_command(self, message) -> None:
+        """The message is passed on as it came (the same type on both sides)."""
+        twist = twist_of(message, self.stamped)
         linear, angular = (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y,
                                                                              twist.angular.z)
         if is_stop(linear, angular):
-            self._carry_out(self.gate.stop(twist))
+            self._carry_out(self.gate.stop(message))
             return
         try:
             command = decode_twist(linear, angular, self.cell_size)
             action, speed, error = command.action, command.speed, ""
         except CommandError as refused:
             action, speed, error = None, None, str(refused)
-        self._carry_out(self.gate.command(twist, action, speed, error, time.monotonic()))
+        self._carry_out(self.gate.command(message, action, speed, error, time.monotonic()))
 
     def _carry_out(self, verdicts: list) -> None:
         for verdict in verdicts:

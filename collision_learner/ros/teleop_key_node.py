@@ -2,8 +2,9 @@
 turtle_teleop_key. Publishes ``cmd_vel_in`` so that ``safety_filter`` passes it on to ``cmd_vel`` unless the
 learner vetoes the forward move (drive without the filter: ``-r cmd_vel_in:=cmd_vel``).
 
-Keys: left arrow or a: turn left; right arrow or d: turn right; up arrow or w: forward at the run's speed (the
-speed of the learner's latest veto, 1 before any); r: reset the world; q: quit.
+Keys: left arrow or a: turn left; right arrow or d: turn right; up arrow or w: forward; 1, 2, 3: forward moves go
+at that speed from now on (until one is pressed, at the run's speed: the speed of the learner's latest veto, 1
+before any); r: reset the world; q: quit.
 """
 
 import os
@@ -14,19 +15,20 @@ import termios
 import threading
 import tty
 
-from geometry_msgs.msg import Twist
 from rclpy.node import Node
 from uav_collision_msgs.srv import Reset
 
+from collision_learner.ros.commands import command_message
 from uav_grid_sim.motion import Action
 from uav_collision_common.endpoints import client, publisher, subscription
 from uav_collision_common.parameters import declare
 from uav_collision_common.node_runner import run_node
-from uav_grid_sim.ros.wire import CELL_SIZE, Command, fill_twist
+from uav_grid_sim.ros.wire import CELL_SIZE, USE_STAMPED, Command
 
 KEYS = {"\x1b[D": "left", "a": "left", "\x1b[C": "right", "d": "right", "\x1b[A": "forward", "w": "forward",
-        "r": "reset", "q": "quit"}
-HELP = "teleop_key: arrows (or a, w, d) turn left, go forward, turn right; r resets the world; q quits"
+        "r": "reset", "q": "quit", "1": 1, "2": 2, "3": 3}
+HELP = "teleop_key: arrows (or a, w, d) turn left, go forward, turn right; 1, 2, 3 set the speed; r resets the " \
+       "world; q quits"
 
 
 class TeleopKeyNode(Node):
@@ -34,9 +36,9 @@ class TeleopKeyNode(Node):
         super().__init__("teleop_key")
         if not os.isatty(sys.stdin.fileno()):
             raise ValueError("teleop_key reads the keyboard: run it in a terminal (ros2 run, not ros2 launch)")
-        self.cell_size = declare(self, CELL_SIZE)
-        self.speed = 1
-        self.commands = publisher(self, "cmd_vel_in")
+        self.cell_size, self.stamped = declare(self, CELL_SIZE), declare(self, USE_STAMPED)
+        self.speed, self.chosen = 1, False       # chosen: a number key set the speed; else the run's
+        self.commands = publisher(self, "cmd_vel_in", stamped=self.stamped)
         self.reset_client = client(self, "reset")
         subscription(self, "veto", self._on_veto)
         self._terminal = termios.tcgetattr(sys.stdin.fileno())
@@ -47,7 +49,8 @@ class TeleopKeyNode(Node):
         self._reader.start()
 
     def _on_veto(self, veto) -> None:
-        self.speed = veto.speed or self.speed
+        if not self.chosen:
+            self.speed = veto.speed or self.speed
 
     def _read_keys(self) -> None:
         """The keyboard thread: publishing and calling a service are thread-safe in rclpy."""
@@ -61,13 +64,16 @@ class TeleopKeyNode(Node):
     def act(self, what) -> None:
         if what == "quit":
             os.kill(os.getpid(), signal.SIGINT)      # the node stops as on Ctrl-C
+        elif what in (1, 2, 3):
+            self.speed, self.chosen = what, True
+            print(f"speed {what}", flush=True)
         elif what == "reset":
             self.reset_client.call_async(Reset.Request())
             print("reset", flush=True)
         elif what is not None:
             command = {"left": Command(Action.ROTATE_LEFT), "right": Command(Action.ROTATE_RIGHT),
                        "forward": Command(Action.FORWARD, self.speed)}[what]
-            self.commands.publish(fill_twist(Twist(), command, self.cell_size))
+            self.commands.publish(command_message(self, self.commands, command, self.cell_size, self.stamped))
             print(what if what != "forward" else f"forward at speed {self.speed}", flush=True)
 
     def destroy_node(self) -> None:

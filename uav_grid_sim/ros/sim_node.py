@@ -25,8 +25,8 @@ from uav_collision_common.parameters import declare, declare_config, on_change
 from uav_collision_common.settings import Setting
 from uav_grid_sim.grid import MapSpec
 from uav_grid_sim.motion import Action
-from uav_grid_sim.ros.wire import (CELL_SIZE, CommandError, decode_twist, is_stop, range_limits, range_metres,
-                                   step_motion, step_stamp)
+from uav_grid_sim.ros.wire import (CELL_SIZE, USE_STAMPED, CommandError, decode_twist, is_stop, range_limits,
+                                   range_metres, step_motion, step_stamp, twist_of)
 from uav_grid_sim.sensor import MAX_RANGE
 from uav_grid_sim.world import World
 
@@ -50,7 +50,7 @@ class GridSimNode(Node):
         super().__init__("grid_sim", cli_args=cli_args)
         seed = declare(self, SEED)
         grid = declare_config(self, MapSpec).build(seed)
-        self.cell_size = declare(self, CELL_SIZE)
+        self.cell_size, self.stamped = declare(self, CELL_SIZE), declare(self, USE_STAMPED)
         prefix = declare(self, FRAME_PREFIX)
         step_rate = declare(self, STEP_RATE)
         self.world = World(grid, declare(self, MAX_RANGE), declare(self, SPEED))
@@ -66,7 +66,7 @@ class GridSimNode(Node):
         self.map_publisher = publisher(self, "map")
         self.clock_publisher = publisher(self, "/clock")
         self.tf_publisher = publisher(self, "/tf") if available("/tf") else None
-        subscription(self, "cmd_vel", self._on_command)
+        subscription(self, "cmd_vel", self._on_command, stamped=self.stamped)
         service(self, "reset", self._on_reset)
         self._set_step_rate(step_rate)
         on_change(self, {SPEED: self.world.set_speed, STEP_RATE: self._set_step_rate})
@@ -94,7 +94,8 @@ class GridSimNode(Node):
             command, self._pending = self._pending, None
             self._apply(command)
 
-    def _on_command(self, twist) -> None:
+    def _on_command(self, message) -> None:
+        twist = twist_of(message, self.stamped)
         linear, angular = (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y,
                                                                              twist.angular.z)
         if is_stop(linear, angular):          # the latest command wins: a stop cancels one waiting for a tick

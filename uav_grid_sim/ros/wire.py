@@ -26,6 +26,9 @@ TOLERANCE = 1e-6
 STEP_PERIOD_NS = 100_000_000
 STEP_SECONDS = STEP_PERIOD_NS / 1e9
 
+USE_STAMPED = Setting("use_stamped", False, "cmd_vel and cmd_vel_in carry geometry_msgs/TwistStamped (as "
+                      "ros2_control's diff_drive_controller takes in Jazzy; twist_mux's and Nav2's name) instead "
+                      "of Twist")
 CELL_SIZE = Setting("cell_size", 1.0, "metres per cell: grid_sim's, and every node that reads or sends its messages "
                     "must use the same", low=0.001, high=1000.0)
 
@@ -88,6 +91,18 @@ def fill_twist(twist, command: Command, cell_size: float):
     (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y, twist.angular.z) = \
         encode_twist(command, cell_size)
     return twist
+
+
+def twist_of(message, stamped: bool):
+    """The Twist inside a command message (a TwistStamped's ``twist`` with ``stamped``)."""
+    return message.twist if stamped else message
+
+
+def fill_command(message, command: Command, cell_size: float, stamped: bool):
+    """Writes the command into a Twist, or into a TwistStamped's twist with ``stamped`` (its header is the
+    sender's to stamp); returns the message."""
+    fill_twist(twist_of(message, stamped), command, cell_size)
+    return message
 
 
 def message_step(message) -> int:

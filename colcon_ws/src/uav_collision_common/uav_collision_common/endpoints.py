@@ -34,16 +34,18 @@ def available(name: str) -> bool:
     return package not in OPTIONAL_PACKAGES or importlib.util.find_spec(package) is not None
 
 
-def publisher(node, name: str, uav: str = ""):
-    """The publisher of topic ``name`` with the table's type and QoS; a private topic under the node's name.
-    ``uav``: the prefix of one UAV's topics in a fleet, e.g. ``uav1/`` (``interface.uav_prefix``)."""
+def publisher(node, name: str, uav: str = "", stamped: bool = False):
+    """The publisher of topic ``name`` with the table's type (its stamped one with ``stamped``) and QoS; a private
+    topic under the node's name. ``uav``: the prefix of one UAV's topics in a fleet, e.g. ``uav1/``
+    (``interface.uav_prefix``)."""
     topic = TOPICS[name]
     qos = latched_qos(topic.latched) if topic.latched else topic.depth
-    return node.create_publisher(interface_class(topic.type), own_name(name) if topic.private else uav + name, qos)
+    where = own_name(name) if topic.private else uav + name
+    return node.create_publisher(interface_class(topic.type_for(stamped)), where, qos)
 
 
 def subscription(node, name: str, callback, *, best_effort: bool = False, catch_up: bool = False, raw: bool = False,
-                 uav: str = ""):
+                 uav: str = "", stamped: bool = False):
     """A subscription to topic ``name`` (of the UAV with prefix ``uav``): reliable at the table's depth;
     ``catch_up`` also takes what a latched topic published before it matched (only from a latched publisher),
     ``best_effort`` takes best-effort publishers too. ``raw``: the callback gets the serialized bytes."""
@@ -54,7 +56,7 @@ def subscription(node, name: str, callback, *, best_effort: bool = False, catch_
         qos = latched_qos(topic.latched)
     else:
         qos = topic.depth
-    return node.create_subscription(interface_class(topic.type), uav + name, callback, qos, raw=raw)
+    return node.create_subscription(interface_class(topic.type_for(stamped)), uav + name, callback, qos, raw=raw)
 
 
 def service(node, name: str, callback):

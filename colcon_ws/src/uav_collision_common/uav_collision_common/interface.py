@@ -25,10 +25,14 @@ class Topic:
     latched: int = 0             # > 0: transient local, a late subscriber gets the last this many messages
     private: bool = False        # "<node>/<topic>": the publisher's own name, ~/<topic>, so renaming it moves it
     what: str = ""
+    stamped: str = ""            # the type with a header, for nodes whose use_stamped is true
 
     @property
     def depth(self) -> int:
         return self.latched or BACKLOG
+
+    def type_for(self, stamped: bool) -> str:
+        return self.stamped if stamped and self.stamped else self.type
 
 
 @dataclass(frozen=True)
@@ -76,6 +80,7 @@ def own_name(name: str) -> str:
 
 
 WATCHERS = ("rerun_viz", "record")
+STAMPED_TWIST = "geometry_msgs/msg/TwistStamped"
 
 TOPICS = {topic.name: topic for topic in (
     Topic("map", "nav_msgs/msg/OccupancyGrid", ("grid_sim",), ("safety_filter", *WATCHERS), latched=1,
@@ -93,9 +98,9 @@ TOPICS = {topic.name: topic for topic in (
           ("random_walk", *WATCHERS, "stack"), latched=10, private=True,
           what="phase, counts and test-set metrics"),
     Topic("cmd_vel", "geometry_msgs/msg/Twist", ("random_walk", "safety_filter"), ("grid_sim", "record"),
-          what="one discrete action per message"),
+          what="one discrete action per message", stamped=STAMPED_TWIST),
     Topic("cmd_vel_in", "geometry_msgs/msg/Twist", ("teleop_key",), ("safety_filter", "record"),
-          what="any controller's commands, for the safety filter to pass or drop"),
+          what="any controller's commands, for the safety filter to pass or drop", stamped=STAMPED_TWIST),
     Topic("safety_filter/state", f"{INTERFACES}/msg/SafetyFilterState", ("safety_filter",), ("record",),
           private=True, what="what the filter did with the last command, and why"),
     Topic("/clock", "rosgraph_msgs/msg/Clock", ("grid_sim",), (),

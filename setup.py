@@ -22,7 +22,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "experiment = collision_learner.experiment:main",
+            "experiment = collision_learner.entry:experiment",
             "grid_sim = uav_grid_sim.ros.entry:grid_sim",
             "learner = collision_learner.ros.entry:learner",
             "random_walk = collision_learner.ros.entry:random_walk",

@@ -58,7 +58,7 @@ def test_the_world_and_its_ros_adapter_never_import_the_learning():
 def test_the_entry_points_catch_ctrl_c_before_anything_heavy_loads():
     """A node the stack stops while it still imports must see the signal caught, not a KeyboardInterrupt
     raised inside numpy's import: the entry modules and their packages import nothing heavy."""
-    run = import_with_blocked(["uav_grid_sim.ros.entry", "collision_learner.ros.entry"],
+    run = import_with_blocked(["uav_grid_sim.ros.entry", "collision_learner.ros.entry", "collision_learner.entry"],
                               ("numpy", "torch", *ROS_MODULES))
     assert run.returncode == 0, run.stderr
 

@@ -21,7 +21,8 @@ NODE_PLACES = {"grid_sim": (130, 250), "learner": (480, 90), "random_walk": (830
                "rerun_viz": (330, 540), "record": (570, 540), "stack": (830, 60),
                "safety_filter": (830, 420), "teleop_key": (830, 560)}
 # Where the boxes that link a node to nobody in the stack (its /clock, a service only users call) sit.
-LONELY = {"grid_sim": (0, -150), "learner": (-190, -45), "safety_filter": (-230, 40)}
+LONELY = {"grid_sim": (0, -150), "learner": (-190, -45), "safety_filter": (-150, -95)}
+EVERY_NODE = {"/diagnostics"}      # drawn as a box of its own: an arrow from each node would hide the rest
 NODE_SIZE, TOPIC_SIZE = (130, 40), (150, 24)
 SPREAD = 30                   # pixels between topics that link the same two nodes
 COLOURS = {"node": "#dbe8f7", "edge": "#333333", "watch": "#9aa5b1", "service": "#7a4fa0"}
@@ -79,7 +80,7 @@ def box(centre, size, text: str, fill: str, stroke: str, dashed: bool = False, b
 def edges(places: dict) -> list:
     """Publisher -> topic -> subscriber arrows (grey to a watcher), client -> service -> server dashed ones."""
     drawn = []
-    for topic in TOPICS.values():
+    for topic in (topic for topic in TOPICS.values() if topic.name not in EVERY_NODE):
         here = places[topic.name]
         drawn += [line(NODE_PLACES[publisher], NODE_SIZE, here, TOPIC_SIZE, COLOURS["edge"])
                   for publisher in topic.publishers]
@@ -107,7 +108,8 @@ def svg() -> str:
     parts += ['</defs>', f'<rect width="{WIDTH}" height="{HEIGHT}" fill="white"/>']
     parts += edges(places)
     for topic in TOPICS.values():
-        parts.append(box(places[topic.name], TOPIC_SIZE, topic.name, "white", COLOURS["edge"]))
+        label = f"{topic.name} (every node)" if topic.name in EVERY_NODE else topic.name
+        parts.append(box(places[topic.name], TOPIC_SIZE, label, "white", COLOURS["edge"]))
     for service in SERVICES.values():
         parts.append(box(places[service.name], TOPIC_SIZE, f"{service.name} (srv)", "#f4eefa", COLOURS["service"],
                          dashed=True))

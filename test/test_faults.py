@@ -269,3 +269,30 @@ def test_with_use_stamped_the_commands_are_twist_stamped_end_to_end(domain_node,
     assert spin_until(node, lambda: statuses and statuses[-1].collisions >= 2, timeout=60), nodes.learner.output()
     assert len(commands) > 20 and all(c.header.stamp.sec or c.header.stamp.nanosec for c in commands)
     assert nodes.stop() == [0, 0, 0]
+
+
+def test_every_node_reports_its_state_on_diagnostics(domain_node, three_nodes):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    environment, node = domain_node
+    latest = {}
+    node.create_subscription(DiagnosticArray, "/diagnostics",
+                             lambda array: latest.update({status.name: status for status in array.status}), 100)
+    nodes = three_nodes()
+    safety = NodeProcess("safety_filter", environment)
+    try:
+        def learnt() -> bool:
+            values = {v.key: v.value for v in latest["/learner"].values} if "/learner" in latest else {}
+            return values.get("collisions learnt", "0") not in ("0", "1") and "/safety_filter" in latest
+
+        assert spin_until(node, learnt, timeout=60), latest
+        values = {name: {v.key: v.value for v in status.values} for name, status in latest.items()}
+        assert {"/grid_sim", "/learner", "/random_walk", "/safety_filter"} <= set(latest)
+        assert int(values["/grid_sim"]["collisions"]) >= 2 and values["/grid_sim"]["step_rate"] == "lockstep"
+        assert values["/learner"]["phase"] in ("training", "gathering") and "accuracy" in values["/learner"]
+        assert values["/random_walk"]["vetoes obeyed"] == "True"
+        assert latest["/safety_filter"].message == "filtering" and int(values["/safety_filter"]["latest reading"]) > 0
+        nodes.walker.stop()            # the world stops stepping: the filter's reading goes stale, and it says so
+        assert spin_until(node, lambda: "stale" in latest["/safety_filter"].message, timeout=10), latest
+        assert latest["/safety_filter"].level == DiagnosticStatus.WARN
+    finally:
+        assert safety.stop() == 0 and nodes.stop() == [0, 0, 0]

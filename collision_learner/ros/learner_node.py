@@ -31,6 +31,7 @@ from collision_learner.run_settings import CHECKPOINT_DIR, FRESH, ITERATIONS, SE
 from collision_learner.rounds import Rounds
 from collision_learner.training import TrainingConfig
 from uav_grid_sim.motion import SPEEDS, Pose
+from uav_collision_common.diagnostics import ERROR, OK, report_diagnostics
 from uav_collision_common.endpoints import client, publisher, service, steady_timer, subscription
 from uav_collision_common.parameters import declare, declare_config, on_change
 from uav_collision_common.node_runner import request_stop, run_node
@@ -120,6 +121,7 @@ class LearnerNode(Node):
         service(self, "learner/save", self._on_save)
         steady_timer(self, 0.1, self._on_tick)
         steady_timer(self, 0.5, self.publish_status)
+        report_diagnostics(self, self._diagnostics)
         on_change(self, {THRESHOLD: self._set_threshold, ITERATIONS: self._set_iterations})
         self.publish_status()
         if resumed:      # the runs it left may have ended in collisions that nobody will reset now
@@ -132,6 +134,20 @@ class LearnerNode(Node):
 
     def _set_iterations(self, iterations: int) -> None:
         self.iterations = iterations
+
+    def _diagnostics(self) -> tuple:
+        core = self.core
+        with self._lock:
+            report, metrics = core.last_report, core.metrics
+            values = {"phase": "training" if self._training else "gathering", "iteration": core.iteration,
+                      "collisions learnt": core.collisions, "safe events": core.memory.safe_count,
+                      "collision events": core.memory.collision_count,
+                      "last loss": f"{report.loss:.4f}" if report else "none yet",
+                      "accuracy": f"{100 * metrics.accuracy:.2f}%" if metrics else "none yet",
+                      "misclassified": metrics.misclassified if metrics else "none yet"}
+        if getattr(self, "exit_code", 0):
+            return ERROR, "stopping: the checkpoint cannot be written", values
+        return OK, "finished its iterations" if self._finished() else values["phase"], values
 
     def _resume(self, fresh: bool) -> bool:
         """Before any ROS entity exists: a checkpoint that cannot be read stops the node, never half-loaded."""

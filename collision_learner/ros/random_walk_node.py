@@ -23,6 +23,7 @@ from uav_collision_msgs.srv import Reset
 from collision_learner.controller import CALL_RESET, WAIT_FOR_LEARNER, Send, Timer, Warn, WalkController
 from collision_learner.ros.commands import command_message
 from collision_learner.ros.publisher_watch import PublisherWatch
+from uav_collision_common.diagnostics import OK, WARN, report_diagnostics
 from uav_collision_common.endpoints import client, publisher, steady_timer, subscription
 from uav_collision_common.parameters import declare, on_change
 from uav_collision_common.settings import Setting
@@ -60,6 +61,15 @@ class RandomWalkNode(Node):
         on_change(self, {VETO_TIMEOUT: self._set_veto_timeout, WORLD_TIMEOUT: self._set_world_timeout})
         self.watch = PublisherWatch(self, also=("collision",))
         self.control = WalkController(np.random.default_rng(seed), lambda: self.watch.obeyed("veto"))
+        report_diagnostics(self, self._diagnostics)
+
+    def _diagnostics(self) -> tuple:
+        control = self.control
+        values = {"acted on step": control.acted_step, "turns left": control.turns_left,
+                  "waiting for the learner's reset": control.awaiting_reset, "vetoes obeyed": self.watch.obeyed("veto")}
+        if not values["vetoes obeyed"]:
+            return WARN, f"forward forbidden: vetoes do not come from {self.watch.learner} alone", values
+        return OK, "waiting for the learner's reset" if control.awaiting_reset else "walking", values
 
     def _set_veto_timeout(self, seconds: float) -> None:
         self.veto_timeout = seconds

@@ -14,6 +14,7 @@ from rclpy.node import Node
 
 from collision_learner.ros.recording import BagWriter
 from uav_collision_common.interface import UAVS, fleet_topics, split_uav, table_name
+from uav_collision_common.diagnostics import OK, report_diagnostics
 from uav_collision_common.endpoints import available, steady_timer, subscription
 from uav_collision_common.parameters import declare
 from uav_collision_common.node_runner import run_node
@@ -37,6 +38,7 @@ class RecordNode(Node):
             prefix, name = split_uav(topic)
             subscription(self, name, self._writer_of(topic), catch_up=True, raw=True, uav=prefix, stamped=stamped)
         steady_timer(self, FLUSH_SECONDS, self.bag.flush)
+        report_diagnostics(self, lambda: (OK, f"recording to {path}", {"topics": len(topics)}))
         self.get_logger().info(f"recording {', '.join(topics)} to {path}")
 
     def _writer_of(self, topic: str):

@@ -21,6 +21,7 @@ from collision_learner.rerun_sink import SINK_SETTINGS, RerunSink
 from collision_learner.rerun_view import RunView
 from uav_grid_sim.motion import Pose
 from uav_collision_common.interface import UAVS, uav_prefix
+from uav_collision_common.diagnostics import OK, report_diagnostics
 from uav_collision_common.endpoints import subscription
 from uav_collision_common.parameters import declare
 from uav_collision_common.node_runner import run_node
@@ -103,6 +104,8 @@ class RerunVizNode(Node):
         self._started = self._learnt = 0          # collision counts of the phases logged as started / done
         # transient local, like the learner's publisher, to get the statuses published before it matched
         subscription(self, "learner/status", self._on_status, catch_up=True)
+        report_diagnostics(self, lambda: (OK, f"logging to {sink}", {
+            "steps seen": sum(track.steps_seen for track in self.tracks), "phases logged": self._learnt}))
 
     def _on_status(self, status) -> None:
         """The fleet's learning, logged once, at UAV 0's latest step."""

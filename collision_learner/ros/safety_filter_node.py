@@ -18,6 +18,7 @@ from uav_collision_msgs.msg import SafetyFilterState
 
 from collision_learner.ros.publisher_watch import PublisherWatch
 from collision_learner.safety_gate import DROPPED, HELD, PASSED, WOULD_DROP, SafetyGate
+from uav_collision_common.diagnostics import OK, WARN, report_diagnostics
 from uav_collision_common.endpoints import publisher, service, steady_timer, subscription
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare, on_change
@@ -52,6 +53,19 @@ class SafetyFilterNode(Node):
         service(self, "safety_filter/enable", self._on_enable)
         steady_timer(self, TICK_SECONDS, lambda: self._carry_out(self.gate.tick(time.monotonic())))
         on_change(self, {FILTER_VETO_TIMEOUT: self._set_veto_timeout, MONITOR_ONLY: self._set_monitor_only})
+        report_diagnostics(self, self._diagnostics)
+
+    def _diagnostics(self) -> tuple:
+        gate = self.gate
+        age = None if gate.reading_time is None else time.monotonic() - gate.reading_time
+        values = {"passed": gate.passed, "dropped": gate.dropped, "enabled": gate.enabled,
+                  "monitor only": gate.monitor_only, "latest reading": gate.latest_step,
+                  "reading age (s)": "none yet" if age is None else f"{age:.2f}", "cell size (m)": self.cell_size}
+        if not gate.enabled or gate.monitor_only:
+            return WARN, "not filtering: " + ("disabled" if not gate.enabled else "monitor only"), values
+        if age is None or age > gate.veto_timeout:
+            return WARN, "stale: no fresh reading, forward moves are dropped", values
+        return OK, "filtering", values
 
     def _set_veto_timeout(self, seconds: float) -> None:
         self.gate.veto_timeout = seconds

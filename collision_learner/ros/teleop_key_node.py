@@ -20,6 +20,7 @@ from uav_collision_msgs.srv import Reset
 
 from collision_learner.ros.commands import command_message
 from uav_grid_sim.motion import Action
+from uav_collision_common.diagnostics import OK, report_diagnostics
 from uav_collision_common.endpoints import client, publisher, subscription
 from uav_collision_common.parameters import declare
 from uav_collision_common.node_runner import run_node
@@ -44,6 +45,8 @@ class TeleopKeyNode(Node):
         self._terminal = termios.tcgetattr(sys.stdin.fileno())
         self._done = threading.Event()
         self._reader = threading.Thread(target=self._read_keys, daemon=True)
+        report_diagnostics(self, lambda: (OK, "reading the keyboard", {
+            "speed": self.speed, "speed chosen by a key": self.chosen}))
         print(HELP, flush=True)
         tty.setcbreak(sys.stdin.fileno())
         self._reader.start()

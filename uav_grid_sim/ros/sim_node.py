@@ -19,6 +19,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Range
 from uav_collision_msgs.msg import CollisionEvent
 
+from uav_collision_common.diagnostics import OK, report_diagnostics
 from uav_collision_common.endpoints import available, publisher, service, steady_timer, subscription
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare, declare_config, on_change
@@ -59,6 +60,7 @@ class GridSimNode(Node):
         self._motion = (0.0, 0.0)        # of the last step, for odometry
         self._pending = None
         self._tick_timer = None
+        self.collisions, self.step_rate = 0, step_rate
 
         self.range_publisher = publisher(self, "range")
         self.odom_publisher = publisher(self, "odom")
@@ -70,6 +72,7 @@ class GridSimNode(Node):
         service(self, "reset", self._on_reset)
         self._set_step_rate(step_rate)
         on_change(self, {SPEED: self.world.set_speed, STEP_RATE: self._set_step_rate})
+        report_diagnostics(self, self._diagnostics)
         self.map_publisher.publish(self._map_message())
         if self.tf_publisher is not None:
             self.tf_static_publisher = publisher(self, "/tf_static")     # kept: it serves late subscribers
@@ -78,7 +81,15 @@ class GridSimNode(Node):
         self.get_logger().info(f"{grid.width} x {grid.height} map, start {grid.start}, "
                                f"{'lockstep' if step_rate == 0 else f'{step_rate} steps/s'}")
 
+    def _diagnostics(self) -> tuple:
+        pose = self.world.pose
+        state = "waiting for a reset after a collision" if self.world.crashed else "stepping"
+        return OK, state, {"step": self.step, "collisions": self.collisions, "speed": self.world.speed,
+                           "step_rate": self.step_rate or "lockstep", "pose": f"{pose.x}, {pose.y}, {pose.heading}",
+                           "map": f"{self.world.grid.width} x {self.world.grid.height}"}
+
     def _set_step_rate(self, rate: float) -> None:
+        self.step_rate = rate
         if self._tick_timer is not None:
             self.destroy_timer(self._tick_timer)
             self._tick_timer = None
@@ -132,6 +143,7 @@ class GridSimNode(Node):
         result = self.world.step(command.action)
         self.step += 1
         if result.collided:
+            self.collisions += 1
             event = CollisionEvent(step=self.step, x=result.pose.x, y=result.pose.y,
                                    heading=result.pose.heading, speed=self.world.speed)
             event.header.stamp.sec, event.header.stamp.nanosec = step_stamp(self.step)

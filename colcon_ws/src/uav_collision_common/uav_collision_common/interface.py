@@ -81,6 +81,7 @@ def own_name(name: str) -> str:
 
 WATCHERS = ("rerun_viz", "record")
 STAMPED_TWIST = "geometry_msgs/msg/TwistStamped"
+DIAGNOSED = ("grid_sim", "learner", "random_walk", "safety_filter", "rerun_viz", "record", "teleop_key")
 
 TOPICS = {topic.name: topic for topic in (
     Topic("map", "nav_msgs/msg/OccupancyGrid", ("grid_sim",), ("safety_filter", *WATCHERS), latched=1,
@@ -108,6 +109,8 @@ TOPICS = {topic.name: topic for topic in (
     Topic("/tf", "tf2_msgs/msg/TFMessage", ("grid_sim",), (), what="odom -> base_link at every step"),
     Topic("/tf_static", "tf2_msgs/msg/TFMessage", ("grid_sim",), (), latched=1,
           what="map -> odom and base_link -> range_sensor"),
+    Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DIAGNOSED, (),
+          what="each node's state once a second, for rqt_robot_monitor and diagnostic_aggregator"),
 )}
 # Published only where their message package is installed (a full ROS install; the ../shared/ros2cli bundle).
 OPTIONAL_PACKAGES = ("tf2_msgs",)

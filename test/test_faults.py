@@ -296,3 +296,22 @@ def test_every_node_reports_its_state_on_diagnostics(domain_node, three_nodes):
         assert latest["/safety_filter"].level == DiagnosticStatus.WARN
     finally:
         assert safety.stop() == 0 and nodes.stop() == [0, 0, 0]
+
+
+def test_a_second_node_of_the_same_name_refuses_to_start_and_the_first_says_so(tmp_path, domain_node):
+    """A second learner on the domain silently stalled learning: 44 collisions learnt per 10 s fell to 0."""
+    environment, node = domain_node
+    first = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'one'}")
+    try:
+        assert spin_until(node, lambda: ("learner", "/") in node.get_node_names_and_namespaces(), timeout=20)
+        spin_until(node, lambda: False, timeout=3.5)          # the first is past its own start-up check
+        impostor = rclpy.create_node("learner")               # one that stays: the first says so
+        first.wait_for_output("a second node named /learner is on ROS domain", timeout=10)
+        impostor.destroy_node()
+        second = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'two'}")
+        assert second.wait(timeout=30) == 2, second.output()
+        assert "another node named /learner is already on ROS domain" in second.output(), second.output()
+        assert "Traceback" not in second.output()
+        assert first.process.poll() is None
+    finally:
+        assert first.stop() == 0, first.output()

@@ -11,6 +11,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from uav_collision_common.duplicates import refuse_duplicates
 from uav_collision_common.stop_signals import STOP, catch_stop_signals
 
 WAIT_SLICE_SECONDS = 1.0
@@ -33,6 +34,13 @@ def rcl_reason(error: RCLError) -> str:
     return str(error).split(", at /")[0]
 
 
+def refuse(node, name: str, message: str) -> None:
+    """Stops the node as a bad parameter would: one line, exit code 2."""
+    print(f"{name}: {message}", file=sys.stderr)
+    node.exit_code = 2
+    request_stop()
+
+
 def run_node(name: str, make_node, args=None) -> int:
     """Spin the node ``make_node()`` builds; a bad parameter or map is one line on stderr and exit code 2, and a
     node that stops itself for a fault sets ``exit_code``.
@@ -53,6 +61,7 @@ def run_node(name: str, make_node, args=None) -> int:
         print(f"{name}: {rcl_reason(error) if isinstance(error, RCLError) else error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    refuse_duplicates(node, lambda message: refuse(node, name, message))
     executor = EventsExecutor()
     executor.add_node(node)
     try:

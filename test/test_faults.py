@@ -315,3 +315,14 @@ def test_a_second_node_of_the_same_name_refuses_to_start_and_the_first_says_so(t
         assert first.process.poll() is None
     finally:
         assert first.stop() == 0, first.output()
+
+
+def test_a_second_simulator_publishing_readings_is_named_by_the_learner(tmp_path, domain_node):
+    environment, node = domain_node
+    sim = NodeProcess("grid_sim", environment)
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path}")
+    try:
+        node.create_publisher(Range, "range", 10)             # this test's node as a second simulator
+        learner.wait_for_output("2 nodes publish /range: /grid_sim, /test_probe", timeout=20)
+    finally:
+        assert learner.stop() == 0 and sim.stop() == 0

@@ -54,9 +54,19 @@ class UavLink:
         self.veto_publisher = publisher(node, "veto", prefix)
         subscription(node, "odom", self._on_odom, best_effort=True, uav=prefix)
         subscription(node, "range", self._on_range, best_effort=True, uav=prefix)
+        self.range_topic = prefix + "range"
         subscription(node, "collision", lambda collision: node.deliver(self, collision), uav=prefix)
         self.reset_client = client(node, "reset", prefix)
         self._reset_wanted, self._reset_sent = False, None      # sent: monotonic time, None if not yet
+
+    def check_senders(self) -> None:
+        """Readings from two simulators in the same topics would be glued into nonsense events: say so."""
+        topic = self.node.resolve_topic_name(self.range_topic)
+        senders = sorted(f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+                         for info in self.node.get_publishers_info_by_topic(topic))
+        if len(senders) > 1:
+            self.node.get_logger().error(f"{len(senders)} nodes publish {topic}: {', '.join(senders)}; one simulator "
+                                         f"a UAV, or its readings and steps mix", throttle_duration_sec=10.0)
 
     def _on_odom(self, odom) -> None:
         self._take(self._halves.add(message_step(odom), odometry=odom))
@@ -122,6 +132,7 @@ class LearnerNode(Node):
         steady_timer(self, 0.1, self._on_tick)
         steady_timer(self, 0.5, self.publish_status)
         report_diagnostics(self, self._diagnostics)
+        steady_timer(self, 1.0, lambda: [link.check_senders() for link in self.links])
         on_change(self, {THRESHOLD: self._set_threshold, ITERATIONS: self._set_iterations})
         self.publish_status()
         if resumed:      # the runs it left may have ended in collisions that nobody will reset now

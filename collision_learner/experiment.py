@@ -180,7 +180,16 @@ def run_trials(specs: list, jobs: int, on_trial_done=lambda trials: None, show_p
                 on_trial_done(finished)
             return finished
         context = multiprocessing.get_context("spawn")
-        with context.Manager() as manager, context.Pool(min(jobs, len(specs))) as pool:
+        # The manager and the workers start with SIGINT ignored, which they keep across exec (a blocked one they
+        # would not), so a terminal's Ctrl-C, which reaches the whole process group, never breaks their start-up
+        # into tracebacks and broken pipes; this process ends them when it is interrupted. The price: a Ctrl-C in
+        # the second or so they take to start is not seen, and has to be pressed again.
+        interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            manager, pool = context.Manager(), context.Pool(min(jobs, len(specs)))
+        finally:
+            signal.signal(signal.SIGINT, interrupt)
+        with manager, pool:
             progress = manager.Queue()
             pending = [pool.apply_async(run_trial, (spec, progress)) for spec in specs]
             while pending:

@@ -40,11 +40,12 @@ class SafetyGate:
         self.passed = self.dropped = 0
 
     def reading(self, step: int, now: float) -> list:
-        """A reading: a new step is what a held command waits for (its veto still to come)."""
+        """A reading: a new step is what a held command waits for (a turn goes on it; a forward move waits for
+        its veto)."""
         if step != self.latest_step:
             self.latest_step, self.veto = step, None
         self.reading_time = now
-        return []
+        return self._release(now)
 
     def answer(self, veto, now: float) -> list:
         """The learner's SafetyVeto; the verdicts of a command that waited for it."""
@@ -69,7 +70,8 @@ class SafetyGate:
         self.held = (message, action, speed, now)
         verdicts += self._release(now)
         if self.held is not None:
-            waiting = f"a command passed for the reading of step {self.latest_step} already" \
+            waiting = "no reading yet" if self.latest_step is None else \
+                f"a command passed for the reading of step {self.latest_step} already" \
                 if self.latest_step == self.passed_step else f"no veto yet for the reading of step {self.latest_step}"
             verdicts.append(Verdict(HELD, f"held until the next judgement: {waiting}", step=self.latest_step))
         return verdicts
@@ -98,7 +100,7 @@ class SafetyGate:
         if self.held is not None and now - self.held[3] > self.veto_timeout:
             message = self.held[0]
             self.held = None
-            return [self._refuse(message, f"no fresh veto for it within veto_timeout ({self.veto_timeout} s)")]
+            return [self._refuse(message, f"no fresh judgement for it within veto_timeout ({self.veto_timeout} s)")]
         return []
 
     def _release(self, now: float) -> list:
@@ -106,8 +108,8 @@ class SafetyGate:
         if self.held is None:
             return []
         message, action, speed, _ = self.held
-        if self.latest_step is not None and self.latest_step == self.passed_step:
-            return []                    # the world has not stepped since the last command passed
+        if self.latest_step is None or self.latest_step == self.passed_step:
+            return []                    # no reading yet, or the world has not stepped since the last command
         if action != Action.FORWARD:
             self.held = None
             return [self._pass(message, "a turn")]

@@ -169,6 +169,7 @@ def test_a_stamped_filter_takes_and_passes_twist_stamped(domain_node):
     commands = node.create_publisher(TwistStamped, "cmd_vel_in", 10)
     passed = []
     node.create_subscription(TwistStamped, "cmd_vel", passed.append, 10)
+    ranges = node.create_publisher(Range, "range", 10)
     safety = NodeProcess("safety_filter", environment, "-p", "use_stamped:=true")
     try:
         assert spin_until(node, lambda: node.count_subscribers("cmd_vel_in") and node.count_publishers("cmd_vel"),
@@ -176,7 +177,8 @@ def test_a_stamped_filter_takes_and_passes_twist_stamped(domain_node):
         turn = TwistStamped()
         turn.header.frame_id = "base_link"
         fill_twist(turn.twist, LEFT, 1.0)
-        for _ in range(20):                    # until the filter hears it: a turn passes at once
+        for step in range(20):                 # until the filter hears both: a turn passes on a new reading
+            ranges.publish(range_reading(5, 0, step=step))
             commands.publish(turn)
             if spin_until(node, lambda: passed, timeout=0.5):
                 break

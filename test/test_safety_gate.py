@@ -62,7 +62,9 @@ def test_a_command_before_its_readings_veto_waits_for_it_and_then_for_no_longer_
 
 def test_a_stale_reading_and_no_reading_block_forward_but_not_turns():
     filter_ = gate()
-    assert "no reading yet" in filter_.command("f", FORWARD, 1, "", now=0.0)[-1].reason
+    held = filter_.command("f", FORWARD, 1, "", now=0.0)
+    assert actions(held) == [HELD] and "no reading yet" in held[-1].reason
+    assert actions(filter_.tick(now=TIMEOUT + 0.1)) == [DROPPED]
     filter_.reading(5, now=0.0)
     filter_.answer(veto(5), now=0.0)
     stale = filter_.command("f", FORWARD, 1, "", now=TIMEOUT + 0.1)
@@ -105,3 +107,12 @@ def test_a_stop_passes_at_once_and_replaces_a_command_that_waited():
     filter_.command("f", FORWARD, 1, "", now=0.0)          # waits for step 5's veto
     verdicts = filter_.stop("stop")
     assert actions(verdicts) == [DROPPED, PASSED] and verdicts[-1].command == "stop" and filter_.held is None
+
+
+def test_before_any_reading_commands_wait_for_one_and_a_turn_goes_on_the_reading_itself():
+    filter_ = gate()
+    assert actions(filter_.command("l", LEFT, None, "", now=0.0)) == [HELD]
+    assert actions(filter_.command("r", LEFT, None, "", now=0.0)) == [DROPPED, HELD]    # the latest replaces it
+    released = filter_.reading(0, now=0.1)
+    assert actions(released) == [PASSED] and released[0].command == "r" and released[0].step == 0
+    assert actions(filter_.command("l", LEFT, None, "", now=0.1)) == [HELD]             # one per reading

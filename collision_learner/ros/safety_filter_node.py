@@ -47,7 +47,8 @@ class SafetyFilterNode(Node):
         self.commands = publisher(self, "cmd_vel", stamped=self.stamped)
         self.state_publisher = publisher(self, "safety_filter/state")
         subscription(self, "cmd_vel_in", self._on_command, stamped=self.stamped)
-        subscription(self, "range", lambda reading: self.gate.reading(message_step(reading), time.monotonic()))
+        subscription(self, "range",
+                     lambda reading: self._carry_out(self.gate.reading(message_step(reading), time.monotonic())))
         subscription(self, "veto", lambda veto: self._carry_out(self.gate.answer(veto, time.monotonic())))
         subscription(self, "map", self._on_map, catch_up=True)
         service(self, "safety_filter/enable", self._on_enable)

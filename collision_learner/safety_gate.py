@@ -62,11 +62,7 @@ class SafetyGate:
             return [self._refuse(message, f"cannot decode it: {error}")]
         if self.monitor_only:
             return [self._judge_now(message, action, speed, now)]
-        verdicts = []
-        if self.held is not None:
-            self.held = None
-            self.dropped += 1
-            verdicts.append(Verdict(DROPPED, "a newer command came while it waited", step=self.latest_step))
+        verdicts = self._drop_held("a newer command came while it waited")
         self.held = (message, action, speed, now)
         verdicts += self._release(now)
         if self.held is not None:
@@ -87,13 +83,17 @@ class SafetyGate:
 
     def stop(self, message) -> list:
         """A stop always passes at once (it moves nothing), and replaces a command that waited."""
-        verdicts = []
-        if self.held is not None:
-            self.held = None
-            self.dropped += 1
-            verdicts.append(Verdict(DROPPED, "a stop came while it waited", step=self.latest_step))
+        dropped = self._drop_held("a stop came while it waited")
         self.passed += 1
-        return verdicts + [Verdict(PASSED, "a stop: the world does not step", message, self.latest_step)]
+        return dropped + [Verdict(PASSED, "a stop: the world does not step", message, self.latest_step)]
+
+    def _drop_held(self, reason: str) -> list:
+        """The held command dropped for one that replaces it: its verdict, or none if nothing waited."""
+        if self.held is None:
+            return []
+        self.held = None
+        self.dropped += 1
+        return [Verdict(DROPPED, reason, step=self.latest_step)]
 
     def tick(self, now: float) -> list:
         """A held command that waited longer than ``veto_timeout`` is dropped."""

@@ -47,6 +47,7 @@ class Hostile:
         node.create_subscription(CollisionEvent, "collision", self.collisions.append, 100)
         node.create_subscription(SafetyFilterState, "safety_filter/state", self.states.append, 10_000)
         self.sent = self.quiet = 0
+        self.bursting = False          # bursts start once the learner answers
         node.create_timer(1.0 / rate if rate else 0.1, self._fire if rate else self._unstick)
 
     def send(self, command: Command) -> None:
@@ -55,13 +56,13 @@ class Hostile:
 
     def _unstick(self) -> None:
         self.quiet += 1
-        if hasattr(self, "_burst") and self.quiet >= 3:
+        if self.bursting and self.quiet >= 3:
             self.send(Command(Action.ROTATE_RIGHT))
 
     def _on_range(self, reading) -> None:
         self.quiet = 0
         step = message_step(reading)
-        if step == self.latest or not hasattr(self, "_burst"):
+        if step == self.latest or not self.bursting:
             self.latest = step
             return
         self.latest = step
@@ -69,9 +70,6 @@ class Hostile:
             self.send(Command(Action.ROTATE_LEFT if self.rng.random() < 0.5 else Action.ROTATE_RIGHT))
         for _ in range(self.rng.integers(1, 6)):
             self.send(Command(Action.FORWARD, int(self.rng.integers(1, 4))))
-
-    def bursts(self) -> None:
-        self._burst = True
 
     def _fire(self) -> None:
         self.send(Command(Action.ROTATE_LEFT) if self.sent % 8 == 7 else Command(Action.FORWARD, 3))
@@ -109,7 +107,7 @@ def test_no_collision_follows_a_move_the_model_judged_whatever_the_controller_se
                 break
         assert hostile.vetoes, safety.output() + learner.output()
         if mode == "bursts":
-            hostile.bursts()
+            hostile.bursting = True
             hostile.send(Command(Action.ROTATE_LEFT))      # every reading after it gets a burst
         spin_until(node, lambda: False, timeout=SECONDS)
         passed_per_step = {}

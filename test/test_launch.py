@@ -20,17 +20,21 @@ NAMESPACES = ("/uav1", "/uav2")
 NODES = ("grid_sim", "learner", "rerun_viz", "random_walk")
 
 
-def start_launch(environment, folder, namespace):
+def launch(environment, folder, *launch_arguments, output=subprocess.PIPE):
     """``ros2 launch`` in its own session with SIGINT restored, as a terminal would run it (a background job
     of a non-interactive shell inherits SIGINT ignored)."""
+    folder.mkdir(exist_ok=True)
+    return subprocess.Popen([ros2_cli(), "launch", "uav_collision_learning", "learning.launch.py", *launch_arguments],
+                            cwd=folder, env=environment, stdout=output, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+
+def start_launch(environment, folder, namespace):
+    """A stack launched in ``namespace``, its output in the folder's launch.txt."""
     folder.mkdir()
-    output = (folder / "launch.txt").open("w")
-    process = subprocess.Popen(
-        [ros2_cli(), "launch", "uav_collision_learning", "learning.launch.py", f"namespace:={namespace}",
-         "iterations:=1", f"frame_prefix:={namespace.strip('/')}/"],
-        cwd=folder, env=environment, stdout=output, stderr=subprocess.STDOUT, start_new_session=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    return process, folder / "launch.txt"
+    output = folder / "launch.txt"
+    return launch(environment, folder, f"namespace:={namespace}", "iterations:=1",
+                  f"frame_prefix:={namespace.strip('/')}/", output=output.open("w")), output
 
 
 def test_two_launched_stacks_in_two_namespaces_learn_independently_and_stop_on_ctrl_c(tmp_path, domain_node):
@@ -80,11 +84,7 @@ def test_two_launched_stacks_in_two_namespaces_learn_independently_and_stop_on_c
         assert np.array_equal(saved["labels"].numpy(), expected[1])
 
 
-def launch(environment, folder, *launch_arguments):
-    folder.mkdir(exist_ok=True)
-    return subprocess.Popen([ros2_cli(), "launch", "uav_collision_learning", "learning.launch.py", *launch_arguments],
-                            cwd=folder, env=environment, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
 
 
 def test_launch_arguments_are_never_run_as_python_and_a_bad_one_is_one_line_with_no_node_left(tmp_path, domain_node):

@@ -36,6 +36,7 @@ from uav_collision_common.endpoints import client, publisher, service, steady_ti
 from uav_collision_common.parameters import declare, declare_config, on_change
 from uav_collision_common.node_runner import request_stop, run_node
 from uav_collision_common.interface import UAVS, uav_prefix
+from collision_learner.ros.publisher_watch import publishers_of
 from collision_learner.ros.step_pairing import StepHalves
 from uav_grid_sim.ros.wire import CELL_SIZE, cells_of, message_step, pose_of
 
@@ -62,8 +63,7 @@ class UavLink:
     def check_senders(self) -> None:
         """Readings from two simulators in the same topics would be glued into nonsense events: say so."""
         topic = self.node.resolve_topic_name(self.range_topic)
-        senders = sorted(f"{info.node_namespace.rstrip('/')}/{info.node_name}"
-                         for info in self.node.get_publishers_info_by_topic(topic))
+        senders = sorted(publishers_of(self.node, self.range_topic))
         if len(senders) > 1:
             self.node.get_logger().error(f"{len(senders)} nodes publish {topic}: {', '.join(senders)}; one simulator "
                                          f"a UAV, or its readings and steps mix", throttle_duration_sec=10.0)

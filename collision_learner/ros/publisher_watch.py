@@ -15,6 +15,12 @@ LEARNER_NODE = Setting("learner_node", "learner", "the node whose vetoes are obe
                        "or absolute; forward is forbidden while any other node publishes on veto")
 
 
+def publishers_of(node, topic: str) -> set:
+    """The full names of the nodes publishing on ``topic`` (relative to ``node``) as the graph shows them now."""
+    return {f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+            for info in node.get_publishers_info_by_topic(node.resolve_topic_name(topic))}
+
+
 def full_name(node, name: str) -> str:
     """A node name relative to ``node``'s namespace (or absolute) as the graph shows it: ``/ns/name``."""
     return name if name.startswith("/") else f"{node.get_namespace().rstrip('/')}/{name}"
@@ -38,8 +44,7 @@ class PublisherWatch:
 
     def check(self) -> None:
         for topic, expected in self.expected.items():
-            found = {f"{info.node_namespace.rstrip('/')}/{info.node_name}"
-                     for info in self.node.get_publishers_info_by_topic(self.node.resolve_topic_name(topic))}
+            found = publishers_of(self.node, topic)
             self.as_expected[topic] = found == expected
             strangers = sorted(found - expected)
             if strangers == self.strangers[topic]:

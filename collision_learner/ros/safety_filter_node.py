@@ -23,7 +23,8 @@ from uav_collision_common.endpoints import publisher, service, steady_timer, sub
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare, on_change
 from uav_collision_common.settings import Setting
-from uav_grid_sim.ros.wire import CELL_SIZE, USE_STAMPED, CommandError, decode_twist, is_stop, message_step, twist_of
+from uav_grid_sim.ros.wire import (CELL_SIZE, USE_STAMPED, CommandError, command_parts, decode_twist, is_stop,
+                                   message_step)
 
 LOG_EVERY_SECONDS = 2.0
 TICK_SECONDS = 0.05
@@ -90,9 +91,7 @@ class SafetyFilterNode(Node):
 
     def _on_command(self, message) -> None:
         """The message is passed on as it came (the same type on both sides)."""
-        twist = twist_of(message, self.stamped)
-        linear, angular = (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y,
-                                                                             twist.angular.z)
+        linear, angular = command_parts(message, self.stamped)
         if is_stop(linear, angular):
             self._carry_out(self.gate.stop(message))
             return

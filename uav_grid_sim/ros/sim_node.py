@@ -26,8 +26,8 @@ from uav_collision_common.parameters import declare, declare_config, on_change
 from uav_collision_common.settings import Setting
 from uav_grid_sim.grid import MapSpec
 from uav_grid_sim.motion import Action
-from uav_grid_sim.ros.wire import (CELL_SIZE, USE_STAMPED, CommandError, decode_twist, is_stop, range_limits,
-                                   range_metres, step_motion, step_stamp, twist_of)
+from uav_grid_sim.ros.wire import (CELL_SIZE, USE_STAMPED, CommandError, command_parts, decode_twist, is_stop,
+                                   range_limits, range_metres, step_motion, step_stamp)
 from uav_grid_sim.sensor import MAX_RANGE
 from uav_grid_sim.world import World
 
@@ -106,9 +106,7 @@ class GridSimNode(Node):
             self._apply(command)
 
     def _on_command(self, message) -> None:
-        twist = twist_of(message, self.stamped)
-        linear, angular = (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y,
-                                                                             twist.angular.z)
+        linear, angular = command_parts(message, self.stamped)
         if is_stop(linear, angular):          # the latest command wins: a stop cancels one waiting for a tick
             self._pending = None
             self.get_logger().debug("a stop (all-zero cmd_vel): the world does not step")

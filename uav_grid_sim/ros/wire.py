@@ -98,6 +98,12 @@ def twist_of(message, stamped: bool):
     return message.twist if stamped else message
 
 
+def command_parts(message, stamped: bool) -> tuple:
+    """(linear, angular) (x, y, z) of a command message, as ``decode_twist`` and ``is_stop`` take them."""
+    twist = twist_of(message, stamped)
+    return (twist.linear.x, twist.linear.y, twist.linear.z), (twist.angular.x, twist.angular.y, twist.angular.z)
+
+
 def fill_command(message, command: Command, cell_size: float, stamped: bool):
     """Writes the command into a Twist, or into a TwistStamped's twist with ``stamped`` (its header is the
     sender's to stamp); returns the message."""

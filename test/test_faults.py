@@ -282,7 +282,8 @@ def test_every_node_reports_its_state_on_diagnostics(domain_node, three_nodes):
     try:
         def learnt() -> bool:
             values = {v.key: v.value for v in latest["/learner"].values} if "/learner" in latest else {}
-            return values.get("collisions learnt", "0") not in ("0", "1") and "/safety_filter" in latest
+            return values.get("collisions learnt", "0") not in ("0", "1") \
+                and {"/grid_sim", "/random_walk", "/safety_filter"} <= set(latest)
 
         assert spin_until(node, learnt, timeout=60), latest
         values = {name: {v.key: v.value for v in status.values} for name, status in latest.items()}

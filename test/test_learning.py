@@ -349,3 +349,30 @@ def test_ctrl_c_in_a_terminal_ends_the_experiment_in_one_line_whenever_it_comes(
         printed, _ = run.communicate(timeout=60)
     assert run.returncode == 130 and "interrupted" in printed, printed
     assert "Traceback" not in printed and "Error" not in printed, printed
+
+
+PRESS_DURING_NUMPY_START = """
+import importlib.abc, os, signal, sys
+
+class PressCtrlC(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name == "numpy._core.multiarray":        # numpy's C core loads next: a Ctrl-C there broke it for good
+            os.kill(os.getpid(), signal.SIGINT)
+        return None
+
+sys.meta_path.insert(0, PressCtrlC())
+sys.argv = ["experiment", "--trials", "1", "--iterations", "1", "--eval-steps", "0", "--out", sys.argv[1]]
+from collision_learner.entry import experiment
+code = experiment()
+print("imported whole:", "collision_learner.experiment" in sys.modules)
+sys.exit(code)
+"""
+
+
+def test_a_ctrl_c_during_the_imports_is_held_until_they_are_done(tmp_path):
+    """Torch and numpy load C code that a KeyboardInterrupt inside cannot leave cleanly (an abort, or numpy
+    half-loaded); the press is held and acted on once they are in."""
+    run = subprocess.run([sys.executable, "-c", PRESS_DURING_NUMPY_START, str(tmp_path / "out")],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 130 and "imported whole: True" in run.stdout, run.stdout + run.stderr
+    assert run.stderr.strip() == "experiment: interrupted" and not (tmp_path / "out").exists(), run.stderr

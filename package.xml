@@ -23,6 +23,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
@@ -33,6 +34,7 @@
 
   <test_depend>ros2cli</test_depend>
   <test_depend>ros2launch</test_depend>
+  <test_depend>ros2lifecycle</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -1,10 +1,10 @@
 # Parameters of the whole stack, one section per node (see docs/nodes.md). The keys match the node in any
 # namespace (/**/), so the file still applies under `__ns:=/uav1` or `ros2 launch ... namespace:=/uav1`.
-# use_sim_time: every node stamps with grid_sim's /clock (step k is k * 0.1 s). It is set per node, not under
-# a /** key: a /** section here would come before the command line's -p overrides and outrank them.
+# use_sim_time is true in every node without being set here: the stack's one clock is grid_sim's /clock (step k
+# is k * 0.1 s), and false is refused. Settings are per node, not under a /** key: a /** section here would come
+# before the command line's -p overrides and outrank them.
 /**/grid_sim:
   ros__parameters:
-    use_sim_time: true
     seed: 0
     width: 25
     height: 25
@@ -17,14 +17,12 @@
     use_stamped: false
 /**/learner:
   ros__parameters:
-    use_sim_time: true
     seed: 0
     max_range: 20
     cell_size: 1.0
     checkpoint_dir: learner_checkpoint
 /**/random_walk:
   ros__parameters:
-    use_sim_time: true
     seed: 0
     cell_size: 1.0
     veto_timeout: 1.0
@@ -32,10 +30,8 @@
     use_stamped: false
 /**/rerun_viz:
   ros__parameters:
-    use_sim_time: true
     cell_size: 1.0
 /**/safety_filter:
   ros__parameters:
-    use_sim_time: true
     cell_size: 1.0
     use_stamped: false

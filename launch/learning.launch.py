@@ -1,34 +1,40 @@
 """The stack's nodes with one parameters file, for `ros2 launch uav_collision_learning learning.launch.py`.
 
-Arguments: ``namespace`` (the whole stack moves there, its /clock too), ``use_sim_time`` (default true: every
-node follows grid_sim's /clock), ``params_file``, ``iterations`` (the learner stops resetting the world after
-that many; 0: never), ``frame_prefix`` (of grid_sim's frames, e.g. uav1/; by default the namespace's, so two
-launched UAVs never share a frame), ``checkpoint_dir`` and ``record`` (a new folder to record every topic to;
-empty: no bag). rerun_viz records to rerun_run.rrd in the working directory. ``uavs`` (default 1): a fleet, a
-grid_sim and a random_walk for each UAV in ``<namespace>/uav<i>`` (frames ``uav<i>/``; ``maps:=each`` gives each
-its own random map) and one learner for them all, following uav0's clock, as ``stack --uavs``.
+Arguments: ``namespace`` (the whole stack moves there, its /clock too), ``use_sim_time`` (true, the only value:
+every node follows grid_sim's /clock, and false is refused with the reason), ``params_file``, ``iterations``
+(the learner stops resetting the world after that many; 0: never), ``frame_prefix`` (of grid_sim's frames, e.g.
+uav1/; by default the namespace's, so two launched UAVs never share a frame), ``checkpoint_dir`` and ``record``
+(a new folder to record every topic to; empty: no bag). rerun_viz records to rerun_run.rrd in the working
+directory. ``uavs`` (default 1): a fleet, a grid_sim and a random_walk for each UAV in ``<namespace>/uav<i>``
+(frames ``uav<i>/``; ``maps:=each`` gives each its own random map) and one learner for them all, following uav0's
+clock, as ``stack --uavs``.
 
 Every argument is read as text and checked here (never evaluated): a bad one stops the launch with one line
-before any node starts."""
+before any node starts. The learner is a managed node: the launch starts it unconfigured and brings it up,
+configure and then activate, as Nav2's lifecycle manager does."""
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch_ros.actions import Node
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.events import matches_action
+from launch_ros.actions import LifecycleNode, Node
+from launch_ros.event_handlers import OnStateTransition
+from launch_ros.events.lifecycle import ChangeState
+from lifecycle_msgs.msg import Transition
 
 from collision_learner.ros.fleet_layout import fleet_clock, uav_node
 from uav_collision_common.interface import UAVS
+from uav_collision_common.simulated_time import WHY
 
 PACKAGE = "uav_collision_learning"
-BOOLEANS = {"true": True, "false": False}
 
 
 def arguments() -> dict:
     return {
         "namespace": ("", "ROS namespace of the whole stack, e.g. /uav1"),
-        "use_sim_time": ("true", "follow grid_sim's /clock (simulated time) in every node: true or false"),
+        "use_sim_time": ("true", "every node follows grid_sim's /clock (simulated time); true is the only value"),
         "params_file": (os.path.join(get_package_share_directory(PACKAGE), "config", "stack.yaml"),
                         "parameters of every node"),
         "iterations": ("0", "iterations after which the learner stops resetting the world (0: never)"),
@@ -49,26 +55,38 @@ def checked(context) -> dict:
             raise ValueError(f"{name}:={given[name]!r}: expected a whole number")
     if not 1 <= int(given["uavs"]) <= UAVS.high:
         raise ValueError(f"uavs:={given['uavs']}: expected 1 to {UAVS.high}")
-    if given["use_sim_time"] not in BOOLEANS or given["maps"] not in ("same", "each"):
-        raise ValueError(f"use_sim_time:={given['use_sim_time']!r} maps:={given['maps']!r}: expected true or false, "
-                         f"and same or each")
+    if given["use_sim_time"] != "true":
+        raise ValueError(f"use_sim_time:={given['use_sim_time']!r}: {WHY}")
+    if given["maps"] not in ("same", "each"):
+        raise ValueError(f"maps:={given['maps']!r}: expected same or each")
     return given
+
+
+def brought_up(managed) -> list:
+    """``managed`` started, then configured, then activated once configuring has ended (a later deactivate is
+    left alone)."""
+    def change(transition):
+        return EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(managed), transition_id=transition))
+    return [RegisterEventHandler(OnStateTransition(target_lifecycle_node=managed, start_state="configuring",
+                                                   goal_state="inactive",
+                                                   entities=[change(Transition.TRANSITION_ACTIVATE)])),
+            managed, change(Transition.TRANSITION_CONFIGURE)]
 
 
 def stack_nodes(context) -> list:
     """Every node: how many there are, and what each is told, depends on the arguments, so they are read here."""
     given = checked(context)
     uavs, namespace, params_file = int(given["uavs"]), given["namespace"], given["params_file"]
-    sim_time = {"use_sim_time": BOOLEANS[given["use_sim_time"]]}
     clock = [("/clock", fleet_clock(uavs))]
 
-    def node(name, *parameters, node_namespace=namespace, remappings=clock):
-        return Node(package=PACKAGE, executable=name, name=name, namespace=node_namespace, output="screen",
-                    parameters=[params_file, sim_time, *parameters], remappings=remappings)
+    def node(name, *parameters, node_namespace=namespace, remappings=clock, kind=Node):
+        return kind(package=PACKAGE, executable=name, name=name, namespace=node_namespace, output="screen",
+                    parameters=[params_file, *parameters], remappings=remappings)
 
     fleet = {"uavs": uavs}
-    nodes = [node("learner", {"iterations": int(given["iterations"]), "checkpoint_dir": given["checkpoint_dir"],
-                              **fleet}),
+    nodes = [*brought_up(node("learner", {"iterations": int(given["iterations"]),
+                                          "checkpoint_dir": given["checkpoint_dir"], "autostart": False, **fleet},
+                              kind=LifecycleNode)),
              node("rerun_viz", fleet)]
     if given["record"]:
         nodes.append(node("record", {"path": given["record"], **fleet}))

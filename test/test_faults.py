@@ -267,7 +267,10 @@ def test_with_use_stamped_the_commands_are_twist_stamped_end_to_end(domain_node,
     stamped = ("-p", "use_stamped:=true")
     nodes = three_nodes(sim=stamped, walker=stamped)
     assert spin_until(node, lambda: statuses and statuses[-1].collisions >= 2, timeout=60), nodes.learner.output()
-    assert len(commands) > 20 and all(c.header.stamp.sec or c.header.stamp.nanosec for c in commands)
+    # the walk goes on after them; this probe may have been discovered only after the first collisions (~0.1 s in)
+    assert spin_until(node, lambda: len(commands) > 20, timeout=30), nodes.walker.output()
+    stamps = [c.header.stamp.sec + c.header.stamp.nanosec * 1e-9 for c in commands]
+    assert max(stamps) > 0 and max(stamps) < 1e9, "stamped, on the simulated clock (step k is k * 0.1 s)"
     assert nodes.stop() == [0, 0, 0]
 
 

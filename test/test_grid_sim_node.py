@@ -261,6 +261,8 @@ def test_install_layout_is_what_ros2_run_expects(ros):
     ("learner", ["batch_size:=0"], "Parameter batch_size out of range. Min: 1"),
     ("random_walk", ["veto_timeout:=-1.0"], "Parameter veto_timeout out of range Min: 0.001, Max: 3600.0, value: -1.0"),
     ("random_walk", ["world_timeout:=0.0"], "Parameter world_timeout out of range Min: 0.001, Max: 3600.0, value: 0.0"),
+    *[(node, ["use_sim_time:=false"], "use_sim_time:=false: expected true: the stack has one clock")
+      for node in ("grid_sim", "learner", "random_walk", "safety_filter")],
 ])
 def test_a_bad_parameter_stops_the_node_with_a_clear_error(ros, tmp_path, executable, parameters, message):
     (tmp_path / "no_start.txt").write_text("....\n.#..\n")

@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
+from lifecycle_msgs.srv import GetState  # noqa: E402
 from uav_collision_msgs.msg import LearnerStatus  # noqa: E402
 
 from collision_learner.checkpoint import read_checkpoint  # noqa: E402
-from ros_processes import ros2_cli, spin_until  # noqa: E402
+from ros_processes import call_service, ros2_cli, spin_until  # noqa: E402
 from uav_collision_common.endpoints import latched_qos  # noqa: E402
 
 NAMESPACES = ("/uav1", "/uav2")
@@ -50,6 +51,9 @@ def test_two_launched_stacks_in_two_namespaces_learn_independently_and_stop_on_c
             return all(s and s[-1].collisions == 3 and s[-1].phase == LearnerStatus.PHASE_GATHERING
                        for s in statuses.values())
         assert spin_until(node, learnt, timeout=180), {ns: out.read_text() for ns, (_, out) in launches.items()}
+        states = [call_service(node, node.create_client(GetState, f"{namespace}/learner/get_state"),
+                               GetState.Request()).current_state.label for namespace in NAMESPACES]
+        assert states == ["active", "active"], "started unconfigured, each learner is brought up by its launch"
         # each simulated clock stays in its namespace: nothing publishes the global /clock
         assert not node.get_publishers_info_by_topic("/clock")
         assert all(len(node.get_publishers_info_by_topic(f"{namespace}/clock")) == 1 for namespace in NAMESPACES)
@@ -97,11 +101,13 @@ def test_launch_arguments_are_never_run_as_python_and_a_bad_one_is_one_line_with
     finally:
         os.killpg(process.pid, signal.SIGINT)
         process.wait(timeout=60)
-    bad = launch(environment, tmp_path / "bad", "uavs:=two", f"checkpoint_dir:={tmp_path / 'bad_checkpoint'}")
-    printed, _ = bad.communicate(timeout=60)
-    assert bad.returncode != 0 and "uavs:='two': expected a whole number" in printed, printed
-    assert "Traceback" not in printed and "process started" not in printed, printed
-    assert not subprocess.run(["pgrep", "-f", str(tmp_path / "bad_checkpoint")], capture_output=True).stdout
+    for argument, said in (("uavs:=two", "uavs:='two': expected a whole number"),
+                           ("use_sim_time:=false", "use_sim_time:='false': expected true: the stack has one clock")):
+        bad = launch(environment, tmp_path / "bad", argument, f"checkpoint_dir:={tmp_path / 'bad_checkpoint'}")
+        printed, _ = bad.communicate(timeout=60)
+        assert bad.returncode != 0 and said in printed, printed
+        assert "Traceback" not in printed and "process started" not in printed, printed
+        assert not subprocess.run(["pgrep", "-f", str(tmp_path / "bad_checkpoint")], capture_output=True).stdout
 
 
 def test_a_namespaced_launch_prefixes_its_frames_with_the_namespace(tmp_path, domain_node):

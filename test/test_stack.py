@@ -353,12 +353,15 @@ def test_a_stack_resumed_past_its_iterations_says_so_in_one_line(tmp_path):
 
 
 @pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
-@pytest.mark.parametrize("broken", ["a missing map", "not YAML"])
+@pytest.mark.parametrize("broken", ["a missing map", "not YAML", "a corrupted checkpoint"])
 def test_a_node_that_refuses_its_parameters_stops_the_stack_at_once_with_its_own_line(tmp_path, composed, broken):
     params = tmp_path / "stack.yaml"
     text = (ROOT / "config" / "stack.yaml").read_text()
     params.write_text(text.replace("    width: 25\n", f"    map_file: {tmp_path / 'missing.txt'}\n")
-                      if broken == "a missing map" else text + "  oops: [\n")
+                      if broken == "a missing map" else text + "  oops: [\n" if broken == "not YAML" else text)
+    (tmp_path / "checkpoint").mkdir()
+    if broken == "a corrupted checkpoint":
+        (tmp_path / "checkpoint" / "checkpoint.pt").write_bytes(b"not a checkpoint")
     started = time.monotonic()
     run = subprocess.run([str(EXECUTABLES / "stack"), "--rerun-save", str(tmp_path / "run.rrd"), "--params-file",
                           str(params), "--checkpoint-dir", str(tmp_path / "checkpoint"), *(["--composed"] * composed)],
@@ -370,9 +373,13 @@ def test_a_node_that_refuses_its_parameters_stops_the_stack_at_once_with_its_own
         assert "grid_sim: cannot read map file" in run.stderr
         assert ("stack: grid_sim: cannot read map file" if composed else "stack: grid_sim exited with code 2") \
             in run.stderr
-    else:      # every node refuses it; the first to exit stops the stack
+    elif broken == "not YAML":      # every node refuses it; the first to exit stops the stack
         assert f"Couldn't parse params file: '--params-file {params}'" in run.stderr, run.stderr
         assert ("stack: learner: Failed to parse ROS arguments" if composed else "exited with code 2") in run.stderr
+    else:                           # the stack, the learner's lifecycle manager, asked it to configure
+        assert f"cannot configure: {tmp_path / 'checkpoint' / 'checkpoint.pt'}: not a readable checkpoint" \
+            in run.stdout + run.stderr, run.stdout + run.stderr
+        assert "stack: the learner could not configure (its line above says why); stopping" in run.stderr
     assert "Traceback" not in run.stderr and "did not come up" not in run.stderr, run.stderr
     assert time.monotonic() - started < 30
 

@@ -13,7 +13,7 @@ import torch
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
 
-from uav_collision_common.node_runner import rcl_reason
+from uav_collision_common.node_runner import bring_up, rcl_reason
 
 NODE_CLASSES = {"grid_sim": ("uav_grid_sim.ros.sim_node", "GridSimNode"),
                 "learner": ("collision_learner.ros.learner_node", "LearnerNode"),
@@ -29,9 +29,13 @@ class Composition:
         """The node ``name`` with ``arguments`` (the ROS arguments of its process); a bad parameter raises
         ValueError or ParameterException, as it would stop its own process."""
         module, class_name = NODE_CLASSES[name]
+        node = None
         try:
             node = getattr(importlib.import_module(module), class_name)(cli_args=["--ros-args", *arguments])
+            bring_up(node)
         except (ValueError, ParameterException, RCLError) as error:   # MapError, CheckpointError are ValueErrors
+            if node is not None:
+                node.destroy_node()
             raise ValueError(f"{name}: {rcl_reason(error) if isinstance(error, RCLError) else error}") from None
         self.executor.add_node(node)
         self.nodes.append(node)

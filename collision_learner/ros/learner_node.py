@@ -13,13 +13,13 @@ and the fleet's steps answered in rounds (``collision_learner.rounds``), so a fl
 ``SelfLearner`` learns with the same worlds and seeds.
 """
 
+import dataclasses
 import sys
 import threading
 import time
 from pathlib import Path
 
 import torch
-from rclpy.node import Node
 from uav_collision_msgs.msg import LearnerStatus, SafetyVeto
 from uav_collision_msgs.srv import Reset
 
@@ -36,6 +36,7 @@ from uav_collision_common.endpoints import client, publisher, service, steady_ti
 from uav_collision_common.parameters import declare, declare_config, on_change
 from uav_collision_common.node_runner import request_stop, run_node
 from uav_collision_common.interface import UAVS, uav_prefix
+from uav_collision_common.managed import ManagedNode
 from collision_learner.ros.publisher_watch import publishers_of
 from collision_learner.ros.step_pairing import StepHalves
 from uav_grid_sim.ros.wire import CELL_SIZE, cells_of, message_step, pose_of
@@ -53,10 +54,10 @@ class UavLink:
         self.of = f" of {prefix.rstrip('/')}" if prefix else ""     # for log lines
         self._halves = StepHalves()
         self.veto_publisher = publisher(node, "veto", prefix)
-        subscription(node, "odom", self._on_odom, best_effort=True, uav=prefix)
-        subscription(node, "range", self._on_range, best_effort=True, uav=prefix)
+        subscription(node, "odom", node.when_active(self._on_odom), best_effort=True, uav=prefix)
+        subscription(node, "range", node.when_active(self._on_range), best_effort=True, uav=prefix)
         self.range_topic = prefix + "range"
-        subscription(node, "collision", lambda collision: node.deliver(self, collision), uav=prefix)
+        subscription(node, "collision", node.when_active(lambda collision: node.deliver(self, collision)), uav=prefix)
         self.reset_client = client(node, "reset", prefix)
         self._reset_wanted, self._reset_sent = False, None      # sent: monotonic time, None if not yet
 
@@ -106,42 +107,58 @@ class UavLink:
             self._send_reset()
 
 
-class LearnerNode(Node):
+class LearnerNode(ManagedNode):
     def __init__(self, cli_args=None):
-        """``cli_args``: this node's own ROS arguments, when it shares its process (``composition``)."""
+        """``cli_args``: this node's own ROS arguments, when it shares its process (``composition``). Parameters
+        only: the core, the checkpoint it resumes and every endpoint come with ``configure``."""
         super().__init__("learner", cli_args=cli_args)
-        model, training = declare_config(self, ModelConfig), declare_config(self, TrainingConfig)
-        seed, veto_scope = declare(self, SEED), declare(self, VETO_SCOPE)
+        self.model_config = declare_config(self, ModelConfig)
+        self.training_config = declare_config(self, TrainingConfig)
+        self.seed, self.veto_scope = declare(self, SEED), declare(self, VETO_SCOPE)
         self.iterations = declare(self, ITERATIONS)
         self.cell_size = declare(self, CELL_SIZE)
         self.checkpoint_dir = Path(declare(self, CHECKPOINT_DIR))
-        fresh, uavs, timeout = declare(self, FRESH), declare(self, UAVS), declare(self, UAV_TIMEOUT)
-
-        self.core = LearnerCore(model, training, seed, veto_scope, uavs)
-        resumed = self._resume(fresh)
+        self.fresh, self.uavs, self.uav_timeout = declare(self, FRESH), declare(self, UAVS), declare(self, UAV_TIMEOUT)
+        self.core = self._worker = None
         self._lock = threading.Lock()          # memory, windows, rounds and model against the training thread
+        on_change(self, {THRESHOLD: self._set_threshold, ITERATIONS: self._set_iterations})
+
+    def configure(self) -> None:
+        """The core, resumed from the checkpoint (a CheckpointError, a ValueError, fails the transition), and
+        the endpoints. ``fresh`` moves the checkpoint aside at the first configure only: after a cleanup the
+        node resumes what it learnt."""
+        self.core = LearnerCore(self.model_config, self.training_config, self.seed, self.veto_scope, self.uavs)
+        resumed = self._resume(self.fresh)
+        self.fresh = False
         self._training = False                 # any phase: steps are not judged
         self._holding = False                  # a phase after collisions: the round's steps wait for its model
-        self._worker = None
-        self.rounds = Rounds(uavs, timeout)
-        self.links = [UavLink(self, index, uav_prefix(index, uavs)) for index in range(uavs)]
+        self.rounds = Rounds(self.uavs, self.uav_timeout)
+        self.links = [UavLink(self, index, uav_prefix(index, self.uavs)) for index in range(self.uavs)]
 
         self.status_publisher = publisher(self, "learner/status")
         service(self, "learner/retrain", self._on_retrain)
         service(self, "learner/save", self._on_save)
-        steady_timer(self, 0.1, self._on_tick)
-        steady_timer(self, 0.5, self.publish_status)
+        steady_timer(self, 0.1, self.when_active(self._on_tick))
+        steady_timer(self, 0.5, self.when_active(self.publish_status))
         report_diagnostics(self, self._diagnostics)
-        steady_timer(self, 1.0, lambda: [link.check_senders() for link in self.links])
-        on_change(self, {THRESHOLD: self._set_threshold, ITERATIONS: self._set_iterations})
+        steady_timer(self, 1.0, self.when_active(lambda: [link.check_senders() for link in self.links]))
+        self._resumed = resumed
+
+    def on_activate(self, state):
+        """The first status at once; a resumed learner's runs may have ended in collisions nobody will reset."""
+        result = super().on_activate(state)
         self.publish_status()
-        if resumed:      # the runs it left may have ended in collisions that nobody will reset now
+        if self._resumed:
+            self._resumed = False
             for link in self.links:
                 self._reset(link)
+        return result
 
     def _set_threshold(self, threshold: float) -> None:
         with self._lock:
-            self.core.set_threshold(threshold)
+            self.model_config = dataclasses.replace(self.model_config, threshold=threshold)
+            if self.core is not None:
+                self.core.set_threshold(threshold)
 
     def _set_iterations(self, iterations: int) -> None:
         self.iterations = iterations
@@ -295,24 +312,26 @@ class LearnerNode(Node):
         return bool(self.iterations) and self.core.collisions >= self.iterations * len(SPEEDS)
 
     def _on_retrain(self, request, response):
-        if self._training or not len(self.core.memory):
+        if not self.active or self._training or not len(self.core.memory):
             response.success = False
-            response.message = "already training" if self._training else "memory is empty: nothing to train on"
+            response.message = "inactive: activate the learner first" if not self.active else \
+                "already training" if self._training else "memory is empty: nothing to train on"
             return response
         self._start_training()
         response.success = True
         response.message = f"training on {len(self.core.memory)} events; learner/status reports the result"
         return response
 
-    def destroy_node(self) -> None:
-        """A phase in flight finishes (its thread must not outlive rclpy); then, however the node stops (Ctrl-C,
-        SIGTERM, a finished stack), model.pt and memory.npz are written beside the checkpoint, unless the
-        checkpoint could not be written either."""
+    def release(self) -> None:
+        """A phase in flight finishes (its thread must not outlive the endpoints); then, however the node stops or
+        is cleaned up (Ctrl-C, SIGTERM, a finished stack, ros2 lifecycle), model.pt and memory.npz are written
+        beside the checkpoint, unless the checkpoint could not be written either."""
+        self.active = False
         if self._worker is not None:
             self._worker.join()
+            self._worker = None
         if len(self.core.memory) and not getattr(self, "exit_code", 0):
             self._export()
-        super().destroy_node()
 
     def _on_save(self, request, response):
         response.success, response.message = self._export()

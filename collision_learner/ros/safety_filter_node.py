@@ -13,13 +13,13 @@ import math
 import sys
 import time
 
-from rclpy.node import Node
 from uav_collision_msgs.msg import SafetyFilterState
 
 from collision_learner.ros.publisher_watch import PublisherWatch
 from collision_learner.safety_gate import DROPPED, HELD, PASSED, WOULD_DROP, SafetyGate
 from uav_collision_common.diagnostics import OK, WARN, report_diagnostics
 from uav_collision_common.endpoints import publisher, service, steady_timer, subscription
+from uav_collision_common.managed import ManagedNode
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare, on_change
 from uav_collision_common.settings import Setting
@@ -37,24 +37,30 @@ ACTIONS = {PASSED: SafetyFilterState.PASSED, HELD: SafetyFilterState.HELD, DROPP
            WOULD_DROP: SafetyFilterState.WOULD_DROP}
 
 
-class SafetyFilterNode(Node):
+class SafetyFilterNode(ManagedNode):
     def __init__(self):
+        """Parameters only: the gate and every endpoint come with ``configure``."""
         super().__init__("safety_filter")
         self.cell_size, self.stamped = declare(self, CELL_SIZE), declare(self, USE_STAMPED)
-        self.watch = PublisherWatch(self)
-        self.gate = SafetyGate(declare(self, FILTER_VETO_TIMEOUT), lambda: self.watch.obeyed("veto"),
-                               self._not_obeyed)
-        self.gate.monitor_only = declare(self, MONITOR_ONLY)
+        self.veto_timeout, self.monitor_only = declare(self, FILTER_VETO_TIMEOUT), declare(self, MONITOR_ONLY)
+        self.watch = PublisherWatch(self)     # who publishes the vetoes: looked up before, too, and never forgotten
+        self.gate = None
+        on_change(self, {FILTER_VETO_TIMEOUT: self._set_veto_timeout, MONITOR_ONLY: self._set_monitor_only})
+
+    def configure(self) -> None:
+        """A new gate, so a filter configured again judges from a clean slate."""
+        self.gate = SafetyGate(self.veto_timeout, lambda: self.watch.obeyed("veto"), self._not_obeyed)
+        self.gate.monitor_only = self.monitor_only
         self.commands = publisher(self, "cmd_vel", stamped=self.stamped)
         self.state_publisher = publisher(self, "safety_filter/state")
-        subscription(self, "cmd_vel_in", self._on_command, stamped=self.stamped)
-        subscription(self, "range",
-                     lambda reading: self._carry_out(self.gate.reading(message_step(reading), time.monotonic())))
-        subscription(self, "veto", lambda veto: self._carry_out(self.gate.answer(veto, time.monotonic())))
+        subscription(self, "cmd_vel_in", self.when_active(self._on_command), stamped=self.stamped)
+        subscription(self, "range", self.when_active(
+            lambda reading: self._carry_out(self.gate.reading(message_step(reading), time.monotonic()))))
+        subscription(self, "veto", self.when_active(
+            lambda veto: self._carry_out(self.gate.answer(veto, time.monotonic()))))
         subscription(self, "map", self._on_map, catch_up=True)
         service(self, "safety_filter/enable", self._on_enable)
-        steady_timer(self, TICK_SECONDS, lambda: self._carry_out(self.gate.tick(time.monotonic())))
-        on_change(self, {FILTER_VETO_TIMEOUT: self._set_veto_timeout, MONITOR_ONLY: self._set_monitor_only})
+        steady_timer(self, TICK_SECONDS, self.when_active(lambda: self._carry_out(self.gate.tick(time.monotonic()))))
         report_diagnostics(self, self._diagnostics)
 
     def _diagnostics(self) -> tuple:
@@ -70,10 +76,14 @@ class SafetyFilterNode(Node):
         return OK, "filtering", values
 
     def _set_veto_timeout(self, seconds: float) -> None:
-        self.gate.veto_timeout = seconds
+        self.veto_timeout = seconds
+        if self.gate is not None:
+            self.gate.veto_timeout = seconds
 
     def _set_monitor_only(self, monitor_only: bool) -> None:
-        self.gate.monitor_only = monitor_only
+        self.monitor_only = monitor_only
+        if self.gate is not None:
+            self.gate.monitor_only = monitor_only
 
     def _not_obeyed(self) -> str:
         strangers = ", ".join(self.watch.strangers["veto"])

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import rclpy
 from ament_index_python.packages import PackageNotFoundError
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 from rclpy.exceptions import ParameterException
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
@@ -115,6 +117,7 @@ class Stack:
             from collision_learner.ros.composition import Composition
             self.composition = Composition(executor)
         self.groups = [[], [], []]
+        self.learner_lifecycle = monitor.node.create_client(ChangeState, "learner/change_state")
 
     def start(self, name: str, namespace: str, *parameters: str, clock: str = "clock", composed: bool = False):
         process = start_node(name, self.options.params_file, namespace, *parameters, clock=clock,
@@ -127,8 +130,8 @@ class Stack:
         options, fleet = self.options, ["-p", f"uavs:={self.options.uavs}"]
         self.groups[1] += self.start("learner", options.namespace, "-p", f"checkpoint_dir:={options.checkpoint_dir}",
                                      "-p", f"iterations:={options.iterations}", "-p",
-                                     f"fresh:={str(options.fresh).lower()}", *fleet, clock=fleet_clock(options.uavs),
-                                     composed=True)
+                                     f"fresh:={str(options.fresh).lower()}", "-p", "autostart:=false", *fleet,
+                                     clock=fleet_clock(options.uavs), composed=True)
         self.groups[1] += self.start_uav_nodes("grid_sim")
         if options.sink is not None:
             self.groups[2] += self.start("rerun_viz", options.namespace, *options.sink.parameters(), *fleet,
@@ -164,6 +167,27 @@ class Stack:
                 return code
         return self.failed()
 
+    def bring_up_learner(self) -> int:
+        """As Nav2's lifecycle manager does: configure, then activate, each answered before the next. A learner
+        that refuses (a checkpoint it cannot read) has said why in its own line."""
+        deadline = time.monotonic() + LISTEN_TIMEOUT_SECONDS
+        client = self.learner_lifecycle
+        code = self.spin_while(lambda: not client.service_is_ready() and time.monotonic() <= deadline, 0.05)
+        for transition, verb in ((Transition.TRANSITION_CONFIGURE, "configure"),
+                                 (Transition.TRANSITION_ACTIVATE, "activate")):
+            if code or self.interrupted.is_set():
+                return code
+            if not client.service_is_ready():
+                print(f"stack: the learner did not come up within {LISTEN_TIMEOUT_SECONDS} s; stopping",
+                      file=sys.stderr)
+                return 1
+            answer = client.call_async(ChangeState.Request(transition=Transition(id=transition)))
+            code = self.spin_while(lambda: not answer.done(), 0.05)
+            if not code and answer.done() and not answer.result().success:
+                print(f"stack: the learner could not {verb} (its line above says why); stopping", file=sys.stderr)
+                return 2
+        return code
+
     def wait_for_listeners(self) -> int:
         """The controllers start once the learner, the viewer and the recorder listen on every topic they
         need: one discovered late would miss the first steps or phases."""
@@ -183,7 +207,7 @@ class Stack:
 
     def learn(self) -> int:
         """Controllers started, spins until the iterations are learnt; the exit code."""
-        code = self.wait_for_listeners()
+        code = self.bring_up_learner() or self.wait_for_listeners()
         if code or self.interrupted.is_set():
             return code
         self.groups[0] += self.start_uav_nodes("random_walk")

@@ -5,6 +5,7 @@ import importlib
 import importlib.util
 
 from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNode
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from uav_collision_common.interface import OPTIONAL_PACKAGES, SERVICES, TOPICS, own_name
@@ -37,11 +38,12 @@ def available(name: str) -> bool:
 def publisher(node, name: str, uav: str = "", stamped: bool = False):
     """The publisher of topic ``name`` with the table's type (its stamped one with ``stamped``) and QoS; a private
     topic under the node's name. ``uav``: the prefix of one UAV's topics in a fleet, e.g. ``uav1/``
-    (``interface.uav_prefix``)."""
+    (``interface.uav_prefix``). A managed node's is a lifecycle publisher: silent unless the node is active."""
     topic = TOPICS[name]
     qos = latched_qos(topic.latched) if topic.latched else topic.depth
     where = own_name(name) if topic.private else uav + name
-    return node.create_publisher(interface_class(topic.type_for(stamped)), where, qos)
+    create = node.create_lifecycle_publisher if isinstance(node, LifecycleNode) else node.create_publisher
+    return create(interface_class(topic.type_for(stamped)), where, qos)
 
 
 def subscription(node, name: str, callback, *, best_effort: bool = False, catch_up: bool = False, raw: bool = False,

@@ -12,6 +12,8 @@ from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from uav_collision_common.duplicates import refuse_duplicates
+from uav_collision_common.managed import ManagedNode
+from uav_collision_common.simulated_time import keep_simulated_time
 from uav_collision_common.stop_signals import STOP, catch_stop_signals
 
 WAIT_SLICE_SECONDS = 1.0
@@ -41,6 +43,14 @@ def refuse(node, name: str, message: str) -> None:
     request_stop()
 
 
+def bring_up(node) -> None:
+    """What every node does once made: simulated time kept, and a managed node brought up if it autostarts
+    (a ValueError says why not)."""
+    keep_simulated_time(node)
+    if isinstance(node, ManagedNode):
+        node.start()
+
+
 def run_node(name: str, make_node, args=None) -> int:
     """Spin the node ``make_node()`` builds; a bad parameter or map is one line on stderr and exit code 2, and a
     node that stops itself for a fault sets ``exit_code``.
@@ -55,10 +65,14 @@ def run_node(name: str, make_node, args=None) -> int:
         print(f"{name}: {rcl_reason(error)}", file=sys.stderr)
         return 2
     stop = stop_requests()       # before the node exists: a Ctrl-C while it starts ends it once it is whole
+    node = None
     try:
         node = make_node()
+        bring_up(node)
     except (ValueError, ParameterException, RCLError) as error:   # MapError, CheckpointError are ValueErrors
         print(f"{name}: {rcl_reason(error) if isinstance(error, RCLError) else error}", file=sys.stderr)
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
         return 2
     refuse_duplicates(node, lambda message: refuse(node, name, message))

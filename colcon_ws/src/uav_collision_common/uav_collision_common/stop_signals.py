@@ -18,6 +18,13 @@ def catch_stop_signals() -> threading.Event:
 
 
 def run(module: str) -> int:
-    """An entry point: the signals caught, then ``module`` imported and its ``main`` run."""
+    """An entry point: the signals caught, then ``module`` imported and its ``main`` run. Once it returns the
+    signals are ignored: Python's finalization puts back the default handler of a caught one (not of an ignored
+    one), and a second SIGINT then, such as ros2 launch sends each node after a terminal's Ctrl-C reached the
+    whole group, would kill the ending process with -2."""
     catch_stop_signals()
-    return importlib.import_module(module).main()
+    try:
+        return importlib.import_module(module).main()
+    finally:
+        for signal_number in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signal_number, signal.SIG_IGN)

@@ -11,6 +11,7 @@ import time
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
+from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
 
 from collision_learner.ros.recording import RecordingError, read_bag, salvage_bag, salvage_main  # noqa: E402
@@ -105,6 +106,32 @@ def test_a_record_node_killed_with_sigkill_leaves_all_but_its_last_second(tmp_pa
         assert ranges(salvage_bag(tmp_path / "bag")[0]) == [float(r) for r in range(20)]
     finally:
         recorder.stop()
+
+
+def test_record_keeps_the_order_of_arrival_while_simulated_time_stands_still(tmp_path, domain_node):
+    """Every node is on simulated time, and no /clock ticks here: the bag's times still follow arrival, so it
+    reads back in the order the messages came (the learner's replay depends on it)."""
+    environment, node = domain_node
+    publishers = {name: node.create_publisher(kind, name, BACKLOG) for name, kind in (("range", Range),
+                                                                                      ("odom", Odometry))}
+    recorder = NodeProcess("record", environment, "-p", f"path:={tmp_path / 'bag'}")
+    try:
+        assert spin_until(node, lambda: all(p.get_subscription_count() for p in publishers.values())), \
+            recorder.output()
+        for reading in range(30):
+            publishers["range" if reading % 2 else "odom"].publish(Range(range=float(reading)) if reading % 2
+                                                                   else Odometry(child_frame_id=str(reading)))
+            spin_until(node, lambda: False, timeout=0.01)
+        spin_until(node, lambda: False, timeout=1.5)
+    finally:
+        assert recorder.stop() == 0, recorder.output()
+    recorded = [(topic, time_ns, message) for topic, time_ns, message in read_bag(tmp_path / "bag")
+                if topic in ("range", "odom")]
+    times = [time_ns for _, time_ns, _ in recorded]
+    assert all(earlier < later for earlier, later in zip(times, times[1:])) and times[0] > 10**18, times[:5]
+    assert [message.range for topic, _, message in recorded if topic == "range"] == list(map(float, range(1, 30, 2)))
+    assert [message.child_frame_id for topic, _, message in recorded if topic == "odom"] == \
+        list(map(str, range(0, 30, 2)))
 
 
 def write_run(path, speed: int, actions: list, cell_size: float = 1.0, first_veto: int = 0):

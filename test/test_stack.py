@@ -53,7 +53,8 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path,
     memory = load_memory(checkpoint / "memory.npz")
     events, labels = memory.arrays()
     expected_events, expected_labels = learner.memory.arrays()
-    assert np.array_equal(events, expected_events) and np.array_equal(labels, expected_labels)
+    assert np.array_equal(events, expected_events) and np.array_equal(labels, expected_labels), \
+        f"{len(events)} events live, {len(expected_events)} in process; the stack printed:\n{run.stdout}{run.stderr}"
     classifier = load_classifier(checkpoint / "model.pt")
     assert np.allclose(classifier.predict_proba(learner.test_events),
                        learner.classifier.predict_proba(learner.test_events), atol=1e-6)

@@ -1,7 +1,8 @@
 """``record``: every topic of the stack into a rosbag2 MCAP bag, for users without rosbag2.
 
 Subscribes every topic of the interface table (``uav_collision_common.interface.TOPICS``) and writes each message's
-serialized bytes as received, stamped with the receive time. Parameter ``path``: the bag folder to create (it
+serialized bytes as received, logged at its receive time on the system clock, as ``ros2 bag record`` does (the
+messages keep their simulated stamps). Parameter ``path``: the bag folder to create (it
 must not exist); ``uavs`` > 1: a fleet's, each UAV's topics under ``uav<i>/``. The bag is closed (index and
 metadata.yaml written) on exit; ``rosbags`` reads it back, and ``rerun mcap convert`` turns it into a Rerun
 recording. It is flushed every second, so the bag of a killed
@@ -9,6 +10,7 @@ recorder still holds all but its last second, which ``salvage_bag`` copies into 
 """
 
 import sys
+import time
 
 from rclpy.node import Node
 
@@ -34,6 +36,7 @@ class RecordNode(Node):
         uavs, stamped = declare(self, UAVS), declare(self, USE_STAMPED)
         topics = [name for name in fleet_topics(uavs) if available(table_name(name))]
         self.bag = BagWriter(path, topics, stamped)
+        self._logged_at = 0
         for topic in topics:
             prefix, name = split_uav(topic)
             subscription(self, name, self._writer_of(topic), catch_up=True, raw=True, uav=prefix, stamped=stamped)
@@ -42,7 +45,14 @@ class RecordNode(Node):
         self.get_logger().info(f"recording {', '.join(topics)} to {path}")
 
     def _writer_of(self, topic: str):
-        return lambda data: self.bag.write(topic, self.get_clock().now().nanoseconds, data)
+        return lambda data: self.bag.write(topic, self._receive_time(), data)
+
+    def _receive_time(self) -> int:
+        """System-clock nanoseconds, strictly increasing: a bag is read back in the order of these times, and on
+        simulated time, which stands still while the world waits, a training phase's messages would all tie and
+        come back in any order."""
+        self._logged_at = max(time.time_ns(), self._logged_at + 1)
+        return self._logged_at
 
     def destroy_node(self) -> None:
         self.bag.close()

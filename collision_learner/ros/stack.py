@@ -124,14 +124,21 @@ class Stack:
                              composition=self.composition if composed else None)
         return [] if process is None else [process]
 
-    def start_world(self) -> None:
-        """The learner and simulators first: a node of this process that refuses its parameters then stops the
-        stack before any process has started. ValueError or ParameterException for such a node."""
-        options, fleet = self.options, ["-p", f"uavs:={self.options.uavs}"]
+    def start_learner(self) -> None:
+        """The learner first, unconfigured (``bring_up_learner`` configures it). ValueError or ParameterException
+        for a learner of this process that refuses its parameters: the stack then stops before any process."""
+        options = self.options
         self.groups[1] += self.start("learner", options.namespace, "-p", f"checkpoint_dir:={options.checkpoint_dir}",
                                      "-p", f"iterations:={options.iterations}", "-p",
-                                     f"fresh:={str(options.fresh).lower()}", "-p", "autostart:=false", *fleet,
-                                     clock=fleet_clock(options.uavs), composed=True)
+                                     f"fresh:={str(options.fresh).lower()}", "-p", "autostart:=false", "-p",
+                                     f"uavs:={options.uavs}", clock=fleet_clock(options.uavs), composed=True)
+
+    def start_world(self) -> None:
+        """The simulators, the viewer and the recorder, once the learner is up: its subscriptions then exist
+        before any simulator publishes, so DDS has matched them by the first run (made at the same moment as the
+        controllers start, a UAV's first readings were lost in 1 of 2 CI runs and its fleet learnt otherwise).
+        ValueError or ParameterException for a node of this process that refuses its parameters."""
+        options, fleet = self.options, ["-p", f"uavs:={self.options.uavs}"]
         self.groups[1] += self.start_uav_nodes("grid_sim")
         if options.sink is not None:
             self.groups[2] += self.start("rerun_viz", options.namespace, *options.sink.parameters(), *fleet,
@@ -207,7 +214,7 @@ class Stack:
 
     def learn(self) -> int:
         """Controllers started, spins until the iterations are learnt; the exit code."""
-        code = self.bring_up_learner() or self.wait_for_listeners()
+        code = self.wait_for_listeners()
         if code or self.interrupted.is_set():
             return code
         self.groups[0] += self.start_uav_nodes("random_walk")
@@ -230,13 +237,16 @@ class Stack:
 def run(options: StackOptions, executor, monitor: StackMonitor, interrupted) -> int:
     stack = Stack(options, executor, monitor, interrupted)
     try:
-        stack.start_world()
+        stack.start_learner()
+        code = stack.bring_up_learner()
+        if not code and not interrupted.is_set():
+            stack.start_world()
     except (ValueError, ParameterException) as error:      # a node of this process refused its parameters
         print(f"stack: {error}", file=sys.stderr)
         stack.stop()
         return 2
     try:
-        code = stack.learn()
+        code = code or stack.learn()
         if code:
             return code
         if interrupted.is_set():     # Ctrl-C in a terminal reaches the nodes too: they stop by themselves

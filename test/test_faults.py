@@ -284,9 +284,13 @@ def test_every_node_reports_its_state_on_diagnostics(domain_node, three_nodes):
     safety = NodeProcess("safety_filter", environment)
     try:
         def learnt() -> bool:
-            values = {v.key: v.value for v in latest["/learner"].values} if "/learner" in latest else {}
-            return values.get("collisions learnt", "0") not in ("0", "1") \
-                and {"/grid_sim", "/random_walk", "/safety_filter"} <= set(latest)
+            """Each node reports once a second: grid_sim's report of the second collision may come after the
+            learner's."""
+            if not {"/grid_sim", "/learner", "/random_walk", "/safety_filter"} <= set(latest):
+                return False
+            values = {name: {v.key: v.value for v in latest[name].values} for name in ("/grid_sim", "/learner")}
+            return values["/learner"]["collisions learnt"] not in ("0", "1") \
+                and int(values["/grid_sim"]["collisions"]) >= 2 and latest["/safety_filter"].message == "filtering"
 
         assert spin_until(node, learnt, timeout=60), latest
         values = {name: {v.key: v.value for v in status.values} for name, status in latest.items()}
@@ -299,13 +303,15 @@ def test_every_node_reports_its_state_on_diagnostics(domain_node, three_nodes):
         assert spin_until(node, lambda: "stale" in latest["/safety_filter"].message, timeout=10), latest
         assert latest["/safety_filter"].level == DiagnosticStatus.WARN
     finally:
-        assert safety.stop() == 0 and nodes.stop() == [0, 0, 0]
+        codes = [safety.stop(), *nodes.stop()]       # every one, whatever the first says
+    assert codes == [0, 0, 0, 0]
 
 
 def test_a_second_node_of_the_same_name_refuses_to_start_and_the_first_says_so(tmp_path, domain_node):
     """A second learner on the domain silently stalled learning: 44 collisions learnt per 10 s fell to 0."""
     environment, node = domain_node
     first = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'one'}")
+    second = None
     try:
         assert spin_until(node, lambda: ("learner", "/") in node.get_node_names_and_namespaces(), timeout=20)
         spin_until(node, lambda: False, timeout=3.5)          # the first is past its own start-up check
@@ -318,7 +324,8 @@ def test_a_second_node_of_the_same_name_refuses_to_start_and_the_first_says_so(t
         assert "Traceback" not in second.output()
         assert first.process.poll() is None
     finally:
-        assert first.stop() == 0, first.output()
+        codes = [first.stop(), second.stop() if second is not None else 2]     # the second: refused already
+    assert codes == [0, 2], first.output()
 
 
 def test_a_second_simulator_publishing_readings_is_named_by_the_learner(tmp_path, domain_node):
@@ -329,4 +336,5 @@ def test_a_second_simulator_publishing_readings_is_named_by_the_learner(tmp_path
         node.create_publisher(Range, "range", 10)             # this test's node as a second simulator
         learner.wait_for_output("2 nodes publish /range: /grid_sim, /test_probe", timeout=20)
     finally:
-        assert learner.stop() == 0 and sim.stop() == 0
+        codes = [learner.stop(), sim.stop()]         # both, whatever the first says
+    assert codes == [0, 0], learner.output() + sim.output()

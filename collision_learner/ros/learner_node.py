@@ -128,7 +128,7 @@ class LearnerNode(ManagedNode):
         the endpoints. ``fresh`` moves the checkpoint aside at the first configure only: after a cleanup the
         node resumes what it learnt."""
         self.core = LearnerCore(self.model_config, self.training_config, self.seed, self.veto_scope, self.uavs)
-        resumed = self._resume(self.fresh)
+        self._resumed = self._resume(self.fresh)
         self.fresh = False
         self._training = False                 # any phase: steps are not judged
         self._holding = False                  # a phase after collisions: the round's steps wait for its model
@@ -142,7 +142,6 @@ class LearnerNode(ManagedNode):
         steady_timer(self, 0.5, self.when_active(self.publish_status))
         report_diagnostics(self, self._diagnostics)
         steady_timer(self, 1.0, self.when_active(lambda: [link.check_senders() for link in self.links]))
-        self._resumed = resumed
 
     def on_activate(self, state):
         """The first status at once; a resumed learner's runs may have ended in collisions nobody will reset."""
@@ -326,7 +325,6 @@ class LearnerNode(ManagedNode):
         """A phase in flight finishes (its thread must not outlive the endpoints); then, however the node stops or
         is cleaned up (Ctrl-C, SIGTERM, a finished stack, ros2 lifecycle), model.pt and memory.npz are written
         beside the checkpoint, unless the checkpoint could not be written either."""
-        self.active = False
         if self._worker is not None:
             self._worker.join()
             self._worker = None

@@ -83,15 +83,12 @@ class ManagedNode(LifecycleNode):
         return super().on_deactivate(state)
 
     def on_cleanup(self, state) -> TransitionCallbackReturn:
-        self.release()
-        self._take_down()
+        self._tear_down()
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state) -> TransitionCallbackReturn:
         if self.configured:
-            self.active = False
-            self.release()
-            self._take_down()
+            self._tear_down()
         return TransitionCallbackReturn.SUCCESS
 
     def destroy_node(self) -> None:
@@ -103,6 +100,12 @@ class ManagedNode(LifecycleNode):
 
     def _endpoints(self) -> set:
         return {*self.publishers, *self.subscriptions, *self.services, *self.clients, *self.timers}
+
+    def _tear_down(self) -> None:
+        """Inputs ignored from now on (a shutdown may come while active), then ``release()``, then the endpoints."""
+        self.active = False
+        self.release()
+        self._take_down()
 
     def _take_down(self) -> None:
         """Destroys what configure made (the node's own parameter and lifecycle services stay)."""

@@ -1,6 +1,14 @@
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 PACKAGE = "uav_collision_learning"
+
+# The LSTM's arithmetic (collision_learner/lstm_kernel.py loads it with ctypes), built for this machine's CPU. The
+# math flags let the loops over samples vectorise, sums included, without -ffast-math's process-wide side effects;
+# -fno-wrapv undoes Python's own -fwrapv, under which gcc vectorised none of them (7x slower).
+LSTM_KERNEL = Extension(
+    "collision_learner._lstm_kernel", sources=["collision_learner/lstm_kernel.c"], libraries=["m"],
+    extra_compile_args=["-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math", "-fassociative-math",
+                        "-fno-signed-zeros", "-ffp-contract=fast", "-fopenmp-simd", "-fno-wrapv"])
 
 setup(
     name=PACKAGE,
@@ -12,11 +20,12 @@ setup(
         (f"share/{PACKAGE}/config", ["config/stack.yaml"]),
         (f"share/{PACKAGE}/launch", ["launch/learning.launch.py"]),
     ],
+    ext_modules=[LSTM_KERNEL],
     python_requires=">=3.10",
     install_requires=["setuptools"],
     # bench/peers.py: the deep-RL peers; `.venv/bin/pip install -e '.[peers]'` (torch stays the pinned CPU build)
     extras_require={"peers": ["stable-baselines3==2.9.2"]},
-    zip_safe=True,
+    zip_safe=False,
     maintainer="uav_collision_learning maintainers",
     description="Self-supervised collision learning for a simulated UAV (ROS 2 Jazzy, Python)",
     license="Apache-2.0",

@@ -1,14 +1,15 @@
-"""Benchmark of training and evaluation (issue 23): what one mini-batch step, one training phase and the
-all-events evaluation cost, side by side with a plain PyTorch step of the same network.
+"""Benchmark of training and evaluation (issue 23): the project's C kernel side by side with plain PyTorch doing
+the same work on the same data, in one run.
 
 - the memory: what the in-process loop (seed 0, the paper's map) holds after --collisions collisions;
-- a mini-batch step of the project's ``Trainer`` (``CollisionLSTM``, class-balanced BCE, its own Adam with the
-  decoupled weight decay) against a plain PyTorch step of the same network and batch (``nn.LSTM`` + ``nn.Linear``,
-  ``BCEWithLogitsLoss``, ``torch.optim.AdamW``), alternated in blocks of --block steps, --blocks times, on
-  the same batches; medians per step and their ratio;
-- a training phase: ``Trainer.train`` on that memory from the same starting state, --phases times, median;
-- the evaluation of the all-events test set (24,000 events at the defaults): ``predict_proba``, median of
-  --evaluations.
+- a mini-batch step: the kernel's epochs (``lstm_kernel.train_epoch``, as ``Trainer.train`` calls it) against a
+  plain PyTorch step of the same network from the same weights (``nn.LSTM`` + ``nn.Linear``, ``BCEWithLogitsLoss``
+  with the class balance, ``torch.optim.AdamW``), on the same epochs of the same batches, alternated in blocks of
+  --block epochs, --blocks times; medians per step and their ratio;
+- a training phase: ``Trainer.train`` on that memory from the same starting state, against the same phase as a
+  PyTorch loop (same batches, same number of epochs), --phases times each, medians;
+- the all-events test set (24,000 events at the defaults): ``predict_all_events`` (the learner's evaluation),
+  ``predict_proba`` on the events, and PyTorch's forward of the modules on them, medians of --evaluations.
 
 Run: scripts/ros-env .venv/bin/python bench/training.py; writes bench/out/training.json.
 """
@@ -19,12 +20,15 @@ import statistics
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch import nn
 
+from collision_learner import lstm_kernel
 from collision_learner.experiment import write_json
-from collision_learner.model import scale_events
+from collision_learner.model import CollisionLSTM, scale_events
 from collision_learner.self_learning import SelfLearner
+from collision_learner.training import Adam
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.world import World
 
@@ -36,85 +40,119 @@ def gathered(collisions: int) -> SelfLearner:
     return learner
 
 
-def project_step(trainer, loss_function, inputs, targets):
-    def step(batch):
-        trainer._optimizer.zero_grad()
-        loss_function(trainer.network(inputs[batch]), targets[batch]).backward()
-        trainer._optimizer.step()
-    return step
+class KernelTraining:
+    """Epochs as Trainer.train runs them: one kernel call per epoch."""
+
+    def __init__(self, network: CollisionLSTM, config, inputs, targets, pos_weight: float):
+        self.network, self.config, self.pos_weight = network, config, pos_weight
+        self.inputs, self.targets = inputs, targets
+        self.adam = Adam(p.shape for p in network.parameters())
+
+    def epoch(self, order: np.ndarray) -> None:
+        self.adam.steps = lstm_kernel.train_epoch(
+            self.network.flat_parameters(), self.adam.first_moments, self.adam.second_moments,
+            self.network.config.hidden_size, self.inputs, self.targets, order, self.config.batch_size,
+            self.pos_weight, self.config.learning_rate, self.config.weight_decay, Adam.BETAS, Adam.EPS, self.adam.steps)
 
 
-def plain_torch_step(network, config, loss_function, inputs, targets):
+class PlainPytorchTraining:
     """The same network as PyTorch's own modules and optimiser build it, from the same weights."""
-    lstm = nn.LSTM(input_size=1, hidden_size=network.config.hidden_size, batch_first=True)
-    head = nn.Linear(network.config.hidden_size, 1)
-    lstm.load_state_dict(network.lstm.state_dict())
-    head.load_state_dict(network.head.state_dict())
-    optimizer = torch.optim.AdamW([*lstm.parameters(), *head.parameters()], lr=config.learning_rate,
-                                  weight_decay=config.weight_decay)
 
-    def step(batch):
-        optimizer.zero_grad()
-        outputs, _ = lstm(inputs[batch].unsqueeze(-1))
-        loss_function(head(outputs[:, -1]).squeeze(-1), targets[batch]).backward()
-        optimizer.step()
-    return step
+    def __init__(self, network: CollisionLSTM, config, inputs, targets, pos_weight: float):
+        self.lstm = nn.LSTM(input_size=1, hidden_size=network.config.hidden_size, batch_first=True)
+        self.head = nn.Linear(network.config.hidden_size, 1)
+        self.lstm.load_state_dict(network.lstm.state_dict())
+        self.head.load_state_dict(network.head.state_dict())
+        self.optimizer = torch.optim.AdamW([*self.lstm.parameters(), *self.head.parameters()], lr=config.learning_rate,
+                                           weight_decay=config.weight_decay)
+        self.loss = nn.BCEWithLogitsLoss(pos_weight=torch.tensor(pos_weight))
+        self.inputs, self.targets = torch.from_numpy(inputs), torch.from_numpy(targets)
+        self.batch_size = config.batch_size
+
+    def epoch(self, order: np.ndarray) -> None:
+        for batch in torch.from_numpy(order).split(self.batch_size):
+            self.optimizer.zero_grad()
+            outputs, _ = self.lstm(self.inputs[batch].unsqueeze(-1))
+            self.loss(self.head(outputs[:, -1]).squeeze(-1), self.targets[batch]).backward()
+            self.optimizer.step()
 
 
-def seconds_per_step(step, batches) -> float:
+def trainings(learner: SelfLearner) -> dict:
+    trainer = learner.trainer
+    events, labels = learner.memory.arrays()
+    inputs, targets = scale_events(events, trainer.network.config), labels.astype(np.float32)
+    network = copy.deepcopy(trainer.network)
+    pos_weight = trainer.pos_weight(targets)
+    return {name: kind(network, trainer.config, inputs, targets, pos_weight)
+            for name, kind in (("kernel", KernelTraining), ("plain_pytorch", PlainPytorchTraining))}
+
+
+def seconds_per_step(training, orders, batch_size: int) -> float:
     started = time.perf_counter()
-    for batch in batches:
-        step(batch)
-    return (time.perf_counter() - started) / len(batches)
+    for order in orders:
+        training.epoch(order)
+    return (time.perf_counter() - started) / sum(-(-len(order) // batch_size) for order in orders)
 
 
 def steps_side_by_side(learner, blocks: int, block: int) -> dict:
-    trainer = learner.trainer
-    events, labels = learner.memory.arrays()
-    inputs = scale_events(events, trainer.network.config)
-    targets = torch.as_tensor(labels, dtype=torch.float32)
-    loss_function = trainer._loss_for(targets)
-    config = trainer.config
-    ours = copy.deepcopy(trainer)
-    steps = {"project": project_step(ours, loss_function, inputs, targets),
-             "plain_pytorch": plain_torch_step(ours.network, config, loss_function, inputs, targets)}
+    config, memory_events = learner.trainer.config, len(learner.memory)
+    sides = trainings(learner)
     generator = torch.Generator().manual_seed(0)
-    times = {name: [] for name in steps}
+    times = {name: [] for name in sides}
     for _ in range(blocks):
-        batches = [torch.randint(len(inputs), (config.batch_size,), generator=generator) for _ in range(block)]
-        for name, step in steps.items():
-            times[name].append(seconds_per_step(step, batches))
+        orders = [torch.randperm(memory_events, generator=generator).numpy() for _ in range(block)]
+        for name, training in sides.items():
+            times[name].append(seconds_per_step(training, orders, config.batch_size))
     medians = {name: statistics.median(values) for name, values in times.items()}
-    return {"memory_events": len(inputs), "batch_size": config.batch_size,
+    return {"memory_events": memory_events, "batch_size": config.batch_size,
             "step_us": {name: round(1e6 * value, 1) for name, value in medians.items()},
-            "project_over_plain_pytorch": round(medians["project"] / medians["plain_pytorch"], 3)}
+            "kernel_over_plain_pytorch": round(medians["kernel"] / medians["plain_pytorch"], 3)}
 
 
-def phase_seconds(learner, phases: int) -> dict:
+def phases_side_by_side(learner, phases: int) -> dict:
     events, labels = learner.memory.arrays()
-    reports = []
+    kernel, pytorch = [], []
     for _ in range(phases):
         trainer = copy.deepcopy(learner.trainer)
-        reports.append(trainer.train(events, labels))
-    return {"phase_s": round(statistics.median(r.seconds for r in reports), 4),
-            "epochs": reports[0].epochs}
-
-
-def evaluation_ms(learner, evaluations: int) -> dict:
-    classifier, events = learner.classifier, learner.test_events
-    times = []
-    for _ in range(evaluations):
+        report = trainer.train(events, labels)
+        kernel.append(report.seconds)
+        reference = trainings(learner)["plain_pytorch"]
+        generator = torch.Generator().manual_seed(1)
         started = time.perf_counter()
-        classifier.predict_proba(events)
+        for _ in range(report.epochs):
+            reference.epoch(torch.randperm(len(events), generator=generator).numpy())
+        pytorch.append(time.perf_counter() - started)
+    return {"phase_epochs": report.epochs, "phase_s": {"kernel": round(statistics.median(kernel), 4),
+                                                       "plain_pytorch": round(statistics.median(pytorch), 4)}}
+
+
+def median_ms(function, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        function()
         times.append(time.perf_counter() - started)
-    return {"test_events": len(events), "evaluation_ms": round(1e3 * statistics.median(times), 2)}
+    return round(1e3 * statistics.median(times), 2)
+
+
+def evaluations_side_by_side(learner, repeats: int) -> dict:
+    classifier, events = learner.classifier, learner.test_events
+    inputs = torch.from_numpy(scale_events(events, classifier.config))
+
+    def plain_pytorch():
+        with torch.no_grad():
+            torch.sigmoid(classifier.network(inputs))
+    return {"test_events": len(events), "evaluation_ms": {
+        "predict_all_events": median_ms(classifier.predict_all_events, repeats),
+        "predict_proba": median_ms(lambda: classifier.predict_proba(events), repeats),
+        "plain_pytorch": median_ms(plain_pytorch, repeats)}}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--collisions", type=int, default=30, help="collisions gathered before measuring")
-    parser.add_argument("--blocks", type=int, default=15, help="alternated blocks of steps")
-    parser.add_argument("--block", type=int, default=100, help="mini-batch steps per block")
+    parser.add_argument("--blocks", type=int, default=15, help="alternated blocks of epochs")
+    parser.add_argument("--block", type=int, default=30, help="epochs per block")
     parser.add_argument("--phases", type=int, default=5, help="training phases timed")
     parser.add_argument("--evaluations", type=int, default=30, help="test-set evaluations timed")
     parser.add_argument("--out", default=str(Path(__file__).parent / "out" / "training.json"))
@@ -123,7 +161,8 @@ def main() -> None:
     learner = gathered(arguments.collisions)
     result = {"torch": torch.__version__, "collisions": arguments.collisions,
               **steps_side_by_side(learner, arguments.blocks, arguments.block),
-              **phase_seconds(learner, arguments.phases), **evaluation_ms(learner, arguments.evaluations)}
+              **phases_side_by_side(learner, arguments.phases),
+              **evaluations_side_by_side(learner, arguments.evaluations)}
     Path(arguments.out).parent.mkdir(parents=True, exist_ok=True)
     write_json(result, Path(arguments.out))
     print(result)

@@ -6,7 +6,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from collision_learner.model import CollisionLSTM, ModelConfig, scale_events
+from collision_learner import lstm_kernel
+from collision_learner.model import CollisionLSTM, ModelConfig, scale_events, scaled_readings_and_speeds, sigmoid
 
 FORMAT_VERSION = 1
 
@@ -21,12 +22,19 @@ class CollisionClassifier:
 
     def predict_proba(self, events) -> np.ndarray:
         """Collision probability of each event; events are integer rows (x1, ..., xn, speed)."""
-        with torch.no_grad():
-            return torch.sigmoid(self.network(scale_events(events, self.config))).numpy()
+        inputs = scale_events(events, self.config)
+        return sigmoid(lstm_kernel.logits(self.network.flat_parameters(), self.config.hidden_size, inputs))
 
     def predict(self, events) -> np.ndarray:
         """True where a forward move is predicted to collide."""
         return self.predict_proba(events) >= self.config.threshold
+
+    def predict_all_events(self) -> np.ndarray:
+        """``predict(events.all_events(n, max_range))``, in that order, computing each shared prefix once."""
+        readings, speeds = scaled_readings_and_speeds(self.config)
+        logits = lstm_kernel.logits_of_all_events(self.network.flat_parameters(), self.config.hidden_size, readings,
+                                                  self.config.window_length, speeds)
+        return sigmoid(logits) >= self.config.threshold
 
     def save(self, path) -> None:
         torch.save({"format_version": FORMAT_VERSION, "config": self.config.to_dict(),

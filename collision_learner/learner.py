@@ -64,7 +64,7 @@ class LearnerCore:
         return iteration_of(self.collisions) if self.collisions else 0
 
     def evaluate(self) -> Metrics:
-        return Metrics.of(self.classifier.predict(self.test_events), self.test_labels)
+        return Metrics.of(self.classifier.predict_all_events(), self.test_labels)
 
     def set_threshold(self, threshold: float) -> None:
         """A new decision threshold: the veto and the metrics follow it at once; the network is unchanged."""

@@ -49,20 +49,50 @@ class ModelConfig:
 
 
 class CollisionLSTM(nn.Module):
+    """The network as PyTorch modules (what model.pt holds, for a user's own tools), whose parameters are views of
+    one flat float32 array that the C kernel (``lstm_kernel``) reads and trains in place."""
+
     def __init__(self, config: ModelConfig):
         super().__init__()
         self.config = config
         self.lstm = nn.LSTM(input_size=1, hidden_size=config.hidden_size, batch_first=True)
         self.head = nn.Linear(config.hidden_size, 1)
+        self._flat = None
 
     def forward(self, scaled: torch.Tensor) -> torch.Tensor:
         """(B, n+1) scaled inputs -> (B,) logits; the sigmoid is folded into the loss for stability."""
         outputs, _ = self.lstm(scaled.unsqueeze(-1))
         return self.head(outputs[:, -1]).squeeze(-1)
 
+    def flat_parameters(self) -> np.ndarray:
+        """Every parameter in one float32 array, in ``named_parameters()`` order, which the module's tensors are views
+        of; packed afresh when they are not (after a deep copy, or once a parameter's tensor was replaced)."""
+        parameters = list(self.parameters())
+        if not self._shares_flat(parameters):
+            self._flat = np.concatenate([p.detach().cpu().numpy().astype(np.float32).ravel() for p in parameters])
+            offset = 0
+            for parameter in parameters:
+                parameter.data = torch.from_numpy(self._flat[offset:offset + parameter.numel()]).view(parameter.shape)
+                offset += parameter.numel()
+        return self._flat
 
-def scale_events(events, config: ModelConfig) -> torch.Tensor:
-    """Raw integer events (N, n+1) -> float tensor for the network, checking shape and value ranges."""
+    def _shares_flat(self, parameters) -> bool:
+        if self._flat is None or sum(p.numel() for p in parameters) != self._flat.size:
+            return False
+        address = self._flat.ctypes.data
+        for parameter in parameters:
+            if parameter.dtype != torch.float32 or not parameter.is_contiguous() or parameter.data_ptr() != address:
+                return False
+            address += 4 * parameter.numel()
+        return True
+
+
+def _scaled(values: np.ndarray, config: ModelConfig) -> np.ndarray:
+    return np.asarray(values, dtype=np.float32) / np.float32(config.input_scale)
+
+
+def scale_events(events, config: ModelConfig) -> np.ndarray:
+    """Raw integer events (N, n+1) -> float32 inputs for the network, checking shape and value ranges."""
     events = np.asarray(events)
     width = config.window_length + 1
     if events.ndim != 2 or events.shape[1] != width:
@@ -78,9 +108,20 @@ def scale_events(events, config: ModelConfig) -> torch.Tensor:
             raise ValueError(f"readings must lie in 1..{config.max_range}, got {readings.min()}..{readings.max()}")
         if speeds.min() < min(SPEEDS) or speeds.max() > max(SPEEDS):
             raise ValueError(f"speeds must lie in {min(SPEEDS)}..{max(SPEEDS)}, got {speeds.min()}..{speeds.max()}")
-    scaled = torch.as_tensor(events, dtype=torch.float32) / config.input_scale
+    scaled = _scaled(events, config)
     # The speed enters negated: every time step shares the LSTM's input weights, and only the sign lets
     # them tell the speed step from a reading step (without it the network leans on the older readings;
     # docs/design-notes.md).
     scaled[:, -1] = -scaled[:, -1]
     return scaled
+
+
+def scaled_readings_and_speeds(config: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Every reading and every speed as scale_events puts them in an event: the inputs of the all-events test set."""
+    return _scaled(np.arange(1, config.max_range + 1), config), -_scaled(np.array(SPEEDS), config)
+
+
+def sigmoid(logits: np.ndarray) -> np.ndarray:
+    """The logistic function, without overflow for logits of either sign."""
+    exponential = np.exp(-np.abs(logits))
+    return np.where(logits >= 0, 1 / (1 + exponential), exponential / (1 + exponential))

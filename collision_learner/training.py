@@ -14,9 +14,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
-from torch import nn
 
-from collision_learner.model import CollisionLSTM, scale_events
+from collision_learner import lstm_kernel
+from collision_learner.model import CollisionLSTM, scale_events, sigmoid
 from uav_collision_common.settings import Setting, check_settings
 
 
@@ -73,49 +73,37 @@ class TrainingReport:
 
 
 class Adam:
-    """Adam (Kingma and Ba, 2015; torch.optim's defaults) over a list of tensors.
+    """Adam's state (Kingma and Ba, 2015, with torch.optim's defaults) for the network's flat parameters, whose
+    steps the C kernel takes; saved per parameter as before, so checkpoints keep their format."""
 
-    Not torch.optim.Adam: building any torch.optim optimiser imports torch._dynamo, which slows every learner
-    start (docs/design-notes.md); the foreach updates keep a step as cheap as torch's own."""
+    BETAS = (0.9, 0.999)
+    EPS = 1e-8
 
-    def __init__(self, parameters, learning_rate: float, betas=(0.9, 0.999), eps: float = 1e-8,
-                 weight_decay: float = 0.0):
-        self.parameters = list(parameters)
-        self.learning_rate, self.betas, self.eps, self.weight_decay = learning_rate, betas, eps, weight_decay
+    def __init__(self, shapes):
+        self.shapes = [tuple(shape) for shape in shapes]
+        size = sum(math.prod(shape) for shape in self.shapes)
         self.steps = 0
-        self.first_moments = [torch.zeros_like(p) for p in self.parameters]
-        self.second_moments = [torch.zeros_like(p) for p in self.parameters]
+        self.first_moments = np.zeros(size, dtype=np.float32)
+        self.second_moments = np.zeros(size, dtype=np.float32)
+
+    def _per_parameter(self, flat: np.ndarray) -> list:
+        sizes = np.cumsum([math.prod(shape) for shape in self.shapes])[:-1]
+        return [torch.tensor(part).view(shape) for part, shape in zip(np.split(flat, sizes), self.shapes)]
 
     def state_dict(self) -> dict:
-        return {"steps": self.steps, "first_moments": [m.clone() for m in self.first_moments],
-                "second_moments": [m.clone() for m in self.second_moments]}
+        return {"steps": self.steps, "first_moments": self._per_parameter(self.first_moments),
+                "second_moments": self._per_parameter(self.second_moments)}
 
     def load_state_dict(self, state: dict) -> None:
+        moments = {}
+        for key in ("first_moments", "second_moments"):
+            saved = [torch.as_tensor(moment) for moment in state[key]]
+            if [tuple(moment.shape) for moment in saved] != self.shapes:
+                raise ValueError(f"Adam's {key.replace('_', ' ')} are shaped {[tuple(m.shape) for m in saved]}, "
+                                 f"this network's parameters {self.shapes}")
+            moments[key] = np.concatenate([moment.reshape(-1).numpy() for moment in saved]).astype(np.float32)
         self.steps = int(state["steps"])
-        for mine, saved in ((self.first_moments, state["first_moments"]),
-                            (self.second_moments, state["second_moments"])):
-            for moment, value in zip(mine, saved, strict=True):
-                moment.copy_(value)
-
-    def zero_grad(self) -> None:
-        for parameter in self.parameters:
-            parameter.grad = None
-
-    @torch.no_grad()
-    def step(self) -> None:
-        self.steps += 1
-        beta1, beta2 = self.betas
-        gradients = [p.grad for p in self.parameters]
-        if self.weight_decay:
-            torch._foreach_mul_(self.parameters, 1 - self.learning_rate * self.weight_decay)
-        torch._foreach_lerp_(self.first_moments, gradients, 1 - beta1)
-        torch._foreach_mul_(self.second_moments, beta2)
-        torch._foreach_addcmul_(self.second_moments, gradients, gradients, 1 - beta2)
-        denominators = torch._foreach_sqrt(self.second_moments)
-        torch._foreach_div_(denominators, math.sqrt(1 - beta2 ** self.steps))
-        torch._foreach_add_(denominators, self.eps)
-        torch._foreach_addcdiv_(self.parameters, self.first_moments, denominators,
-                                -self.learning_rate / (1 - beta1 ** self.steps))
+        self.first_moments[:], self.second_moments[:] = moments["first_moments"], moments["second_moments"]
 
 
 class Trainer:
@@ -137,23 +125,22 @@ class Trainer:
         self._generator.set_state(state["generator"])
 
     def _new_optimizer(self) -> Adam:
-        return Adam(self.network.parameters(), self.config.learning_rate, weight_decay=self.config.weight_decay)
+        return Adam(parameter.shape for parameter in self.network.parameters())
 
-    def _loss_for(self, targets: torch.Tensor) -> nn.BCEWithLogitsLoss:
-        """Binary cross-entropy; with balance_classes, collisions weigh safe/collision times more in this memory."""
+    def pos_weight(self, targets: np.ndarray) -> float:
+        """How much more a collision weighs in the loss: safe/collision in this memory with balance_classes, else 1."""
         if not self.config.balance_classes:
-            return nn.BCEWithLogitsLoss()
+            return 1.0
         collisions = float(targets.sum())
-        return nn.BCEWithLogitsLoss(pos_weight=torch.tensor((len(targets) - collisions) / max(collisions, 1.0)))
+        return float(np.float32((len(targets) - collisions) / max(collisions, 1.0)))
 
-    def _fit(self, inputs: torch.Tensor, targets: torch.Tensor, loss_function) -> tuple[float, bool]:
+    def _fit(self, inputs: np.ndarray, targets: np.ndarray, pos_weight: float) -> tuple[float, bool]:
         """(mean loss over memory, whether every event is fitted with the margin)."""
-        with torch.no_grad():
-            logits = self.network(inputs)
-            probabilities = torch.sigmoid(logits)
+        logits = lstm_kernel.logits(self.network.flat_parameters(), self.network.config.hidden_size, inputs)
+        probabilities = sigmoid(logits)
         margin = self.config.fit_margin
-        fitted = torch.where(targets > 0.5, probabilities >= 0.5 + margin, probabilities <= 0.5 - margin)
-        return float(loss_function(logits, targets)), bool(torch.all(fitted))
+        fitted = np.where(targets > 0.5, probabilities >= 0.5 + margin, probabilities <= 0.5 - margin)
+        return binary_cross_entropy(logits, targets, pos_weight), bool(np.all(fitted))
 
     def train(self, events: np.ndarray, labels: np.ndarray) -> TrainingReport:
         started = time.perf_counter()
@@ -161,20 +148,28 @@ class Trainer:
             self.network.load_state_dict(self._initial_state)
             self._optimizer = self._new_optimizer()
         inputs = scale_events(events, self.network.config)
-        targets = torch.as_tensor(labels, dtype=torch.float32)
-        loss_function = self._loss_for(targets)
+        targets = np.asarray(labels, dtype=np.float32)
+        pos_weight = self.pos_weight(targets)
+        parameters, adam = self.network.flat_parameters(), self._optimizer
         epochs, steps, fitted, loss = 0, 0, False, float("nan")
-        self.network.train()
         while epochs < self.config.max_epochs:
-            for batch in torch.randperm(len(inputs), generator=self._generator).split(self.config.batch_size):
-                self._optimizer.zero_grad()
-                loss_function(self.network(inputs[batch]), targets[batch]).backward()
-                self._optimizer.step()
-                steps += 1
+            order = torch.randperm(len(inputs), generator=self._generator).numpy()
+            adam.steps = lstm_kernel.train_epoch(
+                parameters, adam.first_moments, adam.second_moments, self.network.config.hidden_size, inputs,
+                targets, order, self.config.batch_size, pos_weight, self.config.learning_rate,
+                self.config.weight_decay, Adam.BETAS, Adam.EPS, adam.steps)
+            steps += math.ceil(len(inputs) / self.config.batch_size)
             epochs += 1
             if epochs >= self.config.min_epochs or (self.config.min_steps and steps >= self.config.min_steps):
-                loss, fitted = self._fit(inputs, targets, loss_function)
+                loss, fitted = self._fit(inputs, targets, pos_weight)
                 if fitted:
                     break
-        self.network.eval()
         return TrainingReport(epochs, loss, time.perf_counter() - started, fitted)
+
+
+def binary_cross_entropy(logits: np.ndarray, targets: np.ndarray, pos_weight: float) -> float:
+    """The mean of PyTorch's BCEWithLogitsLoss with pos_weight, in float64."""
+    logits, targets = logits.astype(np.float64), targets.astype(np.float64)
+    log_sigmoid_negative = np.logaddexp(0.0, logits)           # -log(1 - sigmoid(z)) = log(1 + e^z)
+    return float(np.mean(pos_weight * targets * (log_sigmoid_negative - logits)
+                         + (1 - targets) * log_sigmoid_negative))

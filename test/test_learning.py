@@ -90,18 +90,6 @@ def test_step_budget_ends_the_minimum_before_min_epochs():
     assert epochs_only.train(events, labels).epochs == 40
 
 
-def test_weight_decay_shrinks_weights_the_loss_does_not_hold_up():
-    from collision_learner.training import Adam
-    weight = torch.ones(3, requires_grad=True)
-    weight.grad = torch.zeros(3)
-    Adam([weight], learning_rate=0.01, weight_decay=0.5).step()
-    assert torch.allclose(weight, torch.full((3,), 1 - 0.01 * 0.5))
-    plain = torch.ones(3, requires_grad=True)
-    plain.grad = torch.zeros(3)
-    Adam([plain], learning_rate=0.01).step()
-    assert torch.equal(plain, torch.ones(3))
-
-
 def test_veto_judges_only_the_events_it_was_trained_on_while_gathering():
     learner, _ = learn(3)
     known = next(e for e, in zip(map(tuple, learner.memory.arrays()[0].tolist())) if learner.memory.label(e))

@@ -24,7 +24,9 @@ setup(
     python_requires=">=3.10",
     install_requires=["setuptools"],
     # bench/peers.py: the deep-RL peers; `.venv/bin/pip install -e '.[peers]'` (torch stays the pinned CPU build)
-    extras_require={"peers": ["stable-baselines3==2.9.2"]},
+    # --cluster on experiment and the benches: `.venv/bin/pip install -e '.[cluster]'` (scripts/setup.sh installs it
+    # for the tests)
+    extras_require={"peers": ["stable-baselines3==2.9.2"], "cluster": ["ray==2.61.0"]},
     zip_safe=False,
     maintainer="uav_collision_learning maintainers",
     description="Self-supervised collision learning for a simulated UAV (ROS 2 Jazzy, Python)",

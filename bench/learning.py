@@ -10,8 +10,9 @@ evaluation walk at each speed, the moves, and the wall time.
 ``--preset`` picks the learner's settings: ``default`` (this project's), ``paper`` (the paper's settings and
 the choices of this project before issue 12, so the gain is measured), or both (``--preset both``).
 
-Run: .venv/bin/python bench/learning.py [--maps 20] [--large] [--preset both]; writes bench/out/learning.json,
-docs/learning_table.md and docs/learning.png, and prints the main job's wall time (3 trials x 50 iterations).
+Run: .venv/bin/python bench/learning.py [--maps 20] [--large] [--preset both] [--cluster ADDRESS]; writes
+bench/out/learning.json, docs/learning_table.md and docs/learning.png, and prints the main job's wall time (3 trials x
+50 iterations).
 """
 
 import argparse
@@ -29,6 +30,7 @@ import matplotlib
 
 from collision_learner.experiment import build_parser, run_trials, specs_from_arguments, write_json
 from collision_learner.report import first_perfect_iteration
+from collision_learner.sweep import add_cluster_option
 from uav_grid_sim.grid import MapSpec
 
 matplotlib.use("Agg")
@@ -60,13 +62,13 @@ def map_plan(maps: int, first_map: int, large: bool) -> list:
     return plan
 
 
-def run_preset(preset: str, plan: list, iterations: int, out: str, options: list) -> list:
+def run_preset(preset: str, plan: list, iterations: int, out: str, options: list, cluster: str) -> list:
     arguments = build_parser().parse_args(["--iterations", str(iterations), "--out", out, *PRESETS[preset],
                                            *options])
     template = specs_from_arguments(arguments)[0]
     specs = [replace(template, trial=k + 1, seed=seed, map_seed=seed, map=spec)
              for k, (_, spec, seed) in enumerate(plan)]
-    trials = run_trials(specs, jobs=os.cpu_count() or 1)
+    trials = run_trials(specs, jobs=os.cpu_count() or 1, cluster=cluster)
     rows = []
     for (name, spec, seed), trial in zip(plan, trials):
         records = trial["collisions"]
@@ -149,6 +151,7 @@ def main() -> None:
     parser.add_argument("--large", action="store_true", help="also 50 x 50, 100 x 100 and an open 100 x 100 map")
     parser.add_argument("--preset", choices=[*PRESETS, "both"], default="default")
     parser.add_argument("--no-main-job", action="store_true", help="skip timing the main job")
+    add_cluster_option(parser)
     parser.add_argument("--options", default="", help=(
         "experiment options added to the preset's, to measure one change alone, e.g. \"--weight-decay 0.01\""))
     options = parser.parse_args()
@@ -159,7 +162,7 @@ def main() -> None:
     rows = []
     for preset in (PRESETS if options.preset == "both" else [options.preset]):
         with tempfile.TemporaryDirectory() as out:
-            rows += run_preset(preset, plan, options.iterations, out, shlex.split(options.options))
+            rows += run_preset(preset, plan, options.iterations, out, shlex.split(options.options), options.cluster)
     figures = {"iterations": options.iterations, "options": options.options, "rows": rows,
                "summary": {p: summary([r for r in rows if r["preset"] == p], options.iterations)
                            for p in sorted({r["preset"] for r in rows})}}

@@ -16,7 +16,8 @@ are right on every event of the map (every event some walk there meets) and on a
 ends when all three are reached, or at its budget.
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
-Run: .venv/bin/python bench/peers.py [--seeds 10] [--maps 0 11 12] [--jobs 2] [--max-rl-steps 100000]
+Run: .venv/bin/python bench/peers.py [--seeds 10] [--maps 0 11 12] [--jobs 2 | --cluster ADDRESS]
+     [--max-rl-steps 100000]
 Writes bench/out/peers.json after every finished run, then docs/peers_table.md and docs/peers.png.
 """
 
@@ -24,7 +25,6 @@ import argparse
 import importlib.util
 import json
 import math
-import multiprocessing
 import statistics
 import time
 from pathlib import Path
@@ -35,6 +35,7 @@ from tqdm import tqdm
 from collision_learner.collision_free import GREEDY, VETOING, CollisionFreeCheck, Walker
 from collision_learner.experiment import write_json
 from collision_learner.self_learning import SelfLearner, walk
+from collision_learner.sweep import add_cluster_option, sweep
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.motion import SPEEDS, Action
 from uav_grid_sim.world import World
@@ -146,7 +147,7 @@ def deep_rl_run(method: str, map_seed: int, seed: int, max_steps: int) -> dict:
     return run.result(int(model.num_timesteps))
 
 
-def run_job(job: tuple) -> tuple:
+def run_job(job: tuple, progress=None) -> tuple:
     method, map_seed, seed, max_rl_steps = job
     started = time.perf_counter()
     if method == "self-learning":
@@ -316,6 +317,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--maps", type=int, nargs="+", default=[0, 11, 12], help="map seeds (0: the default map)")
     parser.add_argument("--jobs", type=int, default=2)
+    add_cluster_option(parser)
     parser.add_argument("--max-rl-steps", type=int, default=100_000,
                         help="a Q-table or RL run stops here if it has not reached every milestone")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
@@ -338,9 +340,8 @@ def main() -> None:
         results = {}
         jobs = [(method, map_seed, seed, options.max_rl_steps) for seed in range(options.seeds)
                 for map_seed in options.maps for method in options.methods]
-        with multiprocessing.get_context("spawn").Pool(options.jobs) as pool:
-            for method, map_seed, seed, result in tqdm(pool.imap_unordered(run_job, jobs), total=len(jobs),
-                                                       desc="runs"):
+        with tqdm(total=len(jobs), desc="runs") as bar:
+            for _, (method, map_seed, seed, result) in sweep(run_job, jobs, options.jobs, options.cluster, bar):
                 results.setdefault(method, {}).setdefault(str(map_seed), {})[str(seed)] = result
                 write_json({"runs": results}, results_path)
     summary = summarise(results)

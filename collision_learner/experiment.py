@@ -8,11 +8,11 @@ results.json is rewritten after every finished trial, so a crash loses at most t
 
 import argparse
 import json
-import multiprocessing
 import os
-import queue
+import shutil
 import signal
 import sys
+import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -28,6 +28,7 @@ from collision_learner.run_settings import RUN_ITERATIONS
 from collision_learner.rerun_sink import RerunSink, add_sink_options, sink_of
 from collision_learner.report import first_perfect_iteration, table_one, table_one_markdown
 from collision_learner.self_learning import DEFAULT_MAX_MOVES_PER_COLLISION, SelfLearner, evaluation_walk
+from collision_learner.sweep import SweepError, add_cluster_option, sweep
 from collision_learner.training import TrainingConfig
 from uav_collision_common.settings import add_options, config_from_options, settings_of
 from uav_grid_sim.grid import MapError, MapSpec
@@ -54,8 +55,10 @@ class TrialSpec:
     veto_scope: str = "trained"
 
 
-def run_trial(spec: TrialSpec, progress=None) -> dict:
-    """Learn up to ``spec.iterations`` iterations, save model and memory, then run the evaluation walks."""
+def run_trial(spec: TrialSpec, progress=None) -> tuple[dict, dict]:
+    """Learn up to ``spec.iterations`` iterations, then run the evaluation walks; returns the trial's record and its
+    files (``trial_<k>/model.pt`` and ``memory.npz``, as bytes), which the caller writes: the trial may run on
+    another host. ``progress`` (``sweep.Progress``) hears how many collisions it has learnt."""
     torch.set_num_threads(1)  # one trial per core; a tiny LSTM gains nothing from more threads
     started = time.perf_counter()
     grid = spec.map.build(spec.map_seed)
@@ -73,11 +76,13 @@ def run_trial(spec: TrialSpec, progress=None) -> dict:
                 break
             records.append(record.to_dict())
             if progress is not None:
-                progress.put(1)
+                progress.done(len(records))
     finally:
         if learner.view is not None:
             learner.view.close()
-    learner.export(Path(spec.out) / f"trial_{spec.trial}")
+    with tempfile.TemporaryDirectory() as folder:
+        learner.export(folder)
+        files = {f"trial_{spec.trial}/{path.name}": path.read_bytes() for path in sorted(Path(folder).iterdir())}
     learning_seconds = time.perf_counter() - started
     walks = [asdict(evaluation_walk(World(grid, spec.model.max_range), learner.classifier, spec.eval_steps,
                                     speed, spec.seed, learner.test_events))
@@ -87,7 +92,7 @@ def run_trial(spec: TrialSpec, progress=None) -> dict:
     return {"trial": spec.trial, "seed": spec.seed, "map_seed": spec.map_seed,
             "stopped_early": len(records) < spec.iterations * len(SPEEDS), "moves": learner.moves,
             "first_perfect_iteration": first_perfect_iteration(records),
-            "learning_seconds": learning_seconds, "collisions": records, "evaluation": walks}
+            "learning_seconds": learning_seconds, "collisions": records, "evaluation": walks}, files
 
 
 def _positive(text: str) -> int:
@@ -137,6 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "0 skips it")
     run.add_argument("--max-moves-per-collision", type=_positive, default=DEFAULT_MAX_MOVES_PER_COLLISION,
                      help="a trial stops early when no collision comes within this many moves")
+    add_cluster_option(run)
     world = parser.add_argument_group("world")
     add_options(world, settings_of(MapSpec))
     world.add_argument("--map-per-trial", action="store_true",
@@ -167,43 +173,21 @@ def specs_from_arguments(arguments, out: str = None) -> list:
             for k in range(arguments.trials)]
 
 
-def run_trials(specs: list, jobs: int, on_trial_done=lambda trials: None, show_progress: bool = True) -> list:
-    """Run the trials (in ``jobs`` processes), calling ``on_trial_done`` with all finished trials after each."""
+def run_trials(specs: list, jobs: int, on_trial_done=lambda trials: None, show_progress: bool = True,
+               cluster: str = None) -> list:
+    """Run the trials (in ``jobs`` processes, or on the Ray cluster at ``cluster``), writing each one's files into
+    its ``out`` and calling ``on_trial_done`` with all finished trials after each."""
     total = sum(spec.iterations * len(SPEEDS) for spec in specs)
     finished = []
     with tqdm(total=total, unit="collision", desc="learning", disable=not show_progress, file=sys.stderr) as bar:
-        if jobs == 1:
-            progress = queue.SimpleQueue()
-            for spec in specs:
-                finished.append(run_trial(spec, progress))
-                bar.update(progress.qsize())
-                on_trial_done(finished)
-            return finished
-        context = multiprocessing.get_context("spawn")
-        # The manager and the workers start with SIGINT ignored, which they keep across exec (a blocked one they
-        # would not), so a terminal's Ctrl-C, which reaches the whole process group, never breaks their start-up
-        # into tracebacks and broken pipes; this process ends them when it is interrupted. The price: a Ctrl-C in
-        # the second or so they take to start is not seen, and has to be pressed again.
-        interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
-        try:
-            manager, pool = context.Manager(), context.Pool(min(jobs, len(specs)))
-        finally:
-            signal.signal(signal.SIGINT, interrupt)
-        with manager, pool:
-            progress = manager.Queue()
-            pending = [pool.apply_async(run_trial, (spec, progress)) for spec in specs]
-            while pending:
-                try:
-                    bar.update(progress.get(timeout=0.2))
-                except queue.Empty:
-                    pass
-                for result in [p for p in pending if p.ready()]:
-                    pending.remove(result)
-                    finished.append(result.get())
-                    finished.sort(key=lambda trial: trial["trial"])
-                    on_trial_done(finished)
-            while not progress.empty():
-                bar.update(progress.get())
+        for index, (trial, files) in sweep(run_trial, specs, jobs, cluster, bar, tracked=True):
+            for name, data in files.items():
+                path = Path(specs[index].out) / name
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_bytes(data)
+            finished.append(trial)
+            finished.sort(key=lambda done: done["trial"])
+            on_trial_done(finished)
     return finished
 
 
@@ -235,9 +219,9 @@ def summary_lines(trials: list) -> list:
     return lines
 
 
-def main(argv=None) -> int:
-    parser = build_parser()
-    arguments = parser.parse_args(argv)
+def _planned(parser, arguments) -> tuple[Path, Path, list]:
+    """The output folder, the folder the run is written in until it is complete, and the trials; a bad argument
+    ends the command with argparse's one-line error."""
     out = Path(arguments.out)
     if out.exists() and not out.is_dir():
         parser.error(f"argument --out: {out} is a file, not a folder")
@@ -249,10 +233,20 @@ def main(argv=None) -> int:
         specs = specs_from_arguments(arguments, str(work))
     except (ValueError, MapError) as error:
         parser.error(str(error))
+    if arguments.cluster is not None and specs[0].rerun is not None:
+        parser.error("argument --cluster: trial 1 may run on another host, so its live Rerun view is not "
+                     "available there; leave out the --rerun option")
     try:
         work.mkdir(parents=True)
     except OSError as error:
         parser.error(f"argument --out: cannot write beside {out}: {error.strerror}")
+    return out, work, specs
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    arguments = parser.parse_args(argv)
+    out, work, specs = _planned(parser, arguments)
     grid = specs[0].map.build(specs[0].map_seed)
     (work / "map.txt").write_text(grid.to_text())
     config = {"arguments": vars(arguments), "model": specs[0].model.to_dict(), "training": specs[0].training.to_dict(),
@@ -264,10 +258,17 @@ def main(argv=None) -> int:
     started = time.perf_counter()
     signal.signal(signal.SIGTERM, _interrupt)      # kill, docker stop: its pool and manager end with it
     try:
-        trials = run_trials(specs, arguments.jobs or min(len(specs), 2 * (os.cpu_count() or 1)), save)
+        trials = run_trials(specs, arguments.jobs or min(len(specs), 2 * (os.cpu_count() or 1)), save,
+                            cluster=arguments.cluster)
     except KeyboardInterrupt:
         print(f"\ninterrupted; finished trials are in {work / 'results.json'}", file=sys.stderr)
         return 130
+    except SweepError as error:
+        kept = f"; finished trials are in {work / 'results.json'}" if (work / "results.json").exists() else ""
+        print(f"experiment: {error}{kept}", file=sys.stderr)
+        if not kept:
+            shutil.rmtree(work)
+        return 1
     table = table_one(trials, min(arguments.iterations, 50))
     markdown = table_one_markdown(table, min(arguments.iterations, 50))
     write_json({"config": config, "trials": trials,

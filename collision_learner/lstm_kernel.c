@@ -6,6 +6,8 @@
  * loops over samples are innermost and vectorise. collision_learner/lstm_kernel.py holds the algorithm around
  * these functions and calls in once per epoch or per evaluation. */
 
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -366,3 +368,10 @@ int64_t lstm_train_epoch(float *parameters, float *first_moments, float *second_
     free(gradients);
     return adam_steps;
 }
+
+/* An importable module of its own, so that Python finds this library as it finds any extension; its functions are
+ * called through ctypes. */
+static struct PyModuleDef lstm_kernel_module = {PyModuleDef_HEAD_INIT, "_lstm_kernel",
+                                                "The collision LSTM's arithmetic; see lstm_kernel.py.", -1, NULL};
+
+PyMODINIT_FUNC PyInit__lstm_kernel(void) { return PyModule_Create(&lstm_kernel_module); }

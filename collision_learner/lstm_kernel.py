@@ -5,21 +5,17 @@ tests against autograd). Each works on the network's parameters as one flat floa
 docs/design-notes.md."""
 
 import ctypes
-from importlib.machinery import EXTENSION_SUFFIXES
-from pathlib import Path
 
 import numpy as np
 
-LIBRARY = "_lstm_kernel"
-
 
 def _load() -> ctypes.CDLL:
-    folder = Path(__file__).parent
-    found = [folder / f"{LIBRARY}{suffix}" for suffix in EXTENSION_SUFFIXES if (folder / f"{LIBRARY}{suffix}").exists()]
-    if not found:
-        raise ImportError(f"the compiled LSTM kernel ({LIBRARY}{EXTENSION_SUFFIXES[0]}) is missing from {folder}: "
-                          f"build the package first (bash scripts/setup.sh, or pip install -e .)")
-    library = ctypes.CDLL(str(found[0]))
+    try:
+        from collision_learner import _lstm_kernel
+    except ImportError as error:
+        raise ImportError(f"the compiled LSTM kernel (collision_learner/_lstm_kernel) cannot be loaded ({error}): "
+                          f"build the package first (bash scripts/setup.sh, or pip install -e .)") from None
+    library = ctypes.CDLL(_lstm_kernel.__file__)
     address, number, count, single, double = (ctypes.c_void_p, ctypes.c_int, ctypes.c_int64, ctypes.c_float,
                                               ctypes.c_double)
     library.lstm_parameter_count.argtypes = [number]

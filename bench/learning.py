@@ -168,6 +168,7 @@ def main() -> None:
                            for p in sorted({r["preset"] for r in rows})}}
     if not options.no_main_job:
         figures["main_job_seconds"] = round(main_job_seconds(), 1)
+    (ROOT / "bench" / "out").mkdir(exist_ok=True)
     write_json(figures, ROOT / "bench" / "out" / "learning.json")
     (ROOT / "docs" / "learning_table.md").write_text(
         f"Written by `bench/learning.py {' '.join(sys.argv[1:])}` ({options.iterations} iterations a map).\n\n"

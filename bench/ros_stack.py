@@ -10,9 +10,13 @@
 - lockstep steps per second while walking, from that run: the steps between the first and the last
   collision heard, over the time between them less the training phases (training -> gathering status);
 - reading-to-veto latency, p50 and p99, in a separate run of --latency-iterations: its probe hears every
-  ``range`` and ``veto``, which adds a subscriber to both.
+  ``range`` and ``veto``, which adds a subscriber to both;
+- with --baseline DIR (a checkout of another commit: ``git worktree add DIR COMMIT``), every run above also with
+  DIR's sources first on PYTHONPATH, alternated with this tree's, and ``experiment`` of --trials trials too; the
+  ratios of this tree's medians to the baseline's.
 
-Run: scripts/ros-env .venv/bin/python bench/ros_stack.py [--iterations 50]; writes bench/out/ros_stack.json.
+Run: scripts/ros-env .venv/bin/python bench/ros_stack.py [--iterations 50] [--baseline DIR]; writes
+bench/out/ros_stack.json.
 """
 
 import argparse
@@ -32,23 +36,24 @@ from collision_learner.experiment import write_json
 from uav_grid_sim.ros.wire import message_step
 
 
-def experiment_seconds(iterations: int) -> float:
-    """The ``experiment`` command's wall time, for one trial and no evaluation walks."""
+def experiment_seconds(iterations: int, environment=None, trials: int = 1, walks: bool = False) -> float:
+    """The ``experiment`` command's wall time, for ``trials`` trials, without the evaluation walks unless asked."""
     with tempfile.TemporaryDirectory() as folder:
         started = time.perf_counter()
-        subprocess.run(["experiment", "--trials", "1", "--iterations", str(iterations), "--eval-steps", "0",
-                        "--out", str(Path(folder) / "out")], check=True, capture_output=True)
+        subprocess.run(["experiment", "--trials", str(trials), "--iterations", str(iterations),
+                        *([] if walks else ["--eval-steps", "0"]), "--out", str(Path(folder) / "out")],
+                       check=True, capture_output=True, env=environment)
         return time.perf_counter() - started
 
 
-def run_stack(node, iterations: int, rerun: bool, composed: bool = False) -> float:
+def run_stack(node, iterations: int, rerun: bool, composed: bool = False, environment=None) -> float:
     """Runs the stack command to its exit while ``node`` spins; returns the wall time."""
     with tempfile.TemporaryDirectory() as folder:
         view = ["--rerun-save", str(Path(folder) / "run.rrd")] if rerun else ["--no-rerun"]
         started = time.perf_counter()
         stack = subprocess.Popen(["stack", "--iterations", str(iterations), "--checkpoint-dir", folder, *view,
                                   *(["--composed"] if composed else [])],
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=environment)
         while stack.poll() is None:
             rclpy.spin_once(node, timeout_sec=0.1)
         if stack.returncode:
@@ -56,7 +61,7 @@ def run_stack(node, iterations: int, rerun: bool, composed: bool = False) -> flo
         return time.perf_counter() - started
 
 
-def timed_stack_run(iterations: int, rerun: bool, composed: bool = False) -> dict:
+def timed_stack_run(iterations: int, rerun: bool, composed: bool = False, environment=None) -> dict:
     node = rclpy.create_node("bench_wall_probe")
     collisions, phases, training = [], [], {}    # (step, time); [start, end] of each training phase
 
@@ -71,7 +76,7 @@ def timed_stack_run(iterations: int, rerun: bool, composed: bool = False) -> dic
     node.create_subscription(CollisionEvent, "collision",
                              lambda c: collisions.append((c.step, time.perf_counter())), 50)
     node.create_subscription(LearnerStatus, "learner/status", on_status, 50)
-    wall = run_stack(node, iterations, rerun, composed)
+    wall = run_stack(node, iterations, rerun, composed, environment)
     node.destroy_node()
     (first_step, first), (last_step, last) = collisions[0], collisions[-1]
     training_time = sum(end - start for start, end in (p for p in phases if len(p) == 2) if first <= start < last)
@@ -92,26 +97,19 @@ def latency_run(iterations: int) -> dict:
             "latency_ms_p99": float(np.percentile(latencies, 99)), "latency_ms_max": float(latencies.max())}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--iterations", type=int, default=50)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--latency-iterations", type=int, default=20)
-    options = parser.parse_args()
-    os.environ.setdefault("ROS_DOMAIN_ID", "87")
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    rclpy.init()
-    experiment, stacks, viewed, composed, composed_viewed = [], [], [], [], []
-    for _ in range(options.repeats):
-        experiment.append(experiment_seconds(options.iterations))
-        stacks.append(timed_stack_run(options.iterations, rerun=False))
-        viewed.append(timed_stack_run(options.iterations, rerun=True))
-        composed.append(timed_stack_run(options.iterations, rerun=False, composed=True))
-        composed_viewed.append(timed_stack_run(options.iterations, rerun=True, composed=True))
-    latency = latency_run(options.latency_iterations)
-    rclpy.shutdown()
-    figures = {"iterations": options.iterations, "experiment_seconds": experiment,
-               "stack_runs": stacks, "stack_with_rerun_runs": viewed, "latency": latency,
+def baseline_environment(folder: str) -> dict:
+    """This environment with ``folder``'s sources (the package and uav_collision_common) first on PYTHONPATH."""
+    root = Path(folder).resolve()
+    if not (root / "collision_learner").is_dir():
+        raise SystemExit(f"--baseline {folder}: no collision_learner/ there; give a checkout of this project")
+    paths = [str(root), str(root / "colcon_ws" / "src" / "uav_collision_common"), os.environ.get("PYTHONPATH", "")]
+    return dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in paths if p))
+
+
+def side_figures(runs: dict, repeats: int) -> dict:
+    experiment, stacks, viewed = runs["experiment"], runs["stack"], runs["stack_with_rerun"]
+    composed, composed_viewed = runs["composed"], runs["composed_with_rerun"]
+    figures = {"experiment_seconds": experiment, "stack_runs": stacks, "stack_with_rerun_runs": viewed,
                "composed_runs": composed, "composed_with_rerun_runs": composed_viewed,
                "composed_median": statistics.median(s["seconds"] for s in composed),
                "composed_with_rerun_median": statistics.median(s["seconds"] for s in composed_viewed),
@@ -120,25 +118,80 @@ def main() -> None:
                "experiment_median": statistics.median(experiment),
                "stack_median": statistics.median(s["seconds"] for s in stacks),
                "steps_per_second_median": statistics.median(s["steps_per_second_walking"] for s in stacks)}
+    if runs.get("experiment_trials"):
+        figures["experiment_trials_seconds"] = runs["experiment_trials"]
+        figures["experiment_trials_median"] = statistics.median(runs["experiment_trials"])
+    return figures
+
+
+def measure(options, sides: dict) -> dict:
+    """Every run of every side, alternated run by run."""
+    runs = {side: {name: [] for name in ("experiment", "experiment_trials", "stack", "stack_with_rerun", "composed",
+                                         "composed_with_rerun")} for side in sides}
+    for _ in range(options.repeats):
+        for side, environment in sides.items():
+            mine = runs[side]
+            mine["experiment"].append(experiment_seconds(options.iterations, environment))
+            if len(sides) > 1:
+                mine["experiment_trials"].append(experiment_seconds(options.iterations, environment,
+                                                                    options.trials, walks=True))
+            for name, rerun, composed in (("stack", False, False), ("stack_with_rerun", True, False),
+                                          ("composed", False, True), ("composed_with_rerun", True, True)):
+                mine[name].append(timed_stack_run(options.iterations, rerun, composed, environment))
+    return runs
+
+
+def print_side(name: str, figures: dict, options) -> None:
+    ratio = figures["stack_median"] / figures["experiment_median"]
+    print(f"[{name}] {options.iterations} iterations, seed 0, median of {options.repeats}: experiment "
+          f"{figures['experiment_median']:.1f} s, ROS stack {figures['stack_median']:.1f} s (x{ratio:.2f})")
+    for index, (alone, stack) in enumerate(zip(figures["experiment_seconds"], figures["stack_runs"]), start=1):
+        print(f"  run {index}: experiment {alone:.1f} s | stack {stack['seconds']:.1f} s, {stack['steps']} steps, "
+              f"{stack['training_seconds']:.1f} s training, {stack['steps_per_second_walking']:.0f} steps/s walking")
+    print(f"  lockstep steps per second while walking: {figures['steps_per_second_median']:.0f} (median)")
+    print(f"  with rerun_viz recording to .rrd: {figures['stack_with_rerun_median']:.1f} s "
+          f"(x{figures['stack_with_rerun_median'] / figures['stack_median']:.2f} of the stack without it), "
+          f"{figures['steps_per_second_with_rerun_median']:.0f} steps/s walking "
+          f"(x{figures['steps_per_second_with_rerun_median'] / figures['steps_per_second_median']:.2f})")
+    composed_ratio = figures["composed_median"] / figures["experiment_median"]
+    viewed_ratio = figures["composed_with_rerun_median"] / figures["composed_median"]
+    print(f"  --composed: {figures['composed_median']:.1f} s (x{composed_ratio:.2f} of experiment); with rerun_viz "
+          f"recording: {figures['composed_with_rerun_median']:.1f} s (x{viewed_ratio:.2f} of --composed without it)")
+    if "experiment_trials_median" in figures:
+        print(f"  experiment --trials {options.trials} (evaluation walks included): "
+              f"{figures['experiment_trials_median']:.1f} s")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--iterations", type=int, default=50)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--latency-iterations", type=int, default=20)
+    parser.add_argument("--baseline", metavar="DIR", help="a checkout of another commit, measured side by side")
+    parser.add_argument("--trials", type=int, default=3, help="trials of the experiment run timed with --baseline")
+    options = parser.parse_args()
+    os.environ.setdefault("ROS_DOMAIN_ID", "87")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    sides = {"this tree": None, **({"baseline": baseline_environment(options.baseline)} if options.baseline else {})}
+    rclpy.init()
+    runs = measure(options, sides)
+    latency = latency_run(options.latency_iterations)
+    rclpy.shutdown()
+    figures = {"iterations": options.iterations, "latency": latency,
+               **side_figures(runs["this tree"], options.repeats)}
+    if options.baseline:
+        baseline = side_figures(runs["baseline"], options.repeats)
+        figures["baseline"] = {"folder": options.baseline, **baseline}
+        figures["over_baseline"] = {key: round(figures[key] / baseline[key], 3) for key in baseline
+                                    if key.endswith("_median")}
     folder = Path(__file__).parent / "out"
     folder.mkdir(exist_ok=True)
     write_json(figures, folder / "ros_stack.json")
-    ratio = figures["stack_median"] / figures["experiment_median"]
-    print(f"{options.iterations} iterations, seed 0, median of {options.repeats}: experiment "
-          f"{figures['experiment_median']:.1f} s, ROS stack {figures['stack_median']:.1f} s (x{ratio:.2f})")
-    for index, (alone, stack) in enumerate(zip(experiment, stacks), start=1):
-        print(f"  run {index}: experiment {alone:.1f} s | stack {stack['seconds']:.1f} s, {stack['steps']} steps, "
-              f"{stack['training_seconds']:.1f} s training, {stack['steps_per_second_walking']:.0f} steps/s walking")
-    print(f"lockstep steps per second while walking: {figures['steps_per_second_median']:.0f} (median)")
-    print(f"with rerun_viz recording to .rrd: {figures['stack_with_rerun_median']:.1f} s "
-          f"(x{figures['stack_with_rerun_median'] / figures['stack_median']:.2f} of the stack without it), "
-          f"{figures['steps_per_second_with_rerun_median']:.0f} steps/s walking "
-          f"(x{figures['steps_per_second_with_rerun_median'] / figures['steps_per_second_median']:.2f}); per run "
-          + ", ".join(f"{s['seconds']:.1f} s" for s in viewed))
-    composed_ratio = figures["composed_median"] / figures["experiment_median"]
-    viewed_ratio = figures["composed_with_rerun_median"] / figures["composed_median"]
-    print(f"--composed: {figures['composed_median']:.1f} s (x{composed_ratio:.2f} of experiment); with rerun_viz "
-          f"recording: {figures['composed_with_rerun_median']:.1f} s (x{viewed_ratio:.2f} of --composed without it)")
+    print_side("this tree", figures, options)
+    if options.baseline:
+        print_side(f"baseline {options.baseline}", figures["baseline"], options)
+        print("this tree over the baseline, medians: " + ", ".join(
+            f"{key.removesuffix('_median')} x{value:.2f}" for key, value in figures["over_baseline"].items()))
     print(f"reading-to-veto latency over {latency['readings']} readings ({options.latency_iterations} iterations): "
           f"p50 {latency['latency_ms_p50']:.2f} ms, p99 {latency['latency_ms_p99']:.2f} ms, "
           f"max {latency['latency_ms_max']:.2f} ms")

@@ -24,11 +24,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from collision_learner import lstm_kernel
 from collision_learner.experiment import write_json
 from collision_learner.model import CollisionLSTM, scale_events
 from collision_learner.self_learning import SelfLearner
-from collision_learner.training import Adam
+from collision_learner.training import Trainer
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.world import World
 
@@ -41,18 +40,14 @@ def gathered(collisions: int) -> SelfLearner:
 
 
 class KernelTraining:
-    """Epochs as Trainer.train runs them: one kernel call per epoch."""
+    """Epochs as Trainer.train runs them (``Trainer.epoch``: one kernel call per epoch), on a Trainer of its own."""
 
     def __init__(self, network: CollisionLSTM, config, inputs, targets, pos_weight: float):
-        self.network, self.config, self.pos_weight = network, config, pos_weight
-        self.inputs, self.targets = inputs, targets
-        self.adam = Adam(p.shape for p in network.parameters())
+        self.trainer = Trainer(network, config, seed=0)
+        self.inputs, self.targets, self.pos_weight = inputs, targets, pos_weight
 
     def epoch(self, order: np.ndarray) -> None:
-        self.adam.steps = lstm_kernel.train_epoch(
-            self.network.flat_parameters(), self.adam.first_moments, self.adam.second_moments,
-            self.network.config.hidden_size, self.inputs, self.targets, order, self.config.batch_size,
-            self.pos_weight, self.config.learning_rate, self.config.weight_decay, Adam.BETAS, Adam.EPS, self.adam.steps)
+        self.trainer.epoch(self.inputs, self.targets, order, self.pos_weight)
 
 
 class PlainPytorchTraining:

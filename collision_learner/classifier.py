@@ -6,8 +6,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from collision_learner import lstm_kernel
-from collision_learner.model import CollisionLSTM, ModelConfig, scale_events, scaled_readings_and_speeds, sigmoid
+from collision_learner.model import CollisionLSTM, ModelConfig, scale_events, sigmoid
 
 FORMAT_VERSION = 1
 
@@ -22,8 +21,7 @@ class CollisionClassifier:
 
     def predict_proba(self, events) -> np.ndarray:
         """Collision probability of each event; events are integer rows (x1, ..., xn, speed)."""
-        inputs = scale_events(events, self.config)
-        return sigmoid(lstm_kernel.logits(self.network.flat_parameters(), self.config.hidden_size, inputs))
+        return sigmoid(self.network.logits(scale_events(events, self.config)))
 
     def predict(self, events) -> np.ndarray:
         """True where a forward move is predicted to collide."""
@@ -31,10 +29,7 @@ class CollisionClassifier:
 
     def predict_all_events(self) -> np.ndarray:
         """``predict(events.all_events(n, max_range))``, in that order, computing each shared prefix once."""
-        readings, speeds = scaled_readings_and_speeds(self.config)
-        logits = lstm_kernel.logits_of_all_events(self.network.flat_parameters(), self.config.hidden_size, readings,
-                                                  self.config.window_length, speeds)
-        return sigmoid(logits) >= self.config.threshold
+        return sigmoid(self.network.logits_of_all_events()) >= self.config.threshold
 
     def save(self, path) -> None:
         torch.save({"format_version": FORMAT_VERSION, "config": self.config.to_dict(),

@@ -6,6 +6,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from collision_learner import lstm_kernel
 from uav_collision_common.settings import Setting, check_settings
 from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.sensor import MAX_RANGE
@@ -75,6 +76,16 @@ class CollisionLSTM(nn.Module):
                 parameter.data = torch.from_numpy(self._flat[offset:offset + parameter.numel()]).view(parameter.shape)
                 offset += parameter.numel()
         return self._flat
+
+    def logits(self, inputs: np.ndarray) -> np.ndarray:
+        """Logits of scaled events (``scale_events``), one per row, from the C kernel."""
+        return lstm_kernel.logits(self.flat_parameters(), self.config.hidden_size, inputs)
+
+    def logits_of_all_events(self) -> np.ndarray:
+        """Logits of ``events.all_events(n, max_range)``, in that order, each shared prefix computed once."""
+        readings, speeds = scaled_readings_and_speeds(self.config)
+        return lstm_kernel.logits_of_all_events(self.flat_parameters(), self.config.hidden_size, readings,
+                                                self.config.window_length, speeds)
 
     def _shares_flat(self, parameters) -> bool:
         if self._flat is None or sum(p.numel() for p in parameters) != self._flat.size:

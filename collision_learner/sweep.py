@@ -24,9 +24,14 @@ class SweepError(RuntimeError):
     """A sweep that cannot run (no Ray, no cluster at the address) or a run that failed every attempt."""
 
 
+def _host_and_port(address: str) -> tuple[str, str]:
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    return host, port
+
+
 def cluster_address(text: str) -> str:
     """--cluster's value: 'auto', HOST:PORT or ray://HOST:PORT."""
-    host, _, port = text.removeprefix("ray://").rpartition(":")
+    host, port = _host_and_port(text)
     if text != "auto" and not (host and port.isdigit() and 0 < int(port) < 65536):
         raise argparse.ArgumentTypeError(f"expected 'auto', HOST:PORT or ray://HOST:PORT, got {text!r}")
     return text
@@ -137,7 +142,7 @@ def _check_reachable(cluster: str) -> None:
         except ConnectionError:
             raise SweepError("--cluster auto found no Ray cluster that this host is part of (start one with "
                              "`ray start`, or give the head's HOST:PORT)") from None
-    host, _, port = address.removeprefix("ray://").rpartition(":")
+    host, port = _host_and_port(address)
     try:
         socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_SECONDS).close()
     except OSError as error:

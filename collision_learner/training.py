@@ -136,11 +136,19 @@ class Trainer:
 
     def _fit(self, inputs: np.ndarray, targets: np.ndarray, pos_weight: float) -> tuple[float, bool]:
         """(mean loss over memory, whether every event is fitted with the margin)."""
-        logits = lstm_kernel.logits(self.network.flat_parameters(), self.network.config.hidden_size, inputs)
+        logits = self.network.logits(inputs)
         probabilities = sigmoid(logits)
         margin = self.config.fit_margin
         fitted = np.where(targets > 0.5, probabilities >= 0.5 + margin, probabilities <= 0.5 - margin)
         return binary_cross_entropy(logits, targets, pos_weight), bool(np.all(fitted))
+
+    def epoch(self, inputs: np.ndarray, targets: np.ndarray, order: np.ndarray, pos_weight: float) -> None:
+        """Adam's steps over the mini-batches of ``order`` (rows of the scaled ``inputs``), in the C kernel."""
+        adam = self._optimizer
+        adam.steps = lstm_kernel.train_epoch(
+            self.network.flat_parameters(), adam.first_moments, adam.second_moments, self.network.config.hidden_size,
+            inputs, targets, order, self.config.batch_size, pos_weight, self.config.learning_rate,
+            self.config.weight_decay, Adam.BETAS, Adam.EPS, adam.steps)
 
     def train(self, events: np.ndarray, labels: np.ndarray) -> TrainingReport:
         started = time.perf_counter()
@@ -150,14 +158,9 @@ class Trainer:
         inputs = scale_events(events, self.network.config)
         targets = np.asarray(labels, dtype=np.float32)
         pos_weight = self.pos_weight(targets)
-        parameters, adam = self.network.flat_parameters(), self._optimizer
         epochs, steps, fitted, loss = 0, 0, False, float("nan")
         while epochs < self.config.max_epochs:
-            order = torch.randperm(len(inputs), generator=self._generator).numpy()
-            adam.steps = lstm_kernel.train_epoch(
-                parameters, adam.first_moments, adam.second_moments, self.network.config.hidden_size, inputs,
-                targets, order, self.config.batch_size, pos_weight, self.config.learning_rate,
-                self.config.weight_decay, Adam.BETAS, Adam.EPS, adam.steps)
+            self.epoch(inputs, targets, torch.randperm(len(inputs), generator=self._generator).numpy(), pos_weight)
             steps += math.ceil(len(inputs) / self.config.batch_size)
             epochs += 1
             if epochs >= self.config.min_epochs or (self.config.min_steps and steps >= self.config.min_steps):

@@ -14,7 +14,7 @@ from uav_collision_msgs.msg import LearnerStatus, SafetyFilterState, SafetyVeto 
 
 from collision_learner.checkpoint import read_checkpoint  # noqa: E402
 from ros_processes import NodeProcess, range_reading, ros2_cli, spin_until  # noqa: E402
-from test_ros2_cli import ros2  # noqa: E402
+from test_ros2_cli import ros2, wait_until_listed  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
 from uav_grid_sim.ros.wire import Command, fill_twist  # noqa: E402
 
@@ -155,6 +155,7 @@ def test_a_node_keeps_simulated_time_and_refuses_a_change_to_wall_time(domain_no
     grid_sim = NodeProcess("grid_sim", environment)          # no parameters file: nothing sets use_sim_time
     try:
         assert spin_until(node, lambda: node.count_publishers("range") == 1), grid_sim.output()
+        wait_until_listed(environment, "grid_sim")
         assert "Boolean value is: True" in ros2(environment, "param", "get", "/grid_sim", "use_sim_time")
         refused = ros2(environment, "param", "set", "/grid_sim", "use_sim_time", "false")
         assert "Setting parameter failed: use_sim_time:=false: expected true" in refused, refused

@@ -4,6 +4,7 @@ services and topics of running nodes (separate processes over DDS)."""
 import re
 import signal
 import subprocess
+import time
 
 import pytest
 
@@ -30,6 +31,18 @@ def ros2(environment, *arguments, timeout=60) -> str:
     return run.stdout + run.stderr       # "ros2 param set" says on stderr that it failed, and exits 0
 
 
+def wait_until_listed(environment, *names: str) -> None:
+    """``ros2 node list`` until it lists every node in ``names``: the command line's graph (its daemon's, or its
+    own) may not have discovered a node just started, though the test's own node has."""
+    listed = ""
+    for _ in range(20):
+        listed = ros2(environment, "node", "list")
+        if all(f"/{name}" in listed.split() for name in names):
+            return
+        time.sleep(0.5)
+    raise AssertionError(f"ros2 node list does not list all of {names}: it said {listed!r}")
+
+
 @pytest.fixture(scope="module")
 def nodes(tmp_path_factory):
     ros2_cli()
@@ -44,12 +57,7 @@ def nodes(tmp_path_factory):
                "safety_filter": NodeProcess("safety_filter", environment),
                "record": NodeProcess("record", environment, "-p", f"path:={folder / 'bag'}")}
     try:
-        listed = ""
-        for _ in range(20):
-            listed = ros2(environment, "node", "list")
-            if all(f"/{name}" in listed.split() for name in started):
-                break
-        assert all(f"/{name}" in listed.split() for name in started), listed
+        wait_until_listed(environment, *started)
         yield environment, folder
     finally:
         codes = {name: process.stop() for name, process in started.items()}

@@ -11,10 +11,26 @@ Event = tuple  # (x1, ..., xn, speed), plain ints: hashable, so memory can hold 
 SAFE, COLLISION = 0, 1
 
 
-def true_labels(events: np.ndarray) -> np.ndarray:
-    """The ground truth of this world: a forward move collides exactly when the newest reading <= speed."""
+SAMPLED_TEST_EVENTS = 24_000     # several sensors: as many as the paper's test set, drawn once from a fixed seed
+SAMPLE_SEED = 0
+
+
+def true_labels(events: np.ndarray, sensors: int = 1, forward: int = 0) -> np.ndarray:
+    """The ground truth of the static world with exact readings: a forward move collides exactly when the newest
+    forward reading <= speed (events of ``sensors`` readings a step, the forward one at ``forward``)."""
     events = np.asarray(events)
-    return (events[:, -2] <= events[:, -1]).astype(np.int64)
+    return (events[:, forward - sensors - 1] <= events[:, -1]).astype(np.int64)
+
+
+def test_events(window_length: int, ranges: tuple, speeds=SPEEDS) -> np.ndarray:
+    """The test set: every event of one sensor (``all_events``); with several, whose every event would be too
+    many (20^9 windows for 3 sensors and n = 3), SAMPLED_TEST_EVENTS of them drawn uniformly from a fixed seed."""
+    if len(ranges) == 1:
+        return all_events(window_length, ranges[0], speeds)
+    rng = np.random.default_rng(SAMPLE_SEED)
+    highs = np.tile(np.asarray(ranges), window_length) + 1
+    readings = rng.integers(1, highs, size=(SAMPLED_TEST_EVENTS, len(highs)))
+    return np.column_stack([readings, rng.choice(np.asarray(speeds), SAMPLED_TEST_EVENTS)]).astype(np.int64)
 
 
 def all_events(window_length: int, max_range: int, speeds=SPEEDS) -> np.ndarray:

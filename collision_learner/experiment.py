@@ -31,8 +31,9 @@ from collision_learner.self_learning import DEFAULT_MAX_MOVES_PER_COLLISION, Sel
 from collision_learner.sweep import SweepError, add_cluster_option, sweep
 from collision_learner.training import TrainingConfig
 from uav_collision_common.settings import add_options, config_from_options, settings_of
-from uav_grid_sim.grid import MapError, MapSpec
+from uav_grid_sim.grid import GridMap, MapError, MapSpec
 from uav_grid_sim.motion import SPEEDS
+from uav_grid_sim.noise import NoiseModel
 from uav_grid_sim.world import World
 
 
@@ -53,6 +54,11 @@ class TrialSpec:
     out: str
     rerun: RerunSink = None   # where trial 1's live view goes; None: no view
     veto_scope: str = "trained"
+    noise: NoiseModel = NoiseModel()
+
+    def world(self, grid: GridMap) -> World:
+        """The trial's world on ``grid``: its sensors, its noise, and its seed for the movers and the noise."""
+        return World(grid, self.model.max_range, sensors=self.model.sensor_list, noise=self.noise, seed=self.seed)
 
 
 def run_trial(spec: TrialSpec, progress=None) -> tuple[dict, dict]:
@@ -62,7 +68,7 @@ def run_trial(spec: TrialSpec, progress=None) -> tuple[dict, dict]:
     torch.set_num_threads(1)  # one trial per core; a tiny LSTM gains nothing from more threads
     started = time.perf_counter()
     grid = spec.map.build(spec.map_seed)
-    learner = SelfLearner(World(grid, spec.model.max_range), spec.model, spec.training, spec.seed,
+    learner = SelfLearner(spec.world(grid), spec.model, spec.training, spec.seed,
                           spec.max_moves_per_collision, spec.veto_scope)
     if spec.rerun is not None:
         from collision_learner.rerun_view import RunView   # rerun's viewer start-up only when a view is asked for
@@ -84,7 +90,7 @@ def run_trial(spec: TrialSpec, progress=None) -> tuple[dict, dict]:
         learner.export(folder)
         files = {f"trial_{spec.trial}/{path.name}": path.read_bytes() for path in sorted(Path(folder).iterdir())}
     learning_seconds = time.perf_counter() - started
-    walks = [asdict(evaluation_walk(World(grid, spec.model.max_range), learner.classifier, spec.eval_steps,
+    walks = [asdict(evaluation_walk(spec.world(grid), learner.classifier, spec.eval_steps,
                                     speed, spec.seed, learner.test_events))
              for speed in SPEEDS] if spec.eval_steps else []
     for walk in walks:
@@ -144,7 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a trial stops early when no collision comes within this many moves")
     add_cluster_option(run)
     world = parser.add_argument_group("world")
-    add_options(world, settings_of(MapSpec))
+    add_options(world, settings_of(MapSpec) + settings_of(NoiseModel))
     world.add_argument("--map-per-trial", action="store_true",
                        help="draw a new random map for each trial from its seed, instead of one map from --seed "
                             "for all")
@@ -160,6 +166,7 @@ def specs_from_arguments(arguments, out: str = None) -> list:
     map_spec = config_from_options(MapSpec, arguments)
     model = config_from_options(ModelConfig, arguments)
     training = config_from_options(TrainingConfig, arguments)
+    noise = config_from_options(NoiseModel, arguments)
     map_spec.build(arguments.seed)  # fail before any work on a map that cannot be built
     if arguments.seed + arguments.trials - 1 > MAX_SEED:
         raise ValueError(f"--seed {arguments.seed} with {arguments.trials} trials needs seeds up to "
@@ -169,7 +176,7 @@ def specs_from_arguments(arguments, out: str = None) -> list:
                       map=map_spec, model=model, training=training, iterations=arguments.iterations,
                       eval_steps=arguments.eval_steps, max_moves_per_collision=arguments.max_moves_per_collision,
                       out=out or arguments.out, rerun=sink_of(arguments) if k == 0 else None,
-                      veto_scope=arguments.veto_scope)
+                      veto_scope=arguments.veto_scope, noise=noise)
             for k in range(arguments.trials)]
 
 
@@ -250,7 +257,7 @@ def main(argv=None) -> int:
     grid = specs[0].map.build(specs[0].map_seed)
     (work / "map.txt").write_text(grid.to_text())
     config = {"arguments": vars(arguments), "model": specs[0].model.to_dict(), "training": specs[0].training.to_dict(),
-              "map": asdict(specs[0].map)}
+              "map": asdict(specs[0].map), "noise": asdict(specs[0].noise)}
 
     def save(trials):
         write_json({"config": config, "trials": trials}, work / "results.json")

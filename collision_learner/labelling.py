@@ -34,7 +34,7 @@ class EventLabeller:
         self.memory = memory
         self._last = None
 
-    def step(self, number: int, reading: int, pose: Pose, speed: int, judging: bool = True) -> Optional[Event]:
+    def step(self, number: int, readings: tuple, pose: Pose, speed: int, judging: bool = True) -> Optional[Event]:
         """The event of this step at ``speed`` (None while the window fills, or when not ``judging``: while
         training). A forward move from the previous step that arrived labels the previous window safe at the speed
         it moved (``speed`` for the learner's own controller; any speed for another behind safety_filter)."""
@@ -45,7 +45,7 @@ class EventLabeller:
             self.memory.store(at_speed(last.event, moved), SAFE)
         if not continues:
             self.window.clear()
-        self.window.push(reading)
+        self.window.push(readings)
         event = self.window.event(speed) if self.window.full and judging else None
         self._last = _Step(number, pose, event)
         return event

@@ -18,7 +18,7 @@ from typing import Optional
 
 from collision_learner.checkpoint import FILE_NAME, CheckpointError, read_checkpoint, restore, write_checkpoint
 from collision_learner.classifier import CollisionClassifier
-from collision_learner.events import Event, all_events, true_labels
+from collision_learner.events import Event, test_events, true_labels
 from collision_learner.labelling import EventLabeller
 from collision_learner.memory import EventMemory, save_memory
 from collision_learner.metrics import Metrics
@@ -46,8 +46,8 @@ class LearnerCore:
         self.memory = EventMemory()
         self.veto = SafetyVeto(self.classifier, self.memory, scope=veto_scope)
         self.labellers = [EventLabeller(model_config.window_length, self.memory) for _ in range(uavs)]
-        self.test_events = all_events(model_config.window_length, model_config.max_range)
-        self.test_labels = true_labels(self.test_events)
+        self.test_events = test_events(model_config.window_length, model_config.ranges)
+        self.test_labels = true_labels(self.test_events, len(model_config.ranges), model_config.forward)
         self.collisions = 0          # collisions learnt by the fleet
         self.runs = [0] * uavs       # collisions learnt by each UAV: its speed schedule follows them
         self._unlearnt = []          # UAVs whose collision is stored but not yet trained on
@@ -64,7 +64,9 @@ class LearnerCore:
         return iteration_of(self.collisions) if self.collisions else 0
 
     def evaluate(self) -> Metrics:
-        return Metrics.of(self.classifier.predict_all_events(), self.test_labels)
+        single = len(self.classifier.config.ranges) == 1
+        predicted = self.classifier.predict_all_events() if single else self.classifier.predict(self.test_events)
+        return Metrics.of(predicted, self.test_labels)
 
     def set_threshold(self, threshold: float) -> None:
         """A new decision threshold: the veto and the metrics follow it at once; the network is unchanged."""
@@ -72,16 +74,20 @@ class LearnerCore:
         if self.metrics is not None:
             self.metrics = self.evaluate()
 
-    def observe(self, number: int, reading: int, pose: Pose, judging: bool = True,
+    def observe(self, number: int, readings: tuple, pose: Pose, judging: bool = True,
                 uav: int = 0) -> Optional[VetoDecision]:
-        """Step ``number`` of UAV ``uav``'s world: labels the previous forward move if it arrived, and returns the
-        veto's decision on this step's event (None while the window fills, or when not ``judging``). A reading the
-        model cannot take is refused with a ValueError, and nothing of it is stored."""
-        max_range = self.classifier.config.max_range
-        if not 1 <= reading <= max_range:
-            raise ValueError(f"a reading of {reading} cells is outside 1..{max_range}: does the sensor's max_range "
-                             f"match the learner's?")
-        event = self.labellers[uav].step(number, reading, pose, self.speed(uav), judging)
+        """Step ``number`` of UAV ``uav``'s world (``readings``: one per sensor): labels the previous forward move if
+        it arrived, and returns the veto's decision on this step's event (None while the window fills, or when not
+        ``judging``). Readings the model cannot take are refused with a ValueError, and nothing of them is stored."""
+        sensors = self.classifier.config.sensor_list
+        if len(readings) != len(sensors):
+            raise ValueError(f"a step of {len(readings)} readings, but the learner's sensors are {len(sensors)}: do "
+                             f"the world's sensors match the learner's?")
+        for reading, sensor in zip(readings, sensors):
+            if not 1 <= reading <= sensor.max_range:
+                raise ValueError(f"a reading of {reading} cells is outside 1..{sensor.max_range}: does the sensor's "
+                                 f"max_range match the learner's?")
+        event = self.labellers[uav].step(number, readings, pose, self.speed(uav), judging)
         return self.veto.decide(event) if event is not None else None
 
     def decide_every_speed(self, uav: int = 0) -> tuple:

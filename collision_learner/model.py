@@ -1,6 +1,8 @@
-"""The paper's classifier: a many-to-one LSTM over (x1, ..., xn, speed), one feature per time step."""
+"""The paper's classifier: a many-to-one LSTM over (x1, ..., xn, speed), one feature per time step (with m sensors,
+each step's m readings in turn: n * m + 1 time steps)."""
 
 from dataclasses import asdict, dataclass
+from functools import cached_property
 
 import numpy as np
 import torch
@@ -9,7 +11,7 @@ from torch import nn
 from collision_learner import lstm_kernel
 from uav_collision_common.settings import Setting, check_settings
 from uav_grid_sim.motion import SPEEDS
-from uav_grid_sim.sensor import MAX_RANGE
+from uav_grid_sim.sensor import MAX_RANGE, SENSORS, parse_sensors
 
 
 # Every phase evaluates the whole test set; past this size it would stall the loop (docs/design-notes.md).
@@ -35,15 +37,36 @@ class ModelConfig:
     hidden_size: int = HIDDEN_SIZE.field()
     threshold: float = THRESHOLD.field()
     input_scale: float = INPUT_SCALE.field()
+    sensors: str = SENSORS.field()
 
     def __post_init__(self):
         check_settings(self)
-        size = self.max_range ** self.window_length * len(SPEEDS)
+        if len(self.ranges) > 1:
+            return                    # a sampled test set (events.test_events), of a fixed size
+        size = self.ranges[0] ** self.window_length * len(SPEEDS)
         if size > MAX_TEST_EVENTS:
             raise ValueError(f"the all-events test set of window_length {self.window_length} and max_range "
-                             f"{self.max_range} would hold {size:,} events ({self.max_range}^{self.window_length} "
+                             f"{self.ranges[0]} would hold {size:,} events ({self.ranges[0]}^{self.window_length} "
                              f"windows x {len(SPEEDS)} speeds), more than the {MAX_TEST_EVENTS:,} it can evaluate; "
                              f"lower one of them")
+
+    @cached_property
+    def sensor_list(self) -> tuple:
+        """``sensor.Sensor``s, in the order their readings take in each step of an event."""
+        return parse_sensors(self.sensors, self.max_range)
+
+    @property
+    def ranges(self) -> tuple:
+        return tuple(sensor.max_range for sensor in self.sensor_list)
+
+    @property
+    def forward(self) -> int:
+        """Where the forward sensor's reading is in each step of an event."""
+        return next(index for index, sensor in enumerate(self.sensor_list) if sensor.angle == 0)
+
+    @property
+    def event_width(self) -> int:
+        return self.window_length * len(self.sensor_list) + 1
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -103,20 +126,20 @@ def _scaled(values: np.ndarray, config: ModelConfig) -> np.ndarray:
 
 
 def scale_events(events, config: ModelConfig) -> np.ndarray:
-    """Raw integer events (N, n+1) -> float32 inputs for the network, checking shape and value ranges."""
+    """Raw integer events (N, n*m+1) -> float32 inputs for the network, checking shape and value ranges."""
     events = np.asarray(events)
-    width = config.window_length + 1
+    width = config.event_width
     if events.ndim != 2 or events.shape[1] != width:
-        raise ValueError(f"events must have shape (N, {width}) = (N, n readings + speed), got {events.shape}")
+        readings = "n readings" if width == config.window_length + 1 else "n x m readings"
+        raise ValueError(f"events must have shape (N, {width}) = (N, {readings} + speed), got {events.shape}")
     if events.size:
         if not np.issubdtype(events.dtype, np.number) or np.issubdtype(events.dtype, np.complexfloating):
             raise ValueError(f"events must be integer readings and speeds, got an array of {events.dtype}")
         bad = ~np.isfinite(events) | (events != np.round(events))
         if bad.any():
             raise ValueError(f"events must be whole numbers, got {events[bad.any(axis=1)][0].tolist()}")
-        readings, speeds = events[:, :-1], events[:, -1]
-        if readings.min() < 1 or readings.max() > config.max_range:
-            raise ValueError(f"readings must lie in 1..{config.max_range}, got {readings.min()}..{readings.max()}")
+        speeds = events[:, -1]
+        _check_readings(events[:, :-1], config)
         if speeds.min() < min(SPEEDS) or speeds.max() > max(SPEEDS):
             raise ValueError(f"speeds must lie in {min(SPEEDS)}..{max(SPEEDS)}, got {speeds.min()}..{speeds.max()}")
     scaled = _scaled(events, config)
@@ -127,9 +150,18 @@ def scale_events(events, config: ModelConfig) -> np.ndarray:
     return scaled
 
 
+def _check_readings(readings: np.ndarray, config: ModelConfig) -> None:
+    for index, sensor in enumerate(config.sensor_list):
+        column = readings[:, index::len(config.sensor_list)]
+        if column.min() < 1 or column.max() > sensor.max_range:
+            which = "" if len(config.sensor_list) == 1 else f" of the sensor at {sensor.angle} degrees"
+            raise ValueError(f"readings{which} must lie in 1..{sensor.max_range}, got {column.min()}..{column.max()}")
+
+
 def scaled_readings_and_speeds(config: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Every reading and every speed as scale_events puts them in an event: the inputs of the all-events test set."""
-    return _scaled(np.arange(1, config.max_range + 1), config), -_scaled(np.array(SPEEDS), config)
+    """Every reading and every speed as scale_events puts them in an event: the inputs of the all-events test set
+    (of one sensor)."""
+    return _scaled(np.arange(1, config.ranges[0] + 1), config), -_scaled(np.array(SPEEDS), config)
 
 
 def sigmoid(logits: np.ndarray) -> np.ndarray:

@@ -74,6 +74,12 @@ def plot_map(grid: GridMap, path, collisions=()) -> None:
     dx, dy = HEADING_VECTORS[start.heading]
     axes.arrow(start.x + 0.5 - 0.3 * dx, start.y + 0.5 - 0.3 * dy, 0.4 * dx, 0.4 * dy, width=0.25,
                color="tab:blue", length_includes_head=True)
+    for mover in grid.movers:       # where each starts, a patrol's segment drawn
+        cells = mover.path()
+        axes.plot([x + 0.5 for x, _ in cells], [y + 0.5 for _, y in cells], "-", color="tab:purple", alpha=0.5)
+        axes.plot(mover.x + 0.5, mover.y + 0.5, "o", color="tab:purple", markersize=7)
+    if grid.movers:
+        axes.plot([], [], "o", color="tab:purple", label="mover (where it starts)")
     for speed, colour in SPEED_COLOURS.items():
         axes.plot([], [], "x", color=colour, label=f"collision at speed {speed}")
     if collisions:

@@ -2,7 +2,8 @@
 
 Entities (timelines ``step`` and ``iteration``):
   world/obstacles (static image, a pixel a cell), world/start, world/uav (point), world/heading (arrow),
-  world/ray (to the first blocked cell), world/trail (the last ``TRAIL_STEPS`` steps of the current run),
+  world/ray (each sensor's, to what it reads), world/movers (the moving obstacles),
+  world/trail (the last ``TRAIL_STEPS`` steps of the current run),
   world/collisions (every collision so far, coloured by speed); veto/probability per step;
   metrics/{precision,recall,accuracy}, errors/misclassified,
   training/{loss,seconds}, memory/{safe,collision}, movements/cumulative (Fig. 3) per collision learnt;
@@ -21,7 +22,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from uav_grid_sim.motion import HEADING_VECTORS, Pose
+from uav_grid_sim.motion import HEADING_COUNT, HEADING_VECTORS, Pose
 
 APPLICATION_ID = "uav_collision_learning"
 FLUSH_STEPS = 100
@@ -30,6 +31,7 @@ FLUSH_STEPS = 100
 TRAIL_STEPS = 500
 UAV_COLOURS = ((120, 120, 255), (230, 90, 200), (0, 170, 170), (150, 100, 40), (100, 100, 100), (90, 180, 255),
                (200, 60, 60), (60, 140, 60))        # a fleet's UAVs and trails, in turn
+MOVER_COLOUR = (150, 60, 200)
 SPEED_COLOURS = {1: (40, 160, 60), 2: (240, 160, 0), 3: (220, 30, 30)}
 SERIES = ("metrics/precision", "metrics/recall", "metrics/accuracy", "errors/misclassified", "training/loss",
           "training/seconds", "memory/safe", "memory/collision", "movements/cumulative")
@@ -67,7 +69,10 @@ class _StepBuffer:
     steps: list = field(default_factory=list)
     positions: list = field(default_factory=list)
     headings: list = field(default_factory=list)
-    rays: list = field(default_factory=list)
+    rays: list = field(default_factory=list)          # every sensor's, step after step
+    ray_origins: list = field(default_factory=list)
+    movers: list = field(default_factory=list)        # every mover's cell centre, step after step
+    mover_counts: list = field(default_factory=list)
     probabilities: list = field(default_factory=list)
 
 
@@ -75,8 +80,11 @@ class RunView:
     """What happened in a run, logged as it happens, for one UAV (``uav``: a fleet's prefix such as ``uav1/``).
     Call ``close()`` to send the rest."""
 
-    def __init__(self, recording: rr.RecordingStream, uav: str = "", index: int = 0):
+    def __init__(self, recording: rr.RecordingStream, uav: str = "", index: int = 0, sensor_turns: tuple = (0,)):
+        """``sensor_turns``: each sensor's heading in 45-degree turns left of the UAV's (``Sensor.turns``), in the
+        order of the readings ``step`` is given."""
         self.recording = recording
+        self.sensor_turns = sensor_turns
         self.colour = UAV_COLOURS[index % len(UAV_COLOURS)]
         self.world, self.veto = f"world/{uav}", f"veto/{uav}"
         self.of = f" of {uav.rstrip('/')}" if uav else ""
@@ -96,14 +104,22 @@ class RunView:
             self.recording.log(self.world + "start", rr.Points2D([centre(start.x, start.y)], radii=0.3,
                                                           colors=(80, 80, 255)), static=True)
 
-    def step(self, step: int, pose: Pose, reading: int, veto_probability: float = math.nan) -> None:
-        """The UAV after step ``step``: pose, the reading ahead, and the veto's probability (NaN: not judged)."""
+    def step(self, step: int, pose: Pose, readings: tuple, veto_probability: float = math.nan,
+             movers: list = ()) -> None:
+        """The UAV after step ``step``: pose, every sensor's reading, the veto's probability (NaN: not judged) and
+        the movers' cells."""
         dx, dy = HEADING_VECTORS[pose.heading]
         buffer = self._buffer
         buffer.steps.append(step)
-        buffer.positions.append(centre(pose.x, pose.y))
+        position = centre(pose.x, pose.y)
+        buffer.positions.append(position)
         buffer.headings.append((dx * 0.8, -dy * 0.8))
-        buffer.rays.append((dx * reading, -dy * reading))
+        for turns, reading in zip(self.sensor_turns, readings):
+            ray_x, ray_y = HEADING_VECTORS[(pose.heading + turns) % HEADING_COUNT]
+            buffer.rays.append((ray_x * reading, -ray_y * reading))
+            buffer.ray_origins.append(position)
+        buffer.movers.extend(centre(x, y) for x, y in movers)
+        buffer.mover_counts.append(len(movers))
         buffer.probabilities.append(veto_probability)
         self._trail.append(centre(pose.x, pose.y))
         self._last_step = step
@@ -155,7 +171,11 @@ class RunView:
         self.recording.send_columns(self.world + "heading", indexes=[steps], columns=rr.Arrows2D.columns(
             origins=buffer.positions, vectors=buffer.headings))
         self.recording.send_columns(self.world + "ray", indexes=[steps], columns=rr.Arrows2D.columns(
-            origins=buffer.positions, vectors=buffer.rays))
+            origins=buffer.ray_origins, vectors=buffer.rays).partition([len(self.sensor_turns)] * len(buffer.steps)))
+        if buffer.movers:
+            self.recording.send_columns(self.world + "movers", indexes=[steps], columns=rr.Points2D.columns(
+                positions=buffer.movers, radii=[0.45] * len(buffer.movers),
+                colors=[MOVER_COLOUR] * len(buffer.movers)).partition(buffer.mover_counts))
         self.recording.send_columns(self.veto + "probability", indexes=[steps],
                                     columns=rr.Scalars.columns(scalars=buffer.probabilities))
         self.recording.set_time("step", sequence=self._last_step)

@@ -68,9 +68,9 @@ class SelfLearner(LearnerCore):
         """``worlds``: a ``World``, or one per UAV (the same map each, or maps of their own)."""
         worlds = [worlds] if isinstance(worlds, World) else list(worlds)
         for world in worlds:
-            if world.max_range != model_config.max_range:
-                raise ValueError(f"the world's max_range ({world.max_range}) differs from the model's "
-                                 f"({model_config.max_range})")
+            if world.sensors != model_config.sensor_list:
+                raise ValueError(f"the world's sensors ({_described(world.sensors)}) differ from the model's "
+                                 f"({_described(model_config.sensor_list)})")
         super().__init__(model_config, training_config, seed, veto_scope, uavs=len(worlds))
         self.fleet = [_Uav(world, np.random.default_rng(seed + i)) for i, world in enumerate(worlds)]
         self.max_moves_per_collision = max_moves_per_collision
@@ -119,10 +119,11 @@ class SelfLearner(LearnerCore):
                 (collided if result.collided else stepped).append((index, uav, result))
             records = self._learn(collided) if collided else []
             for index, uav, result in stepped:
-                uav.decision = self.observe(uav.step, uav.world.reading(), uav.world.pose, uav=index)
+                uav.decision = self.observe(uav.step, uav.world.readings, uav.world.pose, uav=index)
                 if index == 0 and self.view is not None and result is not None:
-                    self.view.step(self.moves, result.pose, result.reading,
-                                   uav.decision.probability if uav.decision is not None else float("nan"))
+                    self.view.step(self.moves, result.pose, result.readings,
+                                   uav.decision.probability if uav.decision is not None else float("nan"),
+                                   uav.world.mover_cells)
             if records:
                 return records
         return []
@@ -162,6 +163,11 @@ class SelfLearner(LearnerCore):
         return records
 
 
+def _described(sensors: tuple) -> str:
+    """Sensors as the ``sensors`` setting writes them, with every range."""
+    return ",".join(f"{sensor.angle}:{sensor.max_range}" for sensor in sensors)
+
+
 @dataclass(frozen=True)
 class WalkReport:
     speed: int
@@ -193,7 +199,7 @@ def walk(world: World, window_length: int, speed: int, steps: int, decide, rng: 
                 break
             taken += start_run(world, window, speed)
         else:
-            window.push(result.reading)
+            window.push(result.readings)
     return WalkReport(speed, taken, forward_moves, collisions)
 
 

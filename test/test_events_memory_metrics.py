@@ -26,12 +26,12 @@ def test_label_is_collision_iff_newest_reading_at_most_speed():
 def test_window_keeps_the_last_n_readings():
     window = ReadingWindow(3)
     for reading in (5, 6):
-        window.push(reading)
+        window.push((reading,))
     assert not window.full
     with pytest.raises(RuntimeError, match="holds 2 of 3"):
         window.event(1)
-    window.push(7)
-    window.push(8)
+    window.push((7,))
+    window.push((8,))
     assert window.event(2) == (6, 7, 8, 2)
     with pytest.raises(ValueError, match="at least 1, got 0"):
         ReadingWindow(0)
@@ -75,21 +75,21 @@ def test_labeller_stores_the_outcome_of_each_forward_move_and_never_glues_across
     memory = EventMemory()
     labeller = EventLabeller(3, memory)
     east = Pose(5, 5, 0)
-    assert labeller.step(1, 9, east.rotated(Action.ROTATE_LEFT), 1) is None          # window filling
-    assert labeller.step(2, 8, east, 1) is None
-    assert labeller.step(3, 7, east.rotated(Action.ROTATE_RIGHT), 1) == (9, 8, 7, 1)
-    assert labeller.step(4, 6, east, 1) == (8, 7, 6, 1)      # a turn: no outcome stored
-    assert labeller.step(5, 5, east.advanced(1), 1) == (7, 6, 5, 1)
+    assert labeller.step(1, (9,), east.rotated(Action.ROTATE_LEFT), 1) is None          # window filling
+    assert labeller.step(2, (8,), east, 1) is None
+    assert labeller.step(3, (7,), east.rotated(Action.ROTATE_RIGHT), 1) == (9, 8, 7, 1)
+    assert labeller.step(4, (6,), east, 1) == (8, 7, 6, 1)      # a turn: no outcome stored
+    assert labeller.step(5, (5,), east.advanced(1), 1) == (7, 6, 5, 1)
     assert memory.arrays()[0].tolist() == [[8, 7, 6, 1]] and memory.safe_count == 1
-    assert labeller.step(7, 3, east.advanced(3), 1) is None    # step 6 was lost: the window starts over
-    assert labeller.step(8, 2, east.advanced(4), 1) is None
-    assert labeller.step(9, 9, Pose(1, 1, 0), 1) is None       # a jump to the start: a reset, not a move
-    assert labeller.step(10, 8, Pose(1, 1, 1), 1) is None
-    assert labeller.step(11, 7, Pose(1, 1, 0), 1, judging=False) is None              # training
-    assert labeller.step(12, 1, Pose(1, 1, 1), 1) == (8, 7, 1, 1)
+    assert labeller.step(7, (3,), east.advanced(3), 1) is None    # step 6 was lost: the window starts over
+    assert labeller.step(8, (2,), east.advanced(4), 1) is None
+    assert labeller.step(9, (9,), Pose(1, 1, 0), 1) is None       # a jump to the start: a reset, not a move
+    assert labeller.step(10, (8,), Pose(1, 1, 1), 1) is None
+    assert labeller.step(11, (7,), Pose(1, 1, 0), 1, judging=False) is None              # training
+    assert labeller.step(12, (1,), Pose(1, 1, 1), 1) == (8, 7, 1, 1)
     assert labeller.collision(13) == (8, 7, 1, 1) and memory.collision_count == 1
     for step, reading in enumerate([9, 8, 7], start=14):
-        labeller.step(step, reading, Pose(1, 1, step % 8), 1)
+        labeller.step(step, (reading,), Pose(1, 1, step % 8), 1)
     assert labeller.collision(18) is None           # step 17 was lost: which event collided is unknown
     assert memory.collision_count == 1 and len(memory) == 2
 
@@ -100,8 +100,8 @@ def test_a_move_at_another_speed_than_the_learners_labels_the_window_at_the_spee
     memory = EventMemory()
     labeller = EventLabeller(2, memory)
     east = Pose(5, 5, 0)
-    labeller.step(1, 9, east.rotated(Action.ROTATE_LEFT), 1)
-    assert labeller.step(2, 8, east, 1) == (9, 8, 1)
-    labeller.step(3, 5, east.advanced(3), 1)                     # moved 3 cells while the learner's speed is 1
+    labeller.step(1, (9,), east.rotated(Action.ROTATE_LEFT), 1)
+    assert labeller.step(2, (8,), east, 1) == (9, 8, 1)
+    labeller.step(3, (5,), east.advanced(3), 1)                     # moved 3 cells while the learner's speed is 1
     assert memory.label((9, 8, 3)) == SAFE and (9, 8, 1) not in memory
     assert labeller.collision(4, east.advanced(3), speed=2) == (8, 5, 2) and memory.label((8, 5, 2)) == COLLISION

@@ -64,7 +64,7 @@ def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabell
 
     def publish_step():
         step, lost = clock["step"], rng.random() < 0.10
-        reading = range_reading(world.reading(), world.pose.heading, step)
+        reading = range_reading(world.reading, world.pose.heading, step)
         odom = Odometry()
         odom.header.stamp = reading.header.stamp
         odom.pose.pose.position.x, odom.pose.pose.position.y = world.pose.x + 0.5, world.pose.y + 0.5
@@ -75,7 +75,7 @@ def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabell
                 ranges.publish(reading)
             odoms.publish(odom)
         answered = not lost and spin_until(node, lambda: step in answers, timeout=5.0)
-        runs[-1].append((None if lost else world.reading(), answers[step].speed if answered else None))
+        runs[-1].append((None if lost else world.reading, answers[step].speed if answered else None))
 
     try:
         assert spin_until(node, lambda: statuses and node.count_subscribers("range") >= 1), learner.output()

@@ -111,7 +111,7 @@ def test_twists_move_the_uav_and_range_and_odom_agree_with_the_core(sim):
         heading = expected.pose.heading
         assert not expected.collided
         # REP 117: metres along the ray, a diagonal cell sqrt(2) away; the farthest detection is 19 cells
-        assert reading.range == pytest.approx(range_metres(expected.reading, heading, 1.0, 20))
+        assert reading.range == pytest.approx(range_metres(expected.readings[0], heading, 1.0, 20))
         assert (reading.min_range, reading.max_range) == pytest.approx(range_limits(heading, 1.0, 20))
         assert (odom.pose.pose.position.x, odom.pose.pose.position.y) == pytest.approx(
             (expected.pose.x + 0.5, expected.pose.y + 0.5))

@@ -6,9 +6,10 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from uav_grid_sim.runs import ReadingWindow, start_run
-from uav_grid_sim.grid import generate_map
-from uav_grid_sim.gym import COLOURS, CELL_PIXELS, ENV_ID, UavGridEnv
+from uav_grid_sim.grid import generate_map, parse_map
+from uav_grid_sim.gym import COLOURS, CELL_PIXELS, DYNAMIC_ENV_ID, ENV_ID, UavGridEnv
 from uav_grid_sim.motion import Action
+from uav_grid_sim.noise import NoiseModel
 from uav_grid_sim.world import World
 
 LEFT, RIGHT, FORWARD = Action.ROTATE_LEFT, Action.ROTATE_RIGHT, Action.FORWARD
@@ -98,3 +99,47 @@ def test_rgb_frame_shows_the_uav_its_heading_and_ray(box_map):
     assert cell(1, 1) == COLOURS["uav"] and cell(2, 1) == COLOURS["heading"]
     assert cell(3, 1) == COLOURS["ray"] and cell(6, 1) == COLOURS["ray"]
     assert cell(1, 3) == COLOURS["free"]
+
+
+@pytest.mark.parametrize("options", [
+    {"id": DYNAMIC_ENV_ID},
+    {"id": ENV_ID, "mover_count": 6, "mover_kinds": "patrol,bounce", "sensors": "0,90:8,-90:8"},
+    {"id": ENV_ID, "noise": NoiseModel(noise_sigma=1.0, dropout=0.1, spurious=0.1)},
+])
+def test_the_new_worlds_pass_the_gymnasium_checker_and_observe_every_sensor(options):
+    options = dict(options)
+    env = gymnasium.make(options.pop("id"), render_mode="rgb_array", **options)
+    check_env(env.unwrapped, skip_render_check=False)
+    sensors = env.unwrapped.world.sensors
+    assert env.observation_space.shape == (3 * len(sensors) + 1,)
+    assert list(env.observation_space.high) == [sensor.max_range for sensor in sensors] * 3 + [3]
+
+
+def test_a_dynamic_episode_is_the_same_for_the_same_seed_and_actions():
+    def episode():
+        env = gymnasium.make(DYNAMIC_ENV_ID)
+        observations = [env.reset(seed=7)[0]]
+        for action in np.random.default_rng(1).integers(3, size=300):
+            observation, _, terminated, truncated, _ = env.step(int(action))
+            observations.append(observation)
+            if terminated or truncated:
+                observations.append(env.reset()[0])
+        return np.array(observations), env.unwrapped.world.mover_cells
+
+    (first, movers), (second, movers_again) = episode(), episode()
+    assert np.array_equal(first, second) and movers == movers_again
+
+
+def test_rgb_frame_shows_the_movers_and_every_ray():
+    grid = parse_map(".......\n.......\n.S.....\n.......\n.......\n" + "mover patrol 6 3 N 1\n")
+    env = UavGridEnv(grid=grid, render_mode="rgb_array", sensors="0,90")
+    env.reset()
+    frame = env.render()
+
+    def cell(x, y):
+        return tuple(frame[(grid.height - 1 - y) * CELL_PIXELS, x * CELL_PIXELS])
+
+    mover_x, mover_y = env.unwrapped.world.mover_cells[0]
+    assert cell(mover_x, mover_y) == COLOURS["mover"]
+    assert cell(1, 3) == COLOURS["ray"] and cell(1, 4) == COLOURS["ray"]          # the left sensor, north
+    assert cell(3, 2) == COLOURS["ray"] and cell(mover_x + 1, 2) == COLOURS["free"]   # forward, up to the mover

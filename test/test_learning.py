@@ -129,9 +129,9 @@ def test_the_core_refuses_a_reading_its_model_cannot_take_and_stores_nothing_of_
     from uav_grid_sim.motion import Pose
     core = LearnerCore()
     for number, reading in enumerate([9, 8, 7, 6], start=1):
-        core.observe(number, reading, Pose(1, 1, number % 8))
+        core.observe(number, (reading,), Pose(1, 1, number % 8))
     with pytest.raises(ValueError, match="a reading of 30 cells is outside 1..20"):
-        core.observe(5, 30, Pose(2, 1, 5 % 8))
+        core.observe(5, (30,), Pose(2, 1, 5 % 8))
     assert len(core.memory) == 0
 
 

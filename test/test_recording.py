@@ -153,7 +153,7 @@ def write_run(path, speed: int, actions: list, cell_size: float = 1.0, first_vet
     def publish(step):
         pose, stamp = world.pose, step_stamp(step)
         low, high = range_limits(pose.heading, cell_size, world.max_range)
-        reading = Range(range=range_metres(world.reading(), pose.heading, cell_size, world.max_range),
+        reading = Range(range=range_metres(world.reading, pose.heading, cell_size, world.max_range),
                         min_range=low, max_range=high)
         reading.header.stamp.sec, reading.header.stamp.nanosec = stamp
         odom = Odometry()
@@ -164,7 +164,7 @@ def write_run(path, speed: int, actions: list, cell_size: float = 1.0, first_vet
         for topic, message in (("range", reading), ("odom", odom), ("veto", SafetyVeto(step=step, speed=speed))):
             if topic != "veto" or step >= first_veto:
                 bag.write(topic, step, serialize_message(message))
-        window.push(world.reading())
+        window.push(world.readings)
 
     step = 1
     publish(step)

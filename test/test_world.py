@@ -49,7 +49,7 @@ def test_forward_collides_exactly_when_reading_at_most_speed(speed):
     world = World(parse_map(row), speed=speed)
     x = 0
     while True:
-        before = world.reading()
+        before = world.reading
         assert before == 10 - x
         result = world.step(Action.FORWARD)
         if before <= speed:
@@ -59,7 +59,7 @@ def test_forward_collides_exactly_when_reading_at_most_speed(speed):
         assert not result.collided and result.pose == Pose(x, 0, E)
     with pytest.raises(RuntimeError, match="reset"):
         world.step(Action.ROTATE_LEFT)
-    assert world.reset() == 10 and not world.crashed
+    assert world.reset() == (10,) and not world.crashed
 
 
 def test_diagonal_forward_moves_speed_cells_in_x_and_y(box_map):
@@ -67,7 +67,7 @@ def test_diagonal_forward_moves_speed_cells_in_x_and_y(box_map):
     world.step(Action.ROTATE_LEFT)                       # NE
     result = world.step(Action.FORWARD)                  # reading 4 > 2
     assert result.pose == Pose(3, 3, NE) and not result.collided
-    assert result.reading == 2                           # (4, 4) free, (5, 5) outside the 5-row grid
+    assert result.readings == (2,)                       # (4, 4) free, (5, 5) outside the 5-row grid
     assert world.step(Action.FORWARD).collided
 
 

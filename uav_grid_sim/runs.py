@@ -1,4 +1,4 @@
-"""Runs of the paper's world: the window of the last n readings, how a run starts (a reset and a full turn),
+"""Runs of the world: the window of the last n readings, how a run starts (a reset and a full turn),
 and the speed cycle 1 -> 2 -> 3 that one run after another flies."""
 
 from collections import deque
@@ -8,7 +8,7 @@ from uav_grid_sim.world import World
 
 
 class ReadingWindow:
-    """The last n readings; the oldest drops out as each new one arrives."""
+    """The last n steps' readings (one per sensor each); the oldest drops out as each new step arrives."""
 
     def __init__(self, length: int):
         if length < 1:
@@ -16,8 +16,9 @@ class ReadingWindow:
         self.length = length
         self._readings = deque(maxlen=length)
 
-    def push(self, reading: int) -> None:
-        self._readings.append(int(reading))
+    def push(self, readings: tuple) -> None:
+        """One step's readings, in the sensors' order."""
+        self._readings.append(tuple(int(reading) for reading in readings))
 
     def clear(self) -> None:
         self._readings.clear()
@@ -27,10 +28,11 @@ class ReadingWindow:
         return len(self._readings) == self.length
 
     def event(self, speed: int) -> tuple:
-        """(x1, ..., xn, speed), plain ints."""
+        """(x1, ..., xn, speed), plain ints; with m sensors each x is the step's m readings in turn, so the event
+        has n * m readings, oldest step first."""
         if not self.full:
             raise RuntimeError(f"the window holds {len(self._readings)} of {self.length} readings; fill it first")
-        return (*self._readings, speed)
+        return (*(reading for step in self._readings for reading in step), speed)
 
 
 def speed_for_run(runs_before: int) -> int:
@@ -47,7 +49,7 @@ def start_run(world: World, window: ReadingWindow, speed: int, on_step=None) -> 
     window.clear()
     for k in range(1, HEADING_COUNT + 1):
         result = world.step(Action.ROTATE_LEFT)
-        window.push(result.reading)
+        window.push(result.readings)
         if on_step is not None:
             on_step(k, result)
     return HEADING_COUNT

@@ -258,7 +258,7 @@ class LearnerNode(ManagedNode):
             speed = self.core.speed(uav)
             pose = pose_of(odom, self.cell_size)
             try:
-                decision = self.core.observe(step, cells_of(reading, pose.heading, self.cell_size), pose,
+                decision = self.core.observe(step, (cells_of(reading, pose.heading, self.cell_size),), pose,
                                              judging=not self._training, uav=uav)
             except ValueError as error:          # the step is not stored; the next one starts a new window
                 self.get_logger().error(f"step {step}{link.of} refused: {error}", throttle_duration_sec=5.0)

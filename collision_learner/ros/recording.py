@@ -233,7 +233,7 @@ def replay_memory(path: Path, window_length: int, cell_size: float = 1.0, uavs: 
                 check_cell_size(path, reading, pose.heading, cell_size)
                 speed = speeds[prefix][stretches[prefix]]
                 if speed is not None:
-                    labellers[prefix].step(number, cells_of(reading, pose.heading, cell_size), pose, speed)
+                    labellers[prefix].step(number, (cells_of(reading, pose.heading, cell_size),), pose, speed)
     return memory
 
 

@@ -66,14 +66,14 @@ class UavTrack:
                 self._new_run = False
             self.last_step, self._last_pose = step, pose
             self.steps_seen += 1
-            self._waiting = (step, pose, cells_of(reading, pose.heading, self.node.cell_size))
+            self._waiting = (step, pose, (cells_of(reading, pose.heading, self.node.cell_size),))
             if self._early_veto is not None and self._early_veto[0] == step:
                 self._log_waiting(self._early_veto[1])
 
     def _log_waiting(self, probability: float) -> None:
         if self._waiting is not None:
-            step, pose, reading = self._waiting
-            self.view.step(step, pose, reading, probability)
+            step, pose, readings = self._waiting
+            self.view.step(step, pose, readings, probability)
             self._waiting = None
 
     def _on_veto(self, veto) -> None:

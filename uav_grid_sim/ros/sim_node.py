@@ -175,7 +175,7 @@ class GridSimNode(Node):
         max_cells = self.world.max_range
         min_range, max_range = range_limits(pose.heading, cell, max_cells)
         reading = Range(radiation_type=Range.INFRARED, field_of_view=FIELD_OF_VIEW, min_range=min_range,
-                        max_range=max_range, range=range_metres(self.world.reading(), pose.heading, cell, max_cells))
+                        max_range=max_range, range=range_metres(self.world.reading, pose.heading, cell, max_cells))
         reading.header.frame_id = self.frames["range_sensor"]
         reading.header.stamp.sec, reading.header.stamp.nanosec = step_stamp(self.step)
         odom = Odometry(child_frame_id=self.frames["base_link"])

@@ -17,7 +17,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", ["config/stack.yaml"]),
+        (f"share/{PACKAGE}/config", ["config/stack.yaml", "config/dynamic.yaml"]),
         (f"share/{PACKAGE}/launch", ["launch/learning.launch.py"]),
     ],
     ext_modules=[LSTM_KERNEL],

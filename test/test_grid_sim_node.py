@@ -18,6 +18,7 @@ from uav_grid_sim.ros.wire import (Command, fill_twist, message_step, range_limi
                                    step_motion)
 from uav_grid_sim.grid import parse_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
+from uav_grid_sim.sensor import parse_sensors  # noqa: E402
 from uav_collision_common.endpoints import latched_qos  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
@@ -273,3 +274,54 @@ def test_a_bad_parameter_stops_the_node_with_a_clear_error(ros, tmp_path, execut
         if executable == "learner" else NodeProcess(executable, ros, *arguments)
     assert process.wait(timeout=30) == 2, process.output()
     assert message in process.output() and "Traceback" not in process.output(), process.output()
+
+
+def test_every_sensor_has_its_range_topic_and_frame_and_the_movers_are_markers_and_occupancy(ros, tmp_path):
+    """Three sensors and a patrol: each sensor's Range along its own ray in its own frame, turned by its angle in
+    /tf_static (REP 103: left positive), the mover a cube in map and an occupied cell, all as the core has them."""
+    from tf2_msgs.msg import TFMessage
+    from visualization_msgs.msg import MarkerArray
+    text = MAP + "mover patrol 5 2 S 2\n"
+    map_file = tmp_path / "movers.txt"
+    map_file.write_text(text)
+    process = NodeProcess("grid_sim", ros, "-p", f"map_file:={map_file}", "-p", "sensors:=0,90,-45:5")
+    probe = Probe()
+    names = ("range", "range_left_90", "range_right_45")
+    ranges = {name: [] for name in names}
+    for name in names:
+        probe.node.create_subscription(Range, name, ranges[name].append, 10)
+    markers, occupancy, static = [], [], []
+    probe.node.create_subscription(MarkerArray, "movers", markers.append, 10)
+    probe.node.create_subscription(OccupancyGrid, "occupancy", occupancy.append, 10)
+    probe.node.create_subscription(TFMessage, "/tf_static", static.append, latched_qos(1))
+    try:
+        assert probe.spin_until(lambda: probe.reset_client.service_is_ready() and static, timeout=15), \
+            process.output()
+        world = World(parse_map(text), sensors=parse_sensors("0,90,-45:5", 20))
+        probe.first_reading(process)
+        world.reset()
+        for command in (LEFT, LEFT, RIGHT):
+            expected = world.step(command.action)
+            probe.step(command)
+            assert probe.spin_until(lambda: all(ranges[name] and message_step(ranges[name][-1]) ==
+                                                message_step(probe.odoms[-1]) for name in names) and
+                                    markers and message_step(markers[-1].markers[0]) == message_step(probe.odoms[-1]))
+            for name, sensor, cells in zip(names, world.sensors, expected.readings):
+                heading = (expected.pose.heading + sensor.turns) % 8
+                assert ranges[name][-1].range == pytest.approx(range_metres(cells, heading, 1.0, sensor.max_range))
+                assert ranges[name][-1].header.frame_id == "range_sensor" + sensor.suffix
+            (x, y), = world.mover_cells
+            cube = markers[-1].markers[0]
+            assert (cube.pose.position.x, cube.pose.position.y) == (x + 0.5, y + 0.5)
+            assert probe.spin_until(lambda: occupancy and occupancy[-1].header.stamp == cube.header.stamp)
+            assert occupancy[-1].data[y * 7 + x] == 100 and sum(cell == 100 for cell in occupancy[-1].data) == 2
+        frames = {t.child_frame_id: yaw_of(t.transform.rotation) for t in static[-1].transforms}
+        assert frames == {"odom": 0.0, "range_sensor": 0.0, "range_sensor_left_90": pytest.approx(math.pi / 2),
+                          "range_sensor_right_45": pytest.approx(-math.pi / 4)}
+    finally:
+        probe.node.destroy_node()
+        assert process.stop() == 0, process.output()
+
+
+def yaw_of(rotation) -> float:
+    return 2 * math.atan2(rotation.z, rotation.w)

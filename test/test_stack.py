@@ -30,7 +30,9 @@ from ros_processes import (EXECUTABLES, ROOT, NodeProcess, assert_nothing_lost, 
                            range_reading, ros_environment, spin_until)
 from test_rerun_view import rows_per_entity  # noqa: E402
 from uav_grid_sim.ros.wire import message_step  # noqa: E402
-from uav_grid_sim.grid import generate_map  # noqa: E402
+from collision_learner.model import ModelConfig  # noqa: E402
+from uav_grid_sim.grid import MapSpec, generate_map  # noqa: E402
+from uav_grid_sim.noise import NoiseModel  # noqa: E402
 from uav_grid_sim.motion import SPEEDS  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
@@ -72,7 +74,8 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path,
     # the bag holds every topic; its range/odom/collision replay to the memory the learner built live
     recorded = Counter(topic for topic, _, _ in read_bag(bag))
     stack = {"grid_sim", "learner", "random_walk"}                          # no teleop or safety filter here
-    published = {name for name in TOPICS if available(name) and stack.intersection(TOPICS[name].publishers)}
+    published = {name for name, topic in TOPICS.items()
+                 if available(name) and stack.intersection(topic.publishers) and not topic.when}
     assert set(recorded) == published and recorded["collision"] == 9
     assert recorded["range"] in (records[-1].moves, records[-1].moves + 1)        # step 0's reading, or not
     assert recorded["odom"] in (records[-1].moves, records[-1].moves + 1)
@@ -83,6 +86,46 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path,
                     "-o", str(converted)], check=True, capture_output=True, timeout=60)
     rows = rows_per_entity(converted)                      # Rerun opens it: one entity per topic
     assert all(rows[topic.lstrip("/")] >= count for topic, count in recorded.items())
+
+
+def in_process_learner_of(params_file: Path) -> SelfLearner:
+    """The in-process loop on the world a stack parameters file describes, with the learner's settings."""
+    import yaml
+    sections = yaml.safe_load(params_file.read_text())
+    world, learning = sections["/**/grid_sim"]["ros__parameters"], sections["/**/learner"]["ros__parameters"]
+    grid = MapSpec(**{name: world[name] for name in ("width", "height", "obstacle_count", "min_size", "max_size",
+                                                     "mover_count", "mover_kinds")}).build(world["seed"])
+    noise = NoiseModel(world["noise_sigma"], world["dropout"], world["spurious"])
+    model = ModelConfig(max_range=learning["max_range"], sensors=learning["sensors"])
+    return SelfLearner(World(grid, world["max_range"], sensors=model.sensor_list, noise=noise, seed=world["seed"]),
+                       model, seed=learning["seed"])
+
+
+def test_lockstep_stack_with_movers_three_sensors_and_noise_learns_exactly_what_the_in_process_loop_learns(tmp_path):
+    environment = ros_environment(tmp_path / "log")
+    checkpoint, recording = tmp_path / "checkpoint", tmp_path / "run.rrd"
+    params_file = ROOT / "config" / "dynamic.yaml"
+    run = subprocess.run([str(EXECUTABLES / "stack"), "--iterations", "3", "--checkpoint-dir", str(checkpoint),
+                          "--rerun-save", str(recording), "--params-file", str(params_file)],
+                         env=environment, capture_output=True, text=True, timeout=240)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "iteration   3  collisions    9" in run.stdout
+
+    import torch
+    torch.set_num_threads(1)
+    learner = in_process_learner_of(params_file)
+    assert len(learner.fleet[0].world.movers) == 4 and len(learner.fleet[0].world.sensors) == 3
+    records = [learner.learn_next_collision() for _ in range(9)]
+    events, labels = load_memory(checkpoint / "memory.npz").arrays()
+    expected_events, expected_labels = learner.memory.arrays()
+    assert events.shape[1] == 3 * 3 + 1
+    assert np.array_equal(events, expected_events) and np.array_equal(labels, expected_labels), \
+        f"{len(events)} events live, {len(expected_events)} in process; the stack printed:\n{run.stdout}{run.stderr}"
+    classifier = load_classifier(checkpoint / "model.pt")
+    assert np.allclose(classifier.predict_proba(learner.test_events),
+                       learner.classifier.predict_proba(learner.test_events), atol=1e-6)
+    rows = rows_per_entity(recording)            # the view: every step's movers and three rays
+    assert rows["world/movers"] == rows["world/ray"] == rows["world/uav"] >= records[-1].moves
 
 
 def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path, domain_node):
@@ -180,6 +223,49 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path, d
         assert statuses[-1].collisions == 3                 # a retrain on demand is no collision learnt
     finally:
         learner.stop()
+
+
+def test_a_learner_of_three_sensors_matches_their_readings_by_step_and_refuses_a_step_missing_one(tmp_path,
+                                                                                                   domain_node):
+    environment, node = domain_node
+    suffixes = ("_right_45", "", "_left_45")                  # sensors -45,0,45: the learner's order
+    ranges = [node.create_publisher(Range, "range" + suffix, 10) for suffix in suffixes]
+    odoms = node.create_publisher(Odometry, "odom", 10)
+    answers, statuses = {}, []
+    node.create_subscription(SafetyVeto, "veto", lambda v: answers.__setitem__(v.step, v), 10)
+    node.create_subscription(LearnerStatus, "learner/status", statuses.append, 10)
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}",
+                          "-p", "sensors:=-45,0,45")
+
+    def publish_step(step, readings, sensors=(2, 1, 0)):
+        """Odometry, then the readings of ``sensors`` in that order: the learner must not rely on arrival order."""
+        heading = step % 8
+        odom = Odometry()
+        odom.header.stamp = range_reading(1, heading, step).header.stamp
+        odom.pose.pose.position.x = odom.pose.pose.position.y = 12.5
+        odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = math.sin(heading * math.pi / 8), \
+            math.cos(heading * math.pi / 8)
+        odoms.publish(odom)
+        for sensor in sensors:
+            ray = (heading + (-1, 0, 1)[sensor]) % 8
+            ranges[sensor].publish(range_reading(readings[sensor], ray, step))
+
+    try:
+        assert spin_until(node, lambda: statuses and node.count_publishers("veto") == 1 and
+                          all(node.count_subscribers("range" + s) >= 1 for s in suffixes)), learner.output()
+        for step in range(1, 4):
+            publish_step(step, (step, 10 + step, 5))
+            assert spin_until(node, lambda: step in answers), learner.output()
+        assert not answers[3].veto              # a full window, nothing learnt yet: forward allowed, to gather
+        publish_step(4, (4, 14, 5), sensors=(2, 0))             # the forward reading is lost
+        publish_step(5, (5, 15, 5))
+        assert spin_until(node, lambda: 5 in answers), learner.output()
+        learner.wait_for_output("step 4 refused: not all of its 3 readings arrived")
+        assert 4 not in answers
+        # the run's window starts over after the refused step: step 5's answer is the fail-safe of a filling window
+        assert answers[5].veto and not answers[5].judged and math.isnan(answers[5].collision_probability)
+    finally:
+        assert learner.stop() == 0, learner.output()
 
 
 def test_the_learner_s_own_topic_and_services_move_with_its_name(tmp_path, domain_node):

@@ -124,28 +124,41 @@ def test_map_file_round_trips_and_unreadable_file_is_named(tmp_path):
         load_map(tmp_path / "missing.txt")
 
 
-def test_step_halves_pair_reading_and_odometry_and_drop_orphans():
-    from collision_learner.ros.step_pairing import StepHalves
-    halves = StepHalves()
+def test_step_parts_pair_reading_and_odometry_and_drop_orphans():
+    from collision_learner.ros.step_pairing import StepParts
+    halves = StepParts()
     assert halves.add(5, reading="r5") == []
     assert halves.add(6, odometry="o6") == []
-    assert halves.add(5, odometry="o5") == [(5, "r5", "o5")]
-    assert halves.add(7, reading="r7") == [] and halves.add(7, odometry="o7") == [(7, "r7", "o7")]
+    assert halves.add(5, odometry="o5") == [(5, ("r5",), "o5")]
+    assert halves.add(7, reading="r7") == [] and halves.add(7, odometry="o7") == [(7, ("r7",), "o7")]
     assert halves.add(7, reading="r7") == [] and halves.add(7, odometry="o7") == []     # duplicates
     assert halves.add(8, reading="r8") == []
+    assert halves.incomplete == []                       # one sensor: a step lost no reading of several
 
 
-def test_step_halves_start_over_with_a_restarted_simulator_clock():
-    from collision_learner.ros.step_pairing import StepHalves
-    halves = StepHalves()
-    assert halves.add(9, reading="r9") == [] and halves.add(9, odometry="o9") == [(9, "r9", "o9")]
+def test_step_parts_match_every_sensor_by_step_and_refuse_a_step_missing_one():
+    from collision_learner.ros.step_pairing import StepParts
+    parts = StepParts(sensors=3)
+    assert parts.add(4, reading="b4", sensor=1) == [] and parts.add(4, odometry="o4") == []
+    assert parts.add(5, reading="c5", sensor=2) == [] and parts.add(4, reading="c4", sensor=2) == []
+    assert parts.add(4, reading="a4", sensor=0) == [(4, ("a4", "b4", "c4"), "o4")]     # in the sensors' order
+    assert parts.add(6, odometry="o6") == [] and parts.add(6, reading="a6") == [] and parts.add(6, "b6", sensor=1) == []
+    assert parts.add(5, odometry="o5") == [] and parts.add(5, reading="a5") == []      # b5 never comes
+    assert parts.add(6, reading="c6", sensor=2) == [(6, ("a6", "b6", "c6"), "o6")]
+    assert parts.incomplete == [5]                       # refused, not glued to step 6's readings
+
+
+def test_step_parts_start_over_with_a_restarted_simulator_clock():
+    from collision_learner.ros.step_pairing import StepParts
+    halves = StepParts()
+    assert halves.add(9, reading="r9") == [] and halves.add(9, odometry="o9") == [(9, ("r9",), "o9")]
     assert halves.add(10, reading="old r10") == []                  # its odometry never came: the sim died
-    assert halves.add(1, reading="r1") == [] and halves.add(1, odometry="o1") == [(1, "r1", "o1")]
+    assert halves.add(1, reading="r1") == [] and halves.add(1, odometry="o1") == [(1, ("r1",), "o1")]
     for step in range(2, 10):
         halves.add(step, reading=f"r{step}")
         halves.add(step, odometry=f"o{step}")
     assert halves.add(10, odometry="o10") == []          # never glued to the old clock's reading
-    assert halves.add(10, reading="r10") == [(10, "r10", "o10")]
+    assert halves.add(10, reading="r10") == [(10, ("r10",), "o10")]
 
 
 @pytest.mark.parametrize("max_range", [1, 2, 20])

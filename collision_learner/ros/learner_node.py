@@ -1,7 +1,9 @@
 """``learner``: the learner core behind ROS topics.
 
-Subscribes ``range`` and ``odom`` (what the world did at each step) and ``collision``. For every reading it
-publishes ``veto`` (uav_collision_msgs/SafetyVeto, with the reading's header and step); a forward move that
+Subscribes ``range`` and ``odom`` (what the world did at each step), each further sensor's ``range_left_45``, ...
+(``sensors``, as grid_sim's; a step is taken once all its readings are in, matched by step, and refused with a
+warning when one of them is lost) and ``collision``. For every step it publishes ``veto``
+(uav_collision_msgs/SafetyVeto, with the forward reading's header and the step); a forward move that
 arrived safely (odom shows the UAV advanced ``speed`` cells) labels the previous event safe, a collision
 labels it a collision and starts a training phase in a worker thread, after which the learner calls the
 simulator's ``reset``. ``~/status`` reports phase, counts and test-set metrics. Services ``~/retrain`` and
@@ -14,6 +16,7 @@ and the fleet's steps answered in rounds (``collision_learner.rounds``), so a fl
 """
 
 import dataclasses
+import functools
 import sys
 import threading
 import time
@@ -30,7 +33,7 @@ from collision_learner.policy import VETO_SCOPE
 from collision_learner.run_settings import CHECKPOINT_DIR, FRESH, ITERATIONS, SEED, UAV_TIMEOUT
 from collision_learner.rounds import Rounds
 from collision_learner.training import TrainingConfig
-from uav_grid_sim.motion import SPEEDS, Pose
+from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Pose
 from uav_collision_common.diagnostics import ERROR, OK, report_diagnostics
 from uav_collision_common.endpoints import client, publisher, service, steady_timer, subscription
 from uav_collision_common.parameters import declare, declare_config, on_change
@@ -38,7 +41,7 @@ from uav_collision_common.node_runner import request_stop, run_node
 from uav_collision_common.interface import UAVS, uav_prefix
 from uav_collision_common.managed import ManagedNode
 from collision_learner.ros.publisher_watch import publishers_of
-from collision_learner.ros.step_pairing import StepHalves
+from collision_learner.ros.step_pairing import StepParts
 from uav_grid_sim.ros.wire import CELL_SIZE, cells_of, message_step, pose_of
 
 RESET_RETRY_SECONDS = 2.0
@@ -52,10 +55,13 @@ class UavLink:
     def __init__(self, node: "LearnerNode", index: int, prefix: str):
         self.node, self.index = node, index
         self.of = f" of {prefix.rstrip('/')}" if prefix else ""     # for log lines
-        self._halves = StepHalves()
+        sensors = node.model_config.sensor_list
+        self._parts = StepParts(len(sensors))
         self.veto_publisher = publisher(node, "veto", prefix)
         subscription(node, "odom", node.when_active(self._on_odom), best_effort=True, uav=prefix)
-        subscription(node, "range", node.when_active(self._on_range), best_effort=True, uav=prefix)
+        for index, sensor in enumerate(sensors):
+            subscription(node, "range", node.when_active(functools.partial(self._on_range, index)), best_effort=True,
+                         uav=prefix, suffix=sensor.suffix)
         self.range_topic = prefix + "range"
         subscription(node, "collision", node.when_active(lambda collision: node.deliver(self, collision)), uav=prefix)
         self.reset_client = client(node, "reset", prefix)
@@ -70,14 +76,20 @@ class UavLink:
                                          f"a UAV, or its readings and steps mix", throttle_duration_sec=10.0)
 
     def _on_odom(self, odom) -> None:
-        self._take(self._halves.add(message_step(odom), odometry=odom))
+        self._take(self._parts.add(message_step(odom), odometry=odom))
 
-    def _on_range(self, reading) -> None:
-        self._take(self._halves.add(message_step(reading), reading=reading))
+    def _on_range(self, sensor: int, reading) -> None:
+        self._take(self._parts.add(message_step(reading), reading=reading, sensor=sensor))
 
     def _take(self, steps: list) -> None:
         """Step 0 is a simulator's state before any run (a run starts with a reset): no controller acts on it,
         and whether it arrives depends on when the learner matched, so it would shift the fleet's rounds."""
+        if self._parts.incomplete:
+            self.node.get_logger().warning(
+                f"step {', '.join(map(str, self._parts.incomplete))}{self.of} refused: not all of its "
+                f"{self._parts.sensors} readings arrived (a sensor's message lost); its run's window starts over",
+                throttle_duration_sec=5.0)
+            self._parts.incomplete.clear()
         for step in steps:
             if step[0] > 0:
                 self.node.deliver(self, step)
@@ -199,7 +211,7 @@ class LearnerNode(ManagedNode):
         self._take_round()           # a round may be complete because a silent UAV's time ran out
 
     def deliver(self, link: "UavLink", delivery) -> None:
-        """A step ``(step, reading, odom)`` or a CollisionEvent from one UAV: held until its round is complete."""
+        """A step ``(step, readings, odom)`` or a CollisionEvent from one UAV: held until its round is complete."""
         with self._lock:
             self.rounds.deliver(link.index, delivery, time.monotonic())
         self._take_round()
@@ -253,17 +265,19 @@ class LearnerNode(ManagedNode):
 
     def _answer(self, steps: list) -> None:
         """The veto of each step, in UAV order; under the lock."""
-        for uav, (step, reading, odom) in steps:
+        sensors = self.model_config.sensor_list
+        for uav, (step, readings, odom) in steps:
             link = self.links[uav]
             speed = self.core.speed(uav)
             pose = pose_of(odom, self.cell_size)
+            cells = tuple(cells_of(reading, (pose.heading + sensor.turns) % HEADING_COUNT, self.cell_size)
+                          for reading, sensor in zip(readings, sensors))
             try:
-                decision = self.core.observe(step, (cells_of(reading, pose.heading, self.cell_size),), pose,
-                                             judging=not self._training, uav=uav)
+                decision = self.core.observe(step, cells, pose, judging=not self._training, uav=uav)
             except ValueError as error:          # the step is not stored; the next one starts a new window
                 self.get_logger().error(f"step {step}{link.of} refused: {error}", throttle_duration_sec=5.0)
                 decision = None
-            answer = SafetyVeto(header=reading.header, step=step, veto=True, judged=False,
+            answer = SafetyVeto(header=readings[self.model_config.forward].header, step=step, veto=True, judged=False,
                                 collision_probability=float("nan"), known=False, speed=speed)
             if decision is not None:       # no answer yet (window filling, training) forbids forward: fail-safe
                 answer.veto, answer.known, answer.judged = decision.veto, decision.known, decision.judged

@@ -22,7 +22,7 @@ from collision_learner.labelling import EventLabeller
 from collision_learner.memory import EventMemory
 from uav_collision_common.interface import INTERFACES, TOPICS, split_uav, table_name, uav_prefix
 from uav_grid_sim.motion import Pose
-from collision_learner.ros.step_pairing import StepHalves
+from collision_learner.ros.step_pairing import StepParts
 from uav_grid_sim.ros.wire import cells_of, message_step, pose_of, ray_step
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -217,7 +217,7 @@ def replay_memory(path: Path, window_length: int, cell_size: float = 1.0, uavs: 
                              f"running, and recorded?)")
     memory = EventMemory()
     labellers = {prefix: EventLabeller(window_length, memory) for prefix in prefixes}
-    halves = {prefix: StepHalves() for prefix in prefixes}
+    halves = {prefix: StepParts() for prefix in prefixes}
     stretches = dict.fromkeys(prefixes, 0)
     for topic, _, message in read_bag(path):
         prefix, name = split_uav(topic)
@@ -228,7 +228,7 @@ def replay_memory(path: Path, window_length: int, cell_size: float = 1.0, uavs: 
             stretches[prefix] += 1
         elif name in ("range", "odom"):
             half = {"reading": message} if name == "range" else {"odometry": message}
-            for number, reading, odom in halves[prefix].add(message_step(message), **half):
+            for number, (reading,), odom in halves[prefix].add(message_step(message), **half):
                 pose = pose_of(odom, cell_size)
                 check_cell_size(path, reading, pose.heading, cell_size)
                 speed = speeds[prefix][stretches[prefix]]

@@ -1,6 +1,7 @@
 """``rerun_viz``: watch any run of the stack in Rerun, from its topics alone.
 
-Subscribes ``map``, ``range``, ``odom``, ``veto``, ``collision`` and ``learner/status`` and logs them
+Subscribes ``map``, ``range`` (and each further sensor's, ``sensors`` as grid_sim's), ``odom``, ``movers``,
+``veto``, ``collision`` and ``learner/status`` and logs them
 through ``collision_learner.rerun_view`` (the same entities as ``experiment --rerun-*``). A step is
 logged once its reading, odometry and veto are in (without a veto when the next step comes first); a
 step that does not follow the previous one (``labelling.follows``, the learner's rule) starts a new run. Sink
@@ -9,6 +10,7 @@ or ``serve`` if set, else ``save`` (an .rrd file, written as the run goes and cl
 it shows a fleet: each UAV's topics under ``uav<i>/``, on the same map view.
 """
 
+import functools
 import math
 import sys
 
@@ -19,14 +21,15 @@ from uav_collision_msgs.msg import LearnerStatus
 from collision_learner.labelling import follows
 from collision_learner.rerun_sink import SINK_SETTINGS, RerunSink
 from collision_learner.rerun_view import RunView
-from uav_grid_sim.motion import Pose
+from uav_grid_sim.motion import HEADING_COUNT, Pose
 from uav_collision_common.interface import UAVS, uav_prefix
 from uav_collision_common.diagnostics import OK, report_diagnostics
 from uav_collision_common.endpoints import subscription
 from uav_collision_common.parameters import declare
 from uav_collision_common.node_runner import run_node
-from collision_learner.ros.step_pairing import StepHalves
+from collision_learner.ros.step_pairing import StepParts
 from uav_grid_sim.ros.wire import CELL_SIZE, cells_of, message_step, pose_of
+from uav_grid_sim.sensor import MAX_RANGE, SENSORS, parse_sensors
 
 
 
@@ -34,16 +37,21 @@ class UavTrack:
     """One UAV's topics into its own ``RunView`` (a fleet's UAV ``i`` under ``uav<i>/``)."""
 
     def __init__(self, node: "RerunVizNode", recording, index: int, prefix: str):
-        self.node, self.view = node, RunView(recording, prefix, index)
-        self._halves = StepHalves()
+        sensors = node.sensors
+        self.node, self.view = node, RunView(recording, prefix, index, tuple(sensor.turns for sensor in sensors))
+        self._parts = StepParts(len(sensors))
+        self._movers = {}                         # step: the movers' cells, published just before its readings
         self._early_veto = None                   # (step, probability) of a veto that beat its step
-        self._waiting = None                      # (step, pose, reading) waiting for its veto
+        self._waiting = None                      # (step, pose, readings, movers) waiting for its veto
         self.last_step = self._last_pose = None
         self._new_run = True                      # the next step starts a run: at start-up, after a collision
         self.steps_seen = 0
         subscription(node, "map", self._on_map, catch_up=True, uav=prefix)
-        subscription(node, "range", self._on_range, uav=prefix)
+        for sensor_index, sensor in enumerate(sensors):
+            subscription(node, "range", functools.partial(self._on_range, sensor_index), uav=prefix,
+                         suffix=sensor.suffix)
         subscription(node, "odom", self._on_odom, uav=prefix)
+        subscription(node, "movers", self._on_movers, uav=prefix)
         subscription(node, "veto", self._on_veto, uav=prefix)
         subscription(node, "collision", self._on_collision, uav=prefix)
 
@@ -51,14 +59,22 @@ class UavTrack:
         cells = np.array(grid.data, dtype=np.int16).reshape(grid.info.height, grid.info.width)
         self.view.map(cells >= 50)
 
-    def _on_range(self, reading) -> None:
-        self._take_steps(self._halves.add(message_step(reading), reading=reading))
+    def _on_range(self, sensor: int, reading) -> None:
+        self._take_steps(self._parts.add(message_step(reading), reading=reading, sensor=sensor))
 
     def _on_odom(self, odom) -> None:
-        self._take_steps(self._halves.add(message_step(odom), odometry=odom))
+        self._take_steps(self._parts.add(message_step(odom), odometry=odom))
+
+    def _on_movers(self, markers) -> None:
+        if markers.markers:
+            cell = self.node.cell_size
+            self._movers[message_step(markers.markers[0])] = [
+                (int(marker.pose.position.x // cell), int(marker.pose.position.y // cell))
+                for marker in markers.markers]
 
     def _take_steps(self, steps: list) -> None:
-        for step, reading, odom in steps:
+        self._parts.incomplete.clear()            # a step lost in part is left out of the view, as a lost one
+        for step, readings, odom in steps:
             self._log_waiting(math.nan)
             pose = pose_of(odom, self.node.cell_size)
             if self._new_run or not follows(self.last_step, self._last_pose, step, pose):
@@ -66,14 +82,19 @@ class UavTrack:
                 self._new_run = False
             self.last_step, self._last_pose = step, pose
             self.steps_seen += 1
-            self._waiting = (step, pose, (cells_of(reading, pose.heading, self.node.cell_size),))
+            cells = tuple(cells_of(reading, (pose.heading + sensor.turns) % HEADING_COUNT, self.node.cell_size)
+                          for reading, sensor in zip(readings, self.node.sensors))
+            movers = self._movers.pop(step, [])
+            for stale in [earlier for earlier in self._movers if earlier < step]:
+                del self._movers[stale]
+            self._waiting = (step, pose, cells, movers)
             if self._early_veto is not None and self._early_veto[0] == step:
                 self._log_waiting(self._early_veto[1])
 
     def _log_waiting(self, probability: float) -> None:
         if self._waiting is not None:
-            step, pose, readings = self._waiting
-            self.view.step(step, pose, readings, probability)
+            step, pose, readings, movers = self._waiting
+            self.view.step(step, pose, readings, probability, movers)
             self._waiting = None
 
     def _on_veto(self, veto) -> None:
@@ -97,6 +118,7 @@ class RerunVizNode(Node):
         super().__init__("rerun_viz")
         sink = RerunSink.from_parameters(**{setting.name: declare(self, setting) for setting in SINK_SETTINGS})
         self.cell_size = declare(self, CELL_SIZE)
+        self.sensors = parse_sensors(declare(self, SENSORS), declare(self, MAX_RANGE))
         uavs = declare(self, UAVS)
         recording = sink.open()
         self.get_logger().info(f"logging the run to Rerun: {sink}")

@@ -1,10 +1,13 @@
 """``grid_sim``: the grid world as a ROS 2 node. It owns the world; everything else sees it through topics.
 
-Publishes ``range`` (sensor_msgs/Range after REP 117: metres along the ray, +inf when nothing is in range),
-``odom`` (nav_msgs/Odometry: the cell centre, the heading as yaw, the motion of the step in metres and radians
-per second of simulated time), ``collision``, ``map`` (transient local), ``/clock`` (simulated time: step k
-is k * 0.1 s) and, where tf2_msgs is installed, ``/tf`` and ``/tf_static`` (map -> odom -> base_link ->
-range_sensor, REP 105 frames with ``frame_prefix``). Subscribes ``cmd_vel`` (one action per Twist, decoded by
+Publishes ``range`` (sensor_msgs/Range after REP 117: metres along the ray, +inf when nothing is in range) and
+each further sensor's on ``range_left_45``, ``range_right_90``, ``range_back``, ... (``sensors``), ``odom``
+(nav_msgs/Odometry: the cell centre, the heading as yaw, the motion of the step in metres and radians per second of
+simulated time), ``collision``, ``map`` (transient local), ``/clock`` (simulated time: step k is k * 0.1 s) and,
+where tf2_msgs is installed, ``/tf`` and ``/tf_static`` (map -> odom -> base_link -> range_sensor and each further
+sensor's range_sensor_left_45, ..., turned by its angle: REP 105 frames with ``frame_prefix``, REP 103 angles). In a
+world with movers, also ``movers`` (visualization_msgs/MarkerArray, a cube each) and ``occupancy`` (the map with
+the movers in it) at every step. Subscribes ``cmd_vel`` (one action per Twist, decoded by
 ``uav_grid_sim.ros.wire``). Service ``reset`` (uav_collision_msgs/Reset) puts the UAV back at the start.
 """
 
@@ -18,6 +21,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Range
 from uav_collision_msgs.msg import CollisionEvent
+from visualization_msgs.msg import Marker, MarkerArray
 
 from uav_collision_common.diagnostics import OK, report_diagnostics
 from uav_collision_common.endpoints import available, publisher, service, steady_timer, subscription
@@ -25,17 +29,20 @@ from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare, declare_config, on_change
 from uav_collision_common.settings import Setting
 from uav_grid_sim.grid import MapSpec
-from uav_grid_sim.motion import Action
+from uav_grid_sim.motion import HEADING_COUNT, Action
+from uav_grid_sim.noise import NoiseModel
 from uav_grid_sim.ros.wire import (CELL_SIZE, USE_STAMPED, CommandError, command_parts, decode_twist, is_stop,
                                    range_limits, range_metres, step_motion, step_stamp)
-from uav_grid_sim.sensor import MAX_RANGE
+from uav_grid_sim.sensor import MAX_RANGE, SENSORS, parse_sensors
 from uav_grid_sim.world import World
 
 MAP_FRAME = "map"
 LOG_EVERY_SECONDS = 5.0      # a repeated warning (every ignored or refused cmd_vel) at most this often
 FIELD_OF_VIEW = 0.01         # radians: the simulated sensor is a ray along the heading
+MOVER_COLOUR = (0.6, 0.25, 0.8)
 
-SEED = Setting("seed", 0, "seed of the random map", low=0, high=2**31 - 1)
+SEED = Setting("seed", 0, "seed of the random map, of its random movers' moves and of the noise", low=0,
+               high=2**31 - 1)
 FRAME_PREFIX = Setting("frame_prefix", "", "prefix of this UAV's frames (odom, base_link, range_sensor), e.g. uav1/; "
                        "map is shared")
 STEP_RATE = Setting("step_rate", 0.0, "0: lockstep, each command steps the world at once; > 0: steps per second, the "
@@ -54,16 +61,20 @@ class GridSimNode(Node):
         self.cell_size, self.stamped = declare(self, CELL_SIZE), declare(self, USE_STAMPED)
         prefix = declare(self, FRAME_PREFIX)
         step_rate = declare(self, STEP_RATE)
-        self.world = World(grid, declare(self, MAX_RANGE), declare(self, SPEED))
-        self.frames = {name: prefix + name for name in ("odom", "base_link", "range_sensor")}
+        max_range = declare(self, MAX_RANGE)
+        sensors = parse_sensors(declare(self, SENSORS), max_range)
+        self.world = World(grid, max_range, declare(self, SPEED), sensors, declare_config(self, NoiseModel), seed)
+        self.frames = {name: prefix + name for name in ("odom", "base_link")}
+        self.sensor_frames = [prefix + "range_sensor" + sensor.suffix for sensor in sensors]
         self.step = 0
         self._motion = (0.0, 0.0)        # of the last step, for odometry
         self._pending = None
         self._tick_timer = None
         self.collisions, self.step_rate = 0, step_rate
 
-        self.range_publisher = publisher(self, "range")
+        self.range_publishers = [publisher(self, "range", suffix=sensor.suffix) for sensor in sensors]
         self.odom_publisher = publisher(self, "odom")
+        self.mover_publishers = (publisher(self, "movers"), publisher(self, "occupancy")) if grid.movers else None
         self.collision_publisher = publisher(self, "collision")
         self.map_publisher = publisher(self, "map")
         self.clock_publisher = publisher(self, "/clock")
@@ -78,7 +89,8 @@ class GridSimNode(Node):
             self.tf_static_publisher = publisher(self, "/tf_static")     # kept: it serves late subscribers
             self.tf_static_publisher.publish(self._static_transforms())
         self._publish_state()
-        self.get_logger().info(f"{grid.width} x {grid.height} map, start {grid.start}, "
+        self.get_logger().info(f"{grid.width} x {grid.height} map, start {grid.start}, {len(grid.movers)} movers, "
+                               f"sensors at {', '.join(str(sensor.angle) for sensor in sensors)} degrees, "
                                f"{'lockstep' if step_rate == 0 else f'{step_rate} steps/s'}")
 
     def _diagnostics(self) -> tuple:
@@ -86,7 +98,8 @@ class GridSimNode(Node):
         state = "waiting for a reset after a collision" if self.world.crashed else "stepping"
         return OK, state, {"step": self.step, "collisions": self.collisions, "speed": self.world.speed,
                            "step_rate": self.step_rate or "lockstep", "pose": f"{pose.x}, {pose.y}, {pose.heading}",
-                           "map": f"{self.world.grid.width} x {self.world.grid.height}"}
+                           "map": f"{self.world.grid.width} x {self.world.grid.height}",
+                           "movers": len(self.world.movers), "sensors": len(self.world.sensors)}
 
     def _set_step_rate(self, rate: float) -> None:
         self.step_rate = rate
@@ -169,27 +182,58 @@ class GridSimNode(Node):
         clock.clock.sec, clock.clock.nanosec = step_stamp(self.step)
         self.clock_publisher.publish(clock)
 
-    def _publish_state(self) -> None:
-        """The reading and odometry of the current step, both with its simulated stamp, and the clock."""
+    def _readings(self, stamp) -> list:
+        """Every sensor's Range of the current step, each along its own ray."""
         pose, cell = self.world.pose, self.cell_size
-        max_cells = self.world.max_range
-        min_range, max_range = range_limits(pose.heading, cell, max_cells)
-        reading = Range(radiation_type=Range.INFRARED, field_of_view=FIELD_OF_VIEW, min_range=min_range,
-                        max_range=max_range, range=range_metres(self.world.reading, pose.heading, cell, max_cells))
-        reading.header.frame_id = self.frames["range_sensor"]
-        reading.header.stamp.sec, reading.header.stamp.nanosec = step_stamp(self.step)
+        messages = []
+        for sensor, frame, cells in zip(self.world.sensors, self.sensor_frames, self.world.readings):
+            heading = (pose.heading + sensor.turns) % HEADING_COUNT
+            min_range, max_range = range_limits(heading, cell, sensor.max_range)
+            reading = Range(radiation_type=Range.INFRARED, field_of_view=FIELD_OF_VIEW, min_range=min_range,
+                            max_range=max_range, range=range_metres(cells, heading, cell, sensor.max_range))
+            reading.header.frame_id, reading.header.stamp = frame, stamp
+            messages.append(reading)
+        return messages
+
+    def _publish_state(self) -> None:
+        """The readings and odometry of the current step, all with its simulated stamp, the movers, and the clock."""
+        pose, cell = self.world.pose, self.cell_size
         odom = Odometry(child_frame_id=self.frames["base_link"])
         odom.header.frame_id = self.frames["odom"]
-        odom.header.stamp = reading.header.stamp
+        odom.header.stamp.sec, odom.header.stamp.nanosec = step_stamp(self.step)
         odom.pose.pose.position.x, odom.pose.pose.position.y = (pose.x + 0.5) * cell, (pose.y + 0.5) * cell
         yaw = pose.heading * math.pi / 4
         odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
         odom.twist.twist.linear.x, odom.twist.twist.angular.z = self._motion
         self._publish_clock()
-        self.range_publisher.publish(reading)
+        if self.mover_publishers is not None:
+            self._publish_movers(odom.header.stamp)
+        for sensor_publisher, reading in zip(self.range_publishers, self._readings(odom.header.stamp)):
+            sensor_publisher.publish(reading)
         self.odom_publisher.publish(odom)
         if self.tf_publisher is not None:
             self.tf_publisher.publish(self._transforms(odom))
+
+    def _publish_movers(self, stamp) -> None:
+        """The movers as cubes in the map frame (an id each, so RViz moves them), and the map with them in it."""
+        cell = self.cell_size
+        markers = MarkerArray()
+        for index, (x, y) in enumerate(self.world.mover_cells):
+            marker = Marker(ns="movers", id=index, type=Marker.CUBE, action=Marker.ADD)
+            marker.header.frame_id, marker.header.stamp = MAP_FRAME, stamp
+            marker.pose.position.x, marker.pose.position.y = (x + 0.5) * cell, (y + 0.5) * cell
+            marker.pose.orientation.w = 1.0
+            marker.scale.x = marker.scale.y = marker.scale.z = cell
+            marker.color.r, marker.color.g, marker.color.b = MOVER_COLOUR
+            marker.color.a = 1.0
+            markers.markers.append(marker)
+        occupancy = self._map_message()
+        occupancy.header.stamp = stamp
+        width = self.world.grid.width
+        for x, y in self.world.mover_cells:
+            occupancy.data[y * width + x] = 100
+        for mover_publisher, message in zip(self.mover_publishers, (markers, occupancy)):
+            mover_publisher.publish(message)
 
     def _transforms(self, odom):
         body = TransformStamped(header=odom.header, child_frame_id=odom.child_frame_id)
@@ -199,13 +243,17 @@ class GridSimNode(Node):
         return self.tf_publisher.msg_type(transforms=[body])
 
     def _static_transforms(self):
-        """map -> odom (odometry here is exact) and base_link -> range_sensor (the ray starts at the body)."""
-        links = [(MAP_FRAME, self.frames["odom"]), (self.frames["base_link"], self.frames["range_sensor"])]
+        """map -> odom (odometry here is exact) and base_link -> each sensor's frame (the rays start at the body,
+        each turned by its sensor's angle, counter-clockwise positive as REP 103 has it)."""
+        links = [(MAP_FRAME, self.frames["odom"], 0)] + [
+            (self.frames["base_link"], frame, sensor.angle) for sensor, frame in zip(self.world.sensors,
+                                                                                    self.sensor_frames)]
         transforms = []
-        for parent, child in links:
+        for parent, child, degrees in links:
             transform = TransformStamped(child_frame_id=child)
             transform.header.frame_id = parent
-            transform.transform.rotation.w = 1.0
+            yaw = math.radians(degrees)
+            transform.transform.rotation.z, transform.transform.rotation.w = math.sin(yaw / 2), math.cos(yaw / 2)
             transforms.append(transform)
         return self.tf_publisher.msg_type(transforms=transforms)     # tf2_msgs/TFMessage, where installed
 

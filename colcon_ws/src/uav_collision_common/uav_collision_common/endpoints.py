@@ -35,22 +35,24 @@ def available(name: str) -> bool:
     return package not in OPTIONAL_PACKAGES or importlib.util.find_spec(package) is not None
 
 
-def publisher(node, name: str, uav: str = "", stamped: bool = False):
+def publisher(node, name: str, uav: str = "", stamped: bool = False, suffix: str = ""):
     """The publisher of topic ``name`` with the table's type (its stamped one with ``stamped``) and QoS; a private
     topic under the node's name. ``uav``: the prefix of one UAV's topics in a fleet, e.g. ``uav1/``
-    (``interface.uav_prefix``). A managed node's is a lifecycle publisher: silent unless the node is active."""
+    (``interface.uav_prefix``). ``suffix``: a topic of the same kind beside it (``range_left_45``, a further
+    sensor's). A managed node's is a lifecycle publisher: silent unless the node is active."""
     topic = TOPICS[name]
     qos = latched_qos(topic.latched) if topic.latched else topic.depth
-    where = own_name(name) if topic.private else uav + name
+    where = own_name(name) if topic.private else uav + name + suffix
     create = node.create_lifecycle_publisher if isinstance(node, LifecycleNode) else node.create_publisher
     return create(interface_class(topic.type_for(stamped)), where, qos)
 
 
 def subscription(node, name: str, callback, *, best_effort: bool = False, catch_up: bool = False, raw: bool = False,
-                 uav: str = "", stamped: bool = False):
-    """A subscription to topic ``name`` (of the UAV with prefix ``uav``): reliable at the table's depth;
-    ``catch_up`` also takes what a latched topic published before it matched (only from a latched publisher),
-    ``best_effort`` takes best-effort publishers too. ``raw``: the callback gets the serialized bytes."""
+                 uav: str = "", stamped: bool = False, suffix: str = ""):
+    """A subscription to topic ``name`` (of the UAV with prefix ``uav``; ``suffix`` as ``publisher``'s): reliable at
+    the table's depth; ``catch_up`` also takes what a latched topic published before it matched (only from a
+    latched publisher), ``best_effort`` takes best-effort publishers too. ``raw``: the callback gets the serialized
+    bytes."""
     topic = TOPICS[name]
     if best_effort:
         qos = sensor_qos(10)
@@ -58,7 +60,8 @@ def subscription(node, name: str, callback, *, best_effort: bool = False, catch_
         qos = latched_qos(topic.latched)
     else:
         qos = topic.depth
-    return node.create_subscription(interface_class(topic.type_for(stamped)), uav + name, callback, qos, raw=raw)
+    return node.create_subscription(interface_class(topic.type_for(stamped)), uav + name + suffix, callback, qos,
+                                    raw=raw)
 
 
 def service(node, name: str, callback):

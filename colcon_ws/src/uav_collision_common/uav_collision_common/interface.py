@@ -26,6 +26,7 @@ class Topic:
     private: bool = False        # "<node>/<topic>": the publisher's own name, ~/<topic>, so renaming it moves it
     what: str = ""
     stamped: str = ""            # the type with a header, for nodes whose use_stamped is true
+    when: str = ""               # published only then (empty: always)
 
     @property
     def depth(self) -> int:
@@ -87,7 +88,13 @@ TOPICS = {topic.name: topic for topic in (
     Topic("map", "nav_msgs/msg/OccupancyGrid", ("grid_sim",), ("safety_filter", *WATCHERS), latched=1,
           what="the static map: 100 obstacle, 0 free; its resolution is the cell size"),
     Topic("range", "sensor_msgs/msg/Range", ("grid_sim",), ("learner", "random_walk", "safety_filter", *WATCHERS),
-          what="the forward reading of every step"),
+          what="the forward reading of every step; each further sensor's on range_left_45, range_right_90, "
+               "range_back, ... (grid_sim's sensors), read by the learner and rerun_viz"),
+    Topic("movers", "visualization_msgs/msg/MarkerArray", ("grid_sim",), ("rerun_viz", "record"),
+          what="the moving obstacles at every step, a cube each (for RViz and Foxglove too)",
+          when="in a world with movers"),
+    Topic("occupancy", "nav_msgs/msg/OccupancyGrid", ("grid_sim",), ("record",),
+          what="the map with the movers where they are, at every step", when="in a world with movers"),
     Topic("odom", "nav_msgs/msg/Odometry", ("grid_sim",), ("learner", *WATCHERS),
           what="the pose of every step"),
     Topic("collision", f"{INTERFACES}/msg/CollisionEvent", ("grid_sim",), ("learner", "random_walk", *WATCHERS),
@@ -108,7 +115,8 @@ TOPICS = {topic.name: topic for topic in (
           what="simulated time: the stamp of the last step, for use_sim_time"),
     Topic("/tf", "tf2_msgs/msg/TFMessage", ("grid_sim",), (), what="odom -> base_link at every step"),
     Topic("/tf_static", "tf2_msgs/msg/TFMessage", ("grid_sim",), (), latched=1,
-          what="map -> odom and base_link -> range_sensor"),
+          what="map -> odom, and base_link -> range_sensor and each further sensor's frame (range_sensor_left_45, "
+               "...), turned by its angle"),
     Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DIAGNOSED, (),
           what="each node's state once a second, for rqt_robot_monitor and diagnostic_aggregator"),
 )}

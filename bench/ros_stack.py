@@ -46,13 +46,13 @@ def experiment_seconds(iterations: int, environment=None, trials: int = 1, walks
         return time.perf_counter() - started
 
 
-def run_stack(node, iterations: int, rerun: bool, composed: bool = False, environment=None) -> float:
-    """Runs the stack command to its exit while ``node`` spins; returns the wall time."""
+def run_stack(node, iterations: int, rerun: bool, composed: bool = False, environment=None, extra=()) -> float:
+    """Runs the stack command (with ``extra`` options) to its exit while ``node`` spins; returns the wall time."""
     with tempfile.TemporaryDirectory() as folder:
         view = ["--rerun-save", str(Path(folder) / "run.rrd")] if rerun else ["--no-rerun"]
         started = time.perf_counter()
         stack = subprocess.Popen(["stack", "--iterations", str(iterations), "--checkpoint-dir", folder, *view,
-                                  *(["--composed"] if composed else [])],
+                                  *(["--composed"] if composed else []), *extra],
                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=environment)
         while stack.poll() is None:
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -61,7 +61,7 @@ def run_stack(node, iterations: int, rerun: bool, composed: bool = False, enviro
         return time.perf_counter() - started
 
 
-def timed_stack_run(iterations: int, rerun: bool, composed: bool = False, environment=None) -> dict:
+def timed_stack_run(iterations: int, rerun: bool, composed: bool = False, environment=None, extra=()) -> dict:
     node = rclpy.create_node("bench_wall_probe")
     collisions, phases, training = [], [], {}    # (step, time); [start, end] of each training phase
 
@@ -76,7 +76,7 @@ def timed_stack_run(iterations: int, rerun: bool, composed: bool = False, enviro
     node.create_subscription(CollisionEvent, "collision",
                              lambda c: collisions.append((c.step, time.perf_counter())), 50)
     node.create_subscription(LearnerStatus, "learner/status", on_status, 50)
-    wall = run_stack(node, iterations, rerun, composed, environment)
+    wall = run_stack(node, iterations, rerun, composed, environment, extra)
     node.destroy_node()
     (first_step, first), (last_step, last) = collisions[0], collisions[-1]
     training_time = sum(end - start for start, end in (p for p in phases if len(p) == 2) if first <= start < last)

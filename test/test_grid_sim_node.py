@@ -256,6 +256,16 @@ def test_install_layout_is_what_ros2_run_expects(ros):
     ("grid_sim", ["height:=-5"], "Parameter height out of range. Min: 3, Max: 1000, value: -5"),
     ("grid_sim", ["obstacle_count:=10000"], "could place only"),
     ("grid_sim", ["max_range:=0"], "Parameter max_range out of range. Min: 1, Max: 1000, value: 0"),
+    ("grid_sim", ["sensors:=30"], "sensors: angle 30 must be a multiple of 45 from -180 to 180 degrees"),
+    ("grid_sim", ["sensors:=[0, 45, 45]"], "sensors: '45' duplicates '45': one sensor per angle"),
+    ("grid_sim", ["dropout:=1.5"], "Parameter dropout out of range Min: 0.0, Max: 1.0, value: 1.5"),
+    ("grid_sim", ["spurious:=-0.5"], "Parameter spurious out of range Min: 0.0, Max: 1.0, value: -0.5"),
+    ("grid_sim", ["mover_count:=2000"], "mover_count=2000 is more than the 552 free cells"),
+    ("grid_sim", ["map_file:={folder}/mover_on_obstacle.txt"], "line 3: the random mover starts on column 2, row 2, "
+                                                               "which is an obstacle"),
+    ("grid_sim", ["map_file:={folder}/patrol_through_wall.txt"], "line 3: the patrol mover has its path through "
+                                                                 "column 2, row 2"),
+    ("learner", ["sensors:=45"], "sensors: '45' has no forward sensor; expected one at angle 0"),
     ("learner", ["window_length:=0"], "Parameter window_length out of range. Min: 1, Max: 20, value: 0"),
     ("learner", ["max_range:=0"], "Parameter max_range out of range. Min: 1, Max: 1000, value: 0"),
     ("learner", ["threshold:=1.0"], "threshold must be a number above 0 and below 1, got 1.0"),
@@ -268,6 +278,8 @@ def test_install_layout_is_what_ros2_run_expects(ros):
 def test_a_bad_parameter_stops_the_node_with_a_clear_error(ros, tmp_path, executable, parameters, message):
     (tmp_path / "no_start.txt").write_text("....\n.#..\n")
     (tmp_path / "ragged.txt").write_text("S...\n.#\n")
+    (tmp_path / "mover_on_obstacle.txt").write_text("S...\n.#..\nmover random 2 2\n")
+    (tmp_path / "patrol_through_wall.txt").write_text("S...\n.#..\nmover patrol 2 1 S 1\n")
     (tmp_path / "huge.txt").write_text("S" + "." * 2999 + ("\n" + "." * 3000) * 2999 + "\n")   # took minutes
     arguments = [a for p in parameters for a in ("-p", p.format(folder=tmp_path))]
     process = NodeProcess(executable, ros, *arguments, "-p", f"checkpoint_dir:={tmp_path}") \

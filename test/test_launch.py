@@ -14,11 +14,13 @@ from lifecycle_msgs.srv import GetState  # noqa: E402
 from uav_collision_msgs.msg import LearnerStatus  # noqa: E402
 
 from collision_learner.checkpoint import read_checkpoint  # noqa: E402
-from ros_processes import call_service, ros2_cli, spin_until  # noqa: E402
+from ros_processes import ROOT, call_service, ros2_cli, spin_until  # noqa: E402
+from test_stack import in_process_learner_of  # noqa: E402
 from uav_collision_common.endpoints import latched_qos  # noqa: E402
 
 NAMESPACES = ("/uav1", "/uav2")
 NODES = ("grid_sim", "learner", "rerun_viz", "random_walk")
+DYNAMIC = ROOT / "config" / "dynamic.yaml"
 
 
 def launch(environment, folder, *launch_arguments, output=subprocess.PIPE):
@@ -30,12 +32,12 @@ def launch(environment, folder, *launch_arguments, output=subprocess.PIPE):
                             start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
-def start_launch(environment, folder, namespace):
+def start_launch(environment, folder, namespace, *launch_arguments):
     """A stack launched in ``namespace``, its output in the folder's launch.txt."""
     folder.mkdir()
     output = folder / "launch.txt"
     return launch(environment, folder, f"namespace:={namespace}", "iterations:=1",
-                  f"frame_prefix:={namespace.strip('/')}/", output=output.open("w")), output
+                  f"frame_prefix:={namespace.strip('/')}/", *launch_arguments, output=output.open("w")), output
 
 
 def test_two_launched_stacks_in_two_namespaces_learn_independently_and_stop_on_ctrl_c(tmp_path, domain_node):
@@ -44,7 +46,9 @@ def test_two_launched_stacks_in_two_namespaces_learn_independently_and_stop_on_c
     for namespace in NAMESPACES:
         node.create_subscription(LearnerStatus, f"{namespace}/learner/status", statuses[namespace].append,
                                  latched_qos(10))
-    launches = {namespace: start_launch(environment, tmp_path / namespace.strip("/"), namespace)
+    # the second in the world of movers, three sensors and noise
+    worlds = {"/uav1": (), "/uav2": (f"params_file:={DYNAMIC}",)}
+    launches = {namespace: start_launch(environment, tmp_path / namespace.strip("/"), namespace, *worlds[namespace])
                 for namespace in NAMESPACES}
     try:
         def learnt():
@@ -77,11 +81,11 @@ def test_two_launched_stacks_in_two_namespaces_learn_independently_and_stop_on_c
     from uav_grid_sim.grid import generate_map
     from uav_grid_sim.world import World
     torch.set_num_threads(1)
-    alone = SelfLearner(World(generate_map(seed=0)), seed=0)
-    for _ in range(3):
-        alone.learn_next_collision()
-    expected = alone.memory.arrays()
+    alone = {"/uav1": SelfLearner(World(generate_map(seed=0)), seed=0), "/uav2": in_process_learner_of(DYNAMIC)}
     for namespace in NAMESPACES:     # in lockstep each learns what the in-process loop learns: no cross-talk
+        for _ in range(3):
+            alone[namespace].learn_next_collision()
+        expected = alone[namespace].memory.arrays()
         saved = read_checkpoint(tmp_path / namespace.strip("/") / "learner_checkpoint")
         assert saved["run"]["collisions"] == 3
         assert np.array_equal(saved["events"].numpy(), expected[0])

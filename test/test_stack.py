@@ -101,13 +101,15 @@ def in_process_learner_of(params_file: Path) -> SelfLearner:
                        model, seed=learning["seed"])
 
 
-def test_lockstep_stack_with_movers_three_sensors_and_noise_learns_exactly_what_the_in_process_loop_learns(tmp_path):
+@pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
+def test_lockstep_stack_with_movers_three_sensors_and_noise_learns_exactly_what_the_in_process_loop_learns(tmp_path,
+                                                                                                            composed):
     environment = ros_environment(tmp_path / "log")
     checkpoint, recording = tmp_path / "checkpoint", tmp_path / "run.rrd"
     params_file = ROOT / "config" / "dynamic.yaml"
     run = subprocess.run([str(EXECUTABLES / "stack"), "--iterations", "3", "--checkpoint-dir", str(checkpoint),
-                          "--rerun-save", str(recording), "--params-file", str(params_file)],
-                         env=environment, capture_output=True, text=True, timeout=240)
+                          "--rerun-save", str(recording), "--params-file", str(params_file),
+                          *(["--composed"] * composed)], env=environment, capture_output=True, text=True, timeout=240)
     assert run.returncode == 0, run.stdout + run.stderr
     assert "iteration   3  collisions    9" in run.stdout
 

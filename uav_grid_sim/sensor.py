@@ -41,7 +41,8 @@ def range_table(grid: GridMap, max_range: int) -> np.ndarray:
 
 SENSORS = Setting("sensors", "0", "range sensors: ray angles in degrees from the heading, counter-clockwise positive "
                   "(REP 103), multiples of 45, comma-separated, each with :CELLS for a max range of its own (max_range "
-                  "otherwise); one of them is the forward one, 0. The paper's UAV: 0")
+                  "otherwise); one of them is the forward one, 0. The paper's UAV: 0. A ROS parameter takes "
+                  "integers too: 45 or [-45, 0, 45]", integers_as_text=True)
 TURN_DEGREES = 45
 
 

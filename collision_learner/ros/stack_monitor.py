@@ -71,6 +71,6 @@ class StackMonitor:
         final = self.records[-1]["metrics"]
         print(f"\nafter iteration {self.records[-1]['iteration']}: precision {100 * final['precision']:.2f}%, "
               f"recall {100 * final['recall']:.2f}%, accuracy {100 * final['accuracy']:.2f}%, "
-              f"{final['misclassified']} events of the all-events test set misclassified\n")
+              f"{final['misclassified']} events of the test set misclassified\n")
         shown = min(iterations, 50)
         print(table_one_markdown(table_one([{"collisions": self.records}], shown), shown))

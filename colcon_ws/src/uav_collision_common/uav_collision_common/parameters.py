@@ -3,6 +3,8 @@ setting says (description, range, read-only unless a change takes effect), and c
 rclpy means it: checked in the on-set callback, applied in the post-set one, so a change that any check
 refuses is never half-applied."""
 
+import array
+
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 
 from uav_collision_common.settings import Setting, settings_of
@@ -10,7 +12,8 @@ from uav_collision_common.settings import Setting, settings_of
 
 def descriptor(setting: Setting) -> ParameterDescriptor:
     described = ParameterDescriptor(description=setting.description, read_only=not setting.runtime,
-                                    additional_constraints=setting.expected())
+                                    additional_constraints=setting.expected(),
+                                    dynamic_typing=setting.integers_as_text)
     if setting.kind in (int, float) and not isinstance(setting.default, bool):
         if setting.low is None or setting.high is None:
             raise TypeError(f"the number parameter {setting.name} needs both bounds for its descriptor")
@@ -24,7 +27,8 @@ def descriptor(setting: Setting) -> ParameterDescriptor:
 
 def declare(node, setting: Setting):
     """Declares ``setting`` on ``node`` and returns its value, checked (a ValueError names a bad one)."""
-    return setting.check(node.declare_parameter(setting.name, setting.default, descriptor(setting)).value)
+    value = node.declare_parameter(setting.name, setting.default, descriptor(setting)).value
+    return setting.check(setting.from_integers(list(value) if isinstance(value, array.array) else value))
 
 
 def declare_config(node, config_class, **others):

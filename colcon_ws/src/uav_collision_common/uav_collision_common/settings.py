@@ -23,6 +23,16 @@ class Setting:
     choices: tuple = ()
     runtime: bool = False       # a change while the node runs takes effect; otherwise the parameter is read-only
     flag: str = ""              # the command-line option, where it is not --name-with-dashes
+    integers_as_text: bool = False   # a text setting that may also be given as integers: 45 or [-45, 0, 45]
+
+    def from_integers(self, value):
+        """``value`` as this setting takes it: integers (one, or a list) as their text, comma-separated."""
+        if self.integers_as_text and isinstance(value, int) and not isinstance(value, bool):
+            return str(value)
+        if self.integers_as_text and isinstance(value, (list, tuple)) and value and \
+                all(isinstance(item, int) and not isinstance(item, bool) for item in value):
+            return ",".join(str(item) for item in value)
+        return value
 
     @property
     def option(self) -> str:

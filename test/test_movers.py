@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from uav_grid_sim.grid import MapError, generate_map, parse_map
@@ -155,6 +156,12 @@ def test_more_movers_than_free_cells_are_refused():
         generate_map(mover_count=1, mover_kinds="random,spin")
 
 
-def test_the_paper_world_is_one_exact_forward_sensor():
+def test_the_paper_world_is_one_exact_forward_sensor_and_its_truth_is_the_paper_s_rule():
     world = World(generate_map(seed=0))
     assert world.sensors == (Sensor(0, 20),) and world.noise.exact and world.movers == []
+    rng = np.random.default_rng(0)
+    for step in range(3000):
+        world.set_speed(1 + step % 3)
+        assert world.collision_probability() == float(world.reading <= world.speed)
+        if world.step(Action(int(rng.integers(3)))).collided:
+            world.reset()

@@ -11,6 +11,7 @@ and ``collision_probability`` enumerates them exactly.
 """
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from uav_grid_sim.motion import HEADING_VECTORS
 
@@ -33,8 +34,7 @@ class MoverSpec:
         return [(self.x + k * dx, self.y + k * dy) for k in range(self.length + 1 if self.kind == "patrol" else 1)]
 
 
-@dataclass(frozen=True)
-class MoverState:
+class MoverState(NamedTuple):
     """Where a mover is, and for patrol and bounce which way it goes (+1 along its heading, -1 back)."""
     x: int
     y: int
@@ -51,49 +51,56 @@ def start_state(spec: MoverSpec) -> MoverState:
 
 def options(spec: MoverSpec, state: MoverState, taken) -> list:
     """[(next state, probability)] of one mover's move; ``taken(x, y)`` says whether a cell is not free for it."""
+    moves = _moves(spec, state, taken)
+    return [(MoverState(*move), 1.0 / len(moves)) for move in moves]
+
+
+def _moves(spec: MoverSpec, state: MoverState, taken) -> list:
+    """The equally likely next states of one mover, as (x, y, sense) tuples (a MoverState made only for the one
+    taken: making them all would cost more than the move)."""
+    x, y, sense = state
     if spec.kind == "random":
-        steps = [STAY] + [vector for vector in HEADING_VECTORS if not taken(state.x + vector[0], state.y + vector[1])]
-        return [(MoverState(state.x + dx, state.y + dy), 1.0 / len(steps)) for dx, dy in steps]
+        return [state] + [(x + dx, y + dy, 1) for dx, dy in HEADING_VECTORS if not taken(x + dx, y + dy)]
     dx, dy = HEADING_VECTORS[spec.heading]
     if spec.kind == "patrol":
-        return [(_patrol_step(spec, state, dx, dy, taken), 1.0)]
-    sense = state.sense
-    if taken(state.x + sense * dx, state.y + sense * dy):
+        if not 0 <= max(abs(x - spec.x), abs(y - spec.y)) + sense <= spec.length:     # cells from the start
+            sense = -sense
+    elif taken(x + sense * dx, y + sense * dy):        # bounce
         sense = -sense
-    ahead = (state.x + sense * dx, state.y + sense * dy)
-    return [(MoverState(*ahead, sense) if not taken(*ahead) else MoverState(state.x, state.y, sense), 1.0)]
+    ahead_x, ahead_y = x + sense * dx, y + sense * dy
+    return [(x, y, sense) if taken(ahead_x, ahead_y) else (ahead_x, ahead_y, sense)]
 
 
-def _patrol_step(spec: MoverSpec, state: MoverState, dx: int, dy: int, taken) -> MoverState:
-    """The next cell of the segment, turning at its ends; waiting where the next cell is taken."""
-    along = max(abs(state.x - spec.x), abs(state.y - spec.y))      # cells from the segment's start
-    sense = state.sense
-    if not 0 <= along + sense <= spec.length:
-        sense = -sense
-    ahead = (state.x + sense * dx, state.y + sense * dy)
-    return MoverState(*ahead, sense) if not taken(*ahead) else MoverState(state.x, state.y, sense)
-
-
-def move_all(specs, states: list, blocked, uav: tuple, draw) -> list:
+def move_all(specs, states: list, free: frozenset, uav: tuple, draw) -> list:
     """Every mover's move in order; ``draw(count)`` picks one of ``count`` equally likely options (the world's
-    random stream); ``blocked(x, y)``: the static map."""
+    random stream); ``free``: the cells of the grid that are not obstacles."""
     states = list(states)
+    occupied = {state.cell for state in states}
+    occupied.add(uav)
+
+    def taken(x: int, y: int) -> bool:
+        return (x, y) not in free or (x, y) in occupied
+
     for index, spec in enumerate(specs):
-        moves = options(spec, states[index], _taken_for(index, states, blocked, uav))
-        states[index] = moves[draw(len(moves)) if len(moves) > 1 else 0][0]
+        state = states[index]
+        occupied.discard((state[0], state[1]))
+        moves = _moves(spec, state, taken)
+        state = MoverState(*moves[draw(len(moves)) if len(moves) > 1 else 0])
+        states[index] = state
+        occupied.add((state[0], state[1]))
     return states
 
 
-def _taken_for(index: int, states: list, blocked, uav: tuple):
+def _taken_for(index: int, states: list, free: frozenset, uav: tuple):
     others = {state.cell for other, state in enumerate(states) if other != index}
     others.add(uav)
-    return lambda x, y: blocked(x, y) or (x, y) in others
+    return lambda x, y: (x, y) not in free or (x, y) in others
 
 
-def collision_probability(specs, states: list, blocked, uav: tuple, path: list) -> float:
+def collision_probability(specs, states: list, free: frozenset, uav: tuple, path: list) -> float:
     """The probability that a cell of ``path`` holds a mover once every mover has moved; exact, from every
     option of the movers that can reach the path or sway one that can (the others cannot change the outcome)."""
-    if any(blocked(x, y) for x, y in path):
+    if any(cell not in free for cell in path):
         return 1.0
     relevant = _relevant(states, path)
     if not relevant:
@@ -104,7 +111,7 @@ def collision_probability(specs, states: list, blocked, uav: tuple, path: list) 
         following = {}
         for joint, chance in outcomes.items():
             others = [*fixed, *joint]
-            taken = _taken_for(len(fixed) + position, others, blocked, uav)
+            taken = _taken_for(len(fixed) + position, others, free, uav)
             for state, option_chance in options(specs[index], joint[position], taken):
                 key = (*joint[:position], state, *joint[position + 1:])
                 following[key] = following.get(key, 0.0) + chance * option_chance

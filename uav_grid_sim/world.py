@@ -18,6 +18,7 @@ from uav_grid_sim.noise import NoiseModel
 from uav_grid_sim.sensor import MAX_RANGE, Sensor, range_table
 
 DEFAULT_MAX_RANGE = MAX_RANGE.default
+DRAWS = 4096
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,7 @@ class World:
         tables = {cells: range_table(grid, cells) for cells in {sensor.max_range for sensor in self.sensors}}
         self._tables = [tables[sensor.max_range] for sensor in self.sensors]
         self._clearance = range_table(grid, max(SPEEDS) + 1)   # the cells free ahead, for the static part of a move
+        self._free = frozenset(zip(*np.nonzero(~grid.blocked.T))) if grid.movers else frozenset()   # (x, y)
         self.noise = noise
         self.reseed(seed)
         self.speed = check_speed(speed)
@@ -48,6 +50,7 @@ class World:
         """The random movers' and the noise's streams, afresh from ``seed``."""
         mover_seed, noise_seed = np.random.SeedSequence(seed).spawn(2)
         self._mover_rng, self._noise_rng = np.random.default_rng(mover_seed), np.random.default_rng(noise_seed)
+        self._uniform, self._draws_left = [], 0
 
     @property
     def forward(self) -> int:
@@ -78,8 +81,8 @@ class World:
         if self.crashed:
             raise RuntimeError("the run ended in a collision; reset() the world before stepping again")
         if self.movers:
-            self.movers = movers.move_all(self.grid.movers, self.movers, self.grid.is_blocked,
-                                          (self.pose.x, self.pose.y), self._draw)
+            self.movers = movers.move_all(self.grid.movers, self.movers, self._free, (self.pose.x, self.pose.y),
+                                          self._draw)
         if action == Action.FORWARD:
             if self._collides():
                 self.crashed = True
@@ -96,8 +99,10 @@ class World:
         path = [(cell.x, cell.y) for cell in (self.pose.advanced(k) for k in range(1, self.speed + 1))]
         if self._clearance[self.pose.heading, self.pose.y, self.pose.x] <= self.speed:
             return 1.0
-        return movers.collision_probability(self.grid.movers, self.movers, self.grid.is_blocked,
-                                            (self.pose.x, self.pose.y), path)
+        if not self.movers:
+            return 0.0
+        return movers.collision_probability(self.grid.movers, self.movers, self._free, (self.pose.x, self.pose.y),
+                                            path)
 
     def _collides(self) -> bool:
         if self._clearance[self.pose.heading, self.pose.y, self.pose.x] <= self.speed:
@@ -106,7 +111,12 @@ class World:
         return any(state.cell in path for state in self.movers)
 
     def _draw(self, count: int) -> int:
-        return int(self._mover_rng.integers(count))
+        """One of ``count`` equally likely options, from uniform numbers drawn DRAWS at a time (one numpy call a
+        move would cost more than the move)."""
+        if self._draws_left == 0:
+            self._uniform, self._draws_left = self._mover_rng.random(DRAWS).tolist(), DRAWS
+        self._draws_left -= 1
+        return int(self._uniform[self._draws_left] * count)
 
     def _read(self) -> tuple:
         x, y = self.pose.x, self.pose.y

@@ -2,15 +2,16 @@
 movers (random, patrol and bounce in turn) and 1 and 3 sensors (-45, 0, 45), noise off and on.
 
 - the world alone, in process: ``World.step`` with uniformly random actions from the start of a 25 x 25 map
-  (seed 0), a reset after each collision, --steps steps, the best of --repeats runs;
+  (seed 0), a reset after each collision, --steps steps, the best of --repeats runs (this machine's clock
+  wanders between two speeds, so the best is the figure that repeats);
 - the learning loop, in process: ``SelfLearner`` for --iterations iterations, its moves per second of walking
   (the time of its training phases taken out), the median of --repeats runs;
 - the stack in lockstep (grid_sim, learner and random_walk as processes, no Rerun view): steps per second while
   walking, as bench/ros_stack.py measures them, with a parameters file made for each world; the median of
   --repeats runs;
 - with --baseline DIR (another commit's checkout, ``git worktree add DIR COMMIT``): the world alone in the paper's
-  world from DIR's sources, alternated with this tree's, and the ratio: the new worlds must not slow the paper's
-  world down.
+  world from DIR's sources, alternated with this tree's (each the best of 5 runs, the median of --repeats such),
+  and the ratio: the new worlds must not slow the paper's world down.
 
 Run: scripts/ros-env .venv/bin/python bench/world_speed.py [--repeats 3] [--baseline DIR]; writes
 bench/out/world_speed.json and prints a table.
@@ -53,15 +54,19 @@ import numpy as np
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.motion import Action
 from uav_grid_sim.world import World
-steps = int(sys.argv[1])
+steps, repeats = int(sys.argv[1]), int(sys.argv[2])
 world = World(generate_map(seed=0))
-actions = np.random.default_rng(0).integers(3, size=steps)
-started = time.perf_counter()
-for action in actions:
-    world.step(Action(int(action)))
-    if world.crashed:
-        world.reset()
-print(steps / (time.perf_counter() - started))
+actions = [Action(int(action)) for action in np.random.default_rng(0).integers(3, size=steps)]
+best = 0.0
+for _ in range(repeats):
+    world.reset()
+    started = time.perf_counter()
+    for action in actions:
+        world.step(action)
+        if world.crashed:
+            world.reset()
+    best = max(best, steps / (time.perf_counter() - started))
+print(best)
 """
 
 
@@ -72,10 +77,10 @@ def world_of(movers: int, sensors: str, noisy: bool) -> World:
 
 def world_steps_per_second(movers: int, sensors: str, noisy: bool, steps: int) -> float:
     world = world_of(movers, sensors, noisy)
-    actions = np.random.default_rng(0).integers(3, size=steps)
+    actions = [Action(int(action)) for action in np.random.default_rng(0).integers(3, size=steps)]
     started = time.perf_counter()
     for action in actions:
-        world.step(Action(int(action)))
+        world.step(action)
         if world.crashed:
             world.reset()
     return steps / (time.perf_counter() - started)
@@ -109,8 +114,8 @@ def baseline_ratio(baseline: str, steps: int, repeats: int) -> dict:
     for _ in range(repeats):
         for name, source in (("this tree", str(ROOT)), ("baseline", baseline)):
             environment = dict(os.environ, PYTHONPATH=os.pathsep.join([source, os.environ.get("PYTHONPATH", "")]))
-            run = subprocess.run([sys.executable, "-c", WORLD_ALONE, str(steps)], capture_output=True, text=True,
-                                 check=True, env=environment, cwd=tempfile.gettempdir())
+            run = subprocess.run([sys.executable, "-c", WORLD_ALONE, str(steps), "5"], capture_output=True,
+                                 text=True, check=True, env=environment, cwd=tempfile.gettempdir())
             rates[name].append(float(run.stdout))
     medians = {name: statistics.median(values) for name, values in rates.items()}
     return {"steps_per_second": medians, "ratio": medians["this tree"] / medians["baseline"]}

@@ -42,6 +42,9 @@ class World:
         self._clearance = range_table(grid, max(SPEEDS) + 1)   # the cells free ahead, for the static part of a move
         self._free = frozenset(zip(*np.nonzero(~grid.blocked.T))) if grid.movers else frozenset()   # (x, y)
         self.noise = noise
+        # the paper's UAV: its reading is one table lookup, and the world's step must cost no more than it did
+        self._lookup_only = len(self.sensors) == 1 and not grid.movers and noise.exact
+        self._lookup = np.roll(self._tables[0], -self.sensors[0].turns, axis=0)    # [UAV's heading, y, x]
         self.reseed(seed)
         self.speed = check_speed(speed)
         self.reset()
@@ -84,10 +87,11 @@ class World:
             self.movers = movers.move_all(self.grid.movers, self.movers, self._free, (self.pose.x, self.pose.y),
                                           self._draw)
         if action == Action.FORWARD:
-            if self._collides():
+            pose = self.pose
+            if self._clearance[pose.heading, pose.y, pose.x] <= self.speed or (self.movers and self._mover_ahead()):
                 self.crashed = True
             else:
-                self.pose = self.pose.advanced(self.speed)
+                self.pose = pose.advanced(self.speed)
         else:
             self.pose = self.pose.rotated(action)
         self.readings = self._read()
@@ -104,9 +108,8 @@ class World:
         return movers.collision_probability(self.grid.movers, self.movers, self._free, (self.pose.x, self.pose.y),
                                             path)
 
-    def _collides(self) -> bool:
-        if self._clearance[self.pose.heading, self.pose.y, self.pose.x] <= self.speed:
-            return True
+    def _mover_ahead(self) -> bool:
+        """A mover on a cell 1 to speed ahead."""
         path = {(cell.x, cell.y) for cell in (self.pose.advanced(k) for k in range(1, self.speed + 1))}
         return any(state.cell in path for state in self.movers)
 
@@ -120,6 +123,8 @@ class World:
 
     def _read(self) -> tuple:
         x, y = self.pose.x, self.pose.y
+        if self._lookup_only:
+            return (int(self._lookup[self.pose.heading, y, x]),)
         readings = []
         for sensor, table in zip(self.sensors, self._tables):
             heading = (self.pose.heading + sensor.turns) % HEADING_COUNT

@@ -11,6 +11,7 @@ the movers in it) at every step. Subscribes ``cmd_vel`` (one action per Twist, d
 ``uav_grid_sim.ros.wire``). Service ``reset`` (uav_collision_msgs/Reset) puts the UAV back at the start.
 """
 
+import array
 import math
 import sys
 
@@ -75,6 +76,7 @@ class GridSimNode(Node):
         self.range_publishers = [publisher(self, "range", suffix=sensor.suffix) for sensor in sensors]
         self.odom_publisher = publisher(self, "odom")
         self.mover_publishers = (publisher(self, "movers"), publisher(self, "occupancy")) if grid.movers else None
+        self._movers_out = self._mover_messages() if grid.movers else None
         self.collision_publisher = publisher(self, "collision")
         self.map_publisher = publisher(self, "map")
         self.clock_publisher = publisher(self, "/clock")
@@ -214,24 +216,31 @@ class GridSimNode(Node):
         if self.tf_publisher is not None:
             self.tf_publisher.publish(self._transforms(odom))
 
-    def _publish_movers(self, stamp) -> None:
-        """The movers as cubes in the map frame (an id each, so RViz moves them), and the map with them in it."""
+    def _mover_messages(self) -> tuple:
+        """The movers' MarkerArray and occupancy grid, made once: each step moves the cubes and marks the cells."""
         cell = self.cell_size
         markers = MarkerArray()
-        for index, (x, y) in enumerate(self.world.mover_cells):
+        for index in range(len(self.world.grid.movers)):
             marker = Marker(ns="movers", id=index, type=Marker.CUBE, action=Marker.ADD)
-            marker.header.frame_id, marker.header.stamp = MAP_FRAME, stamp
-            marker.pose.position.x, marker.pose.position.y = (x + 0.5) * cell, (y + 0.5) * cell
+            marker.header.frame_id = MAP_FRAME
             marker.pose.orientation.w = 1.0
             marker.scale.x = marker.scale.y = marker.scale.z = cell
             marker.color.r, marker.color.g, marker.color.b = MOVER_COLOUR
             marker.color.a = 1.0
             markers.markers.append(marker)
         occupancy = self._map_message()
-        occupancy.header.stamp = stamp
-        width = self.world.grid.width
-        for x, y in self.world.mover_cells:
-            occupancy.data[y * width + x] = 100
+        return markers, occupancy, array.array("b", occupancy.data)
+
+    def _publish_movers(self, stamp) -> None:
+        """The movers as cubes in the map frame (an id each, so RViz moves them), and the map with them in it."""
+        markers, occupancy, static = self._movers_out
+        cell, width = self.cell_size, self.world.grid.width
+        cells = array.array("b", static)
+        for marker, (x, y) in zip(markers.markers, self.world.mover_cells):
+            marker.header.stamp = stamp
+            marker.pose.position.x, marker.pose.position.y = (x + 0.5) * cell, (y + 0.5) * cell
+            cells[y * width + x] = 100
+        occupancy.header.stamp, occupancy.data = stamp, cells
         for mover_publisher, message in zip(self.mover_publishers, (markers, occupancy)):
             mover_publisher.publish(message)
 

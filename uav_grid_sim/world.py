@@ -94,8 +94,9 @@ class World:
                 self.pose = pose.advanced(self.speed)
         else:
             self.pose = self.pose.rotated(action)
-        self.readings = self._read()
-        return StepResult(self.pose, self.readings, self.crashed)
+        pose = self.pose
+        self.readings = (int(self._lookup[pose.heading, pose.y, pose.x]),) if self._lookup_only else self._read()
+        return StepResult(pose, self.readings, self.crashed)
 
     def collision_probability(self) -> float:
         """The truth for the state the world is in: the probability that a forward move now, at the current speed,

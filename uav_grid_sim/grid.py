@@ -71,7 +71,8 @@ MOVER_COUNT = Setting("mover_count", 0, "moving obstacles on a random map", low=
 MOVER_KINDS = Setting("mover_kinds", "random", f"the kinds of a random map's movers, comma-separated, dealt in turn: "
                       f"{', '.join(KINDS)}")
 MAP_FILE = Setting("map_file", "", f"text map ('{OBSTACLE}' obstacle, '{FREE}' free, '{START}' start; the first line "
-                   f"is north) instead of a random one", flag="--map")
+                   f"is north; then a line per mover, '{MOVER} KIND COLUMN ROW [HEADING [LENGTH]]') instead of a "
+                   f"random one", flag="--map")
 
 
 def generate_map(width: int = 25, height: int = 25, obstacle_count: int = 8,

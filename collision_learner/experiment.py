@@ -72,7 +72,7 @@ def run_trial(spec: TrialSpec, progress=None) -> tuple[dict, dict]:
                           spec.max_moves_per_collision, spec.veto_scope)
     if spec.rerun is not None:
         from collision_learner.rerun_view import RunView   # rerun's viewer start-up only when a view is asked for
-        learner.view = RunView(spec.rerun.open())
+        learner.view = RunView(spec.rerun.open(), sensors=spec.model.sensor_list)
         learner.view.map(grid.blocked, grid.start)
     records = []
     try:

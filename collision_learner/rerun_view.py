@@ -3,7 +3,8 @@
 Entities (timelines ``step`` and ``iteration``):
   world/obstacles (static image, a pixel a cell), world/start, world/uav (point), world/heading (arrow),
   world/ray (each sensor's, to what it reads), world/movers (the moving obstacles),
-  world/trail (the last ``TRAIL_STEPS`` steps of the current run),
+  world/trail (the last ``TRAIL_STEPS`` steps of the current run), readings/forward, readings/left_45, ... (each
+  sensor's reading in cells, per step),
   world/collisions (every collision so far, coloured by speed); veto/probability per step;
   metrics/{precision,recall,accuracy}, errors/misclassified,
   training/{loss,seconds}, memory/{safe,collision}, movements/cumulative (Fig. 3) per collision learnt;
@@ -23,6 +24,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from uav_grid_sim.motion import HEADING_COUNT, HEADING_VECTORS, Pose
+from uav_grid_sim.sensor import MAX_RANGE, Sensor
 
 APPLICATION_ID = "uav_collision_learning"
 FLUSH_STEPS = 100
@@ -53,7 +55,8 @@ def default_blueprint() -> rrb.Blueprint:
                            whole_run("errors", "misclassified test events")),
             rrb.Horizontal(whole_run("training", "training"), whole_run("memory", "memory")),
             rrb.Horizontal(whole_run("movements", "movements (Fig. 3)"),
-                           rrb.TimeSeriesView(origin="veto", name="veto probability")),
+                           rrb.TimeSeriesView(origin="veto", name="veto probability"),
+                           rrb.TimeSeriesView(origin="readings", name="readings (cells)")),
             rrb.TextLogView(origin="log", name="events"))),
         rrb.TimePanel(timeline="step", play_state="following"),   # show the latest step, live or from a file
         collapse_panels=True)
@@ -71,6 +74,7 @@ class _StepBuffer:
     headings: list = field(default_factory=list)
     rays: list = field(default_factory=list)          # every sensor's, step after step
     ray_origins: list = field(default_factory=list)
+    readings: list = field(default_factory=list)      # a tuple a step, in the sensors' order
     movers: list = field(default_factory=list)        # every mover's cell centre, step after step
     mover_counts: list = field(default_factory=list)
     probabilities: list = field(default_factory=list)
@@ -80,11 +84,12 @@ class RunView:
     """What happened in a run, logged as it happens, for one UAV (``uav``: a fleet's prefix such as ``uav1/``).
     Call ``close()`` to send the rest."""
 
-    def __init__(self, recording: rr.RecordingStream, uav: str = "", index: int = 0, sensor_turns: tuple = (0,)):
-        """``sensor_turns``: each sensor's heading in 45-degree turns left of the UAV's (``Sensor.turns``), in the
-        order of the readings ``step`` is given."""
+    def __init__(self, recording: rr.RecordingStream, uav: str = "", index: int = 0,
+                 sensors: tuple = (Sensor(0, MAX_RANGE.default),)):
+        """``sensors``: ``sensor.Sensor``s, in the order of the readings ``step`` is given."""
         self.recording = recording
-        self.sensor_turns = sensor_turns
+        self.sensor_turns = tuple(sensor.turns for sensor in sensors)
+        self.reading_entities = [f"readings/{uav}{sensor.suffix.lstrip('_') or 'forward'}" for sensor in sensors]
         self.colour = UAV_COLOURS[index % len(UAV_COLOURS)]
         self.world, self.veto = f"world/{uav}", f"veto/{uav}"
         self.of = f" of {uav.rstrip('/')}" if uav else ""
@@ -118,6 +123,7 @@ class RunView:
             ray_x, ray_y = HEADING_VECTORS[(pose.heading + turns) % HEADING_COUNT]
             buffer.rays.append((ray_x * reading, -ray_y * reading))
             buffer.ray_origins.append(position)
+        buffer.readings.append(readings)
         buffer.movers.extend(centre(x, y) for x, y in movers)
         buffer.mover_counts.append(len(movers))
         buffer.probabilities.append(veto_probability)
@@ -172,6 +178,9 @@ class RunView:
             origins=buffer.positions, vectors=buffer.headings))
         self.recording.send_columns(self.world + "ray", indexes=[steps], columns=rr.Arrows2D.columns(
             origins=buffer.ray_origins, vectors=buffer.rays).partition([len(self.sensor_turns)] * len(buffer.steps)))
+        for index, entity in enumerate(self.reading_entities):
+            self.recording.send_columns(entity, indexes=[steps], columns=rr.Scalars.columns(
+                scalars=[readings[index] for readings in buffer.readings]))
         if buffer.movers:
             self.recording.send_columns(self.world + "movers", indexes=[steps], columns=rr.Points2D.columns(
                 positions=buffer.movers, radii=[0.45] * len(buffer.movers),

@@ -34,6 +34,24 @@ def test_experiment_records_every_step_collision_and_phase(tmp_path):
     assert rows["world/obstacles"] == rows["world/start"] == 1
 
 
+def test_a_view_of_three_sensors_and_movers_has_every_ray_every_reading_and_every_mover_at_every_step(tmp_path):
+    recording = tmp_path / "run.rrd"
+    assert main(["--trials", "1", "--iterations", "1", "--eval-steps", "0", "--out", str(tmp_path / "out"),
+                 "--rerun-save", str(recording), "--sensors=-45,0,45", "--movers", "3"]) == 0
+    records = json.loads((tmp_path / "out" / "results.json").read_text())["trials"][0]["collisions"]
+    steps = records[-1]["moves"] - len(records)
+    rows = rows_per_entity(recording)
+    assert rows["world/ray"] == rows["world/movers"] == steps
+    assert rows["readings/right_45"] == rows["readings/forward"] == rows["readings/left_45"] == steps
+    instances = Counter()
+    for chunk in rerun_chunk.RrdReader(str(recording)).stream():
+        batch = chunk.to_record_batch()
+        for name in ("Arrows2D:vectors", "Points2D:positions"):
+            if chunk.entity_path.lstrip("/") in ("world/ray", "world/movers") and name in batch.schema.names:
+                instances.update(len(row) for row in batch.column(name).to_pylist())
+    assert instances == Counter({3: 2 * steps})               # three rays and three movers in every row
+
+
 def test_exactly_one_sink_is_required():
     with pytest.raises(ValueError, match="exactly one Rerun sink"):
         RerunSink()
@@ -52,7 +70,7 @@ def test_the_learning_curves_show_the_whole_run_not_a_window_around_the_latest_s
     everything = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
                                                        end=rrb.TimeRangeBoundary.infinite()))
     curves = {view.origin: view for view in views(default_blueprint().root_container)
-              if isinstance(view, rrb.TimeSeriesView) and str(view.origin) != "veto"}
+              if isinstance(view, rrb.TimeSeriesView) and str(view.origin) not in ("veto", "readings")}
     assert set(map(str, curves)) == {"metrics", "errors", "training", "memory", "movements"}
     for origin, view in curves.items():
         assert str(view.properties["TimeAxis"].view_range.pa_array) == str(everything.view_range.pa_array), origin

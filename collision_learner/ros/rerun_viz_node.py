@@ -38,7 +38,7 @@ class UavTrack:
 
     def __init__(self, node: "RerunVizNode", recording, index: int, prefix: str):
         sensors = node.sensors
-        self.node, self.view = node, RunView(recording, prefix, index, tuple(sensor.turns for sensor in sensors))
+        self.node, self.view = node, RunView(recording, prefix, index, sensors)
         self._parts = StepParts(len(sensors))
         self._movers = {}                         # step: the movers' cells, published just before its readings
         self._early_veto = None                   # (step, probability) of a veto that beat its step

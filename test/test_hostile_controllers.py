@@ -10,9 +10,10 @@ rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Twist  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent, SafetyFilterState, SafetyVeto  # noqa: E402
+from uav_collision_msgs.srv import Reset  # noqa: E402
 
 from collision_learner.self_learning import SelfLearner  # noqa: E402
-from ros_processes import NodeProcess, spin_until  # noqa: E402
+from ros_processes import NodeProcess, call_service, spin_until  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import SPEEDS, Action  # noqa: E402
 from uav_grid_sim.ros.wire import Command, fill_twist, message_step  # noqa: E402
@@ -101,11 +102,21 @@ def test_no_collision_follows_a_move_the_model_judged_whatever_the_controller_se
         learner.wait_for_output("resumed from", timeout=30)
         assert spin_until(node, lambda: node.count_subscribers("cmd_vel_in") and node.count_publishers("veto"),
                           timeout=30), safety.output()
-        for _ in range(50):                # turns until the learner answers (it answers no step 0)
+        reset = node.create_client(Reset, "reset")
+
+        def filter_passed() -> bool:
+            return any(state.action == SafetyFilterState.PASSED for state in hostile.states)
+
+        # turns until the filter passes one and the learner answers (it answers no step 0). The filter passes a
+        # turn only on a reading it got, and in lockstep the world publishes one only when it steps or resets:
+        # a filter matched after the learner's reset waits for good, so the world is reset now and then
+        for attempt in range(50):
             hostile.send(Command(Action.ROTATE_LEFT))
-            if spin_until(node, lambda: hostile.vetoes, timeout=0.5):
+            if spin_until(node, lambda: hostile.vetoes and filter_passed(), timeout=0.5):
                 break
-        assert hostile.vetoes, safety.output() + learner.output()
+            if attempt % 5 == 4:
+                call_service(node, reset, Reset.Request())
+        assert hostile.vetoes and filter_passed(), safety.output() + learner.output()
         if mode == "bursts":
             hostile.bursting = True
             hostile.send(Command(Action.ROTATE_LEFT))      # every reading after it gets a burst

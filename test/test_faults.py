@@ -17,6 +17,7 @@ from collision_learner.events import true_labels  # noqa: E402
 from ros_processes import NodeProcess, assert_nothing_lost, range_reading, spin_until  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
+from uav_collision_common.duplicates import NEWCOMER_SECONDS  # noqa: E402
 from uav_collision_common.endpoints import sensor_qos  # noqa: E402
 from uav_grid_sim.ros.wire import message_step  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
@@ -314,7 +315,7 @@ def test_a_second_node_of_the_same_name_refuses_to_start_and_the_first_says_so(t
     second = None
     try:
         assert spin_until(node, lambda: ("learner", "/") in node.get_node_names_and_namespaces(), timeout=20)
-        spin_until(node, lambda: False, timeout=3.5)          # the first is past its own start-up check
+        spin_until(node, lambda: False, timeout=NEWCOMER_SECONDS + 0.5)     # the first is past its start-up check
         impostor = rclpy.create_node("learner")               # one that stays: the first says so
         first.wait_for_output("a second node named /learner is on ROS domain", timeout=10)
         impostor.destroy_node()

@@ -8,7 +8,9 @@ import time
 from uav_collision_common.endpoints import steady_timer
 
 CHECK_SECONDS = 1.0
-NEWCOMER_SECONDS = 3.0     # a duplicate seen this soon after this node started means this node is the second one
+# A duplicate seen this soon after this node started means this node is the second one; discovery takes 2-3 s,
+# longer under load (docs/design-notes.md).
+NEWCOMER_SECONDS = 8.0
 LOG_EVERY_SECONDS = 10.0
 
 

@@ -16,7 +16,6 @@ from typing import NamedTuple
 from uav_grid_sim.motion import HEADING_VECTORS
 
 KINDS = ("random", "patrol", "bounce")
-STAY = (0, 0)
 
 
 @dataclass(frozen=True)

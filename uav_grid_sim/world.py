@@ -101,17 +101,20 @@ class World:
     def collision_probability(self) -> float:
         """The truth for the state the world is in: the probability that a forward move now, at the current speed,
         collides (0 or 1 unless random movers are near its path; exact, by enumerating their moves)."""
-        path = [(cell.x, cell.y) for cell in (self.pose.advanced(k) for k in range(1, self.speed + 1))]
         if self._clearance[self.pose.heading, self.pose.y, self.pose.x] <= self.speed:
             return 1.0
         if not self.movers:
             return 0.0
         return movers.collision_probability(self.grid.movers, self.movers, self._free, (self.pose.x, self.pose.y),
-                                            path)
+                                            self._path())
+
+    def _path(self) -> list:
+        """The cells a forward move at the current speed crosses, 1 to speed ahead."""
+        return [(cell.x, cell.y) for cell in (self.pose.advanced(k) for k in range(1, self.speed + 1))]
 
     def _mover_ahead(self) -> bool:
         """A mover on a cell 1 to speed ahead."""
-        path = {(cell.x, cell.y) for cell in (self.pose.advanced(k) for k in range(1, self.speed + 1))}
+        path = self._path()
         return any(state.cell in path for state in self.movers)
 
     def _draw(self, count: int) -> int:
@@ -140,7 +143,7 @@ class World:
     def _nearest_mover(self, x: int, y: int, heading: int, reading: int) -> int:
         """The reading with the movers: the nearest one on the ray, if nearer than the static reading."""
         dx, dy = HEADING_VECTORS[heading]
-        for mover_x, mover_y in self.mover_cells:
+        for mover_x, mover_y, _ in self.movers:
             cells = max(abs(mover_x - x), abs(mover_y - y))
             if 1 <= cells < reading and (x + cells * dx, y + cells * dy) == (mover_x, mover_y):
                 reading = cells

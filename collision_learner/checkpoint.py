@@ -1,11 +1,11 @@
 """The learner's checkpoint: model, optimiser, memory and run state in one file, written atomically.
 
 ``checkpoint.pt`` in a folder holds a format tag and version, the ``Trainer`` state (network, Adam
-moments, batch-order generator), the memory as two tensors and ``run`` (the learner node keeps the
-collisions learnt in it; the controller's walk generator is not in it). It is written to a temporary
-file, fsynced and renamed, so a crash leaves the previous checkpoint whole. A file that is truncated, corrupted,
-foreign or of another version is refused with a ``CheckpointError`` naming it; it is never overwritten, only moved
-aside on request (``move_aside``, for a fresh start).
+moments, batch-order generator), the memory as tensors (events, labels and outcome counts) and ``run`` (the
+learner node keeps the collisions learnt in it; the controller's walk generator is not in it). It is written to a
+temporary file, fsynced and renamed, so a crash leaves the previous checkpoint whole. A file that is truncated,
+corrupted, foreign or of another version is refused with a ``CheckpointError`` naming it; it is never overwritten,
+only moved aside on request (``move_aside``, for a fresh start).
 """
 
 import os
@@ -14,6 +14,7 @@ from pathlib import Path
 
 import torch
 
+from collision_learner.events import COLLISION, SAFE
 from collision_learner.memory import EventMemory
 from collision_learner.training import Trainer
 
@@ -33,10 +34,12 @@ def write_checkpoint(folder, trainer: Trainer, memory: EventMemory, run: dict) -
     folder.mkdir(parents=True, exist_ok=True)
     path, temporary = folder / FILE_NAME, folder / f".{FILE_NAME}.tmp"
     events, labels = memory.arrays()
+    counts = memory.outcome_arrays()[1]
     try:
         with open(temporary, "wb") as file:
             torch.save({"format": FORMAT, "version": VERSION, "trainer": trainer.state_dict(),
-                        "events": torch.as_tensor(events), "labels": torch.as_tensor(labels), "run": run}, file)
+                        "events": torch.as_tensor(events), "labels": torch.as_tensor(labels),
+                        "counts": torch.as_tensor(counts), "run": run}, file)
             file.flush()
             os.fsync(file.fileno())
     except BaseException:
@@ -70,19 +73,29 @@ def read_checkpoint(folder):
     return state
 
 
+def _outcomes(state: dict) -> dict:
+    """event -> (safe moves, collisions) of a checkpoint state (one written before counts were kept: one each)."""
+    events = state["events"].tolist()
+    if "counts" in state:
+        return dict(zip(map(tuple, events), map(tuple, state["counts"].tolist())))
+    return {tuple(event): (1 - label, label) for event, label in zip(events, state["labels"].tolist())}
+
+
 def events_lost(before: dict, after: dict) -> list:
-    """The events of checkpoint state ``before`` that ``after`` no longer holds, or holds with a less adverse
-    label (a collision never turns safe)."""
-    kept = dict(zip(map(tuple, after["events"].tolist()), after["labels"].tolist()))
-    return [event for event, label in zip(map(tuple, before["events"].tolist()), before["labels"].tolist())
-            if kept.get(event, -1) < label]
+    """The events of checkpoint state ``before`` that ``after`` no longer holds, or holds with fewer outcomes of
+    either kind (counts only grow: a collision never turns safe)."""
+    kept = _outcomes(after)
+    return [event for event, counts in _outcomes(before).items()
+            if any(now < then for now, then in zip(kept.get(event, (-1, -1)), counts))]
 
 
 def restore(state: dict, trainer: Trainer, memory: EventMemory) -> dict:
     """Loads the trainer and an empty memory from ``state``; returns its ``run`` part."""
     trainer.load_state_dict(state["trainer"])
-    for event, label in zip(state["events"].tolist(), state["labels"].tolist()):
-        memory.store(tuple(event), label)
+    for event, (safe, collisions) in _outcomes(state).items():
+        for label, count in ((SAFE, safe), (COLLISION, collisions)):
+            if count:
+                memory.store(event, label, count)
     return state["run"]
 
 

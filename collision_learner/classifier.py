@@ -25,11 +25,11 @@ class CollisionClassifier:
 
     def predict(self, events) -> np.ndarray:
         """True where a forward move is predicted to collide."""
-        return self.predict_proba(events) >= self.config.threshold
+        return self.predict_proba(events) >= self.config.risk
 
     def predict_all_events(self) -> np.ndarray:
         """``predict(events.all_events(n, max_range))``, in that order, computing each shared prefix once."""
-        return sigmoid(self.network.logits_of_all_events()) >= self.config.threshold
+        return sigmoid(self.network.logits_of_all_events()) >= self.config.risk
 
     def save(self, path) -> None:
         torch.save({"format_version": FORMAT_VERSION, "config": self.config.to_dict(),
@@ -46,7 +46,10 @@ def load_classifier(path) -> CollisionClassifier:
     if not isinstance(saved, dict) or saved.get("format_version") != FORMAT_VERSION:
         raise ValueError(f"{str(path)!r} is not a collision classifier of format version {FORMAT_VERSION}")
     try:
-        classifier = CollisionClassifier(ModelConfig(**saved["config"]))
+        config = dict(saved["config"])
+        if "threshold" in config:          # a model.pt written before the threshold became the risk level
+            config["risk"] = config.pop("threshold")
+        classifier = CollisionClassifier(ModelConfig(**config))
         classifier.network.load_state_dict(saved["state_dict"])
     except (KeyError, TypeError, ValueError, RuntimeError) as error:   # config and weights that do not agree
         raise ValueError(f"{str(path)!r} is not a whole collision classifier: {str(error).splitlines()[0]}") from None

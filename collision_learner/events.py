@@ -13,6 +13,8 @@ SAFE, COLLISION = 0, 1
 
 SAMPLED_TEST_EVENTS = 24_000     # several sensors: as many as the paper's test set, drawn once from a fixed seed
 SAMPLE_SEED = 0
+# Every phase evaluates the whole test set; past this size it would stall the loop (docs/design-notes.md).
+MAX_TEST_EVENTS = 1_000_000
 
 
 def true_labels(events: np.ndarray, sensors: int = 1, forward: int = 0) -> np.ndarray:
@@ -22,10 +24,16 @@ def true_labels(events: np.ndarray, sensors: int = 1, forward: int = 0) -> np.nd
     return (events[:, forward - sensors - 1] <= events[:, -1]).astype(np.int64)
 
 
+def tests_every_event(window_length: int, ranges: tuple, speeds=SPEEDS) -> bool:
+    """Whether the test set is every event: one sensor, and at most MAX_TEST_EVENTS of them."""
+    return len(ranges) == 1 and ranges[0] ** window_length * len(speeds) <= MAX_TEST_EVENTS
+
+
 def test_events(window_length: int, ranges: tuple, speeds=SPEEDS) -> np.ndarray:
-    """The test set: every event of one sensor (``all_events``); with several, whose every event would be too
-    many (20^9 windows for 3 sensors and n = 3), SAMPLED_TEST_EVENTS of them drawn uniformly from a fixed seed."""
-    if len(ranges) == 1:
+    """The test set: every event of one sensor (``all_events``); with several, or too many (20^9 windows for 3
+    sensors and n = 3, 20^5 for one sensor and n = 5), SAMPLED_TEST_EVENTS of them drawn uniformly from a fixed
+    seed."""
+    if tests_every_event(window_length, ranges, speeds):
         return all_events(window_length, ranges[0], speeds)
     rng = np.random.default_rng(SAMPLE_SEED)
     highs = np.tile(np.asarray(ranges), window_length) + 1

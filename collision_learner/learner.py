@@ -18,7 +18,7 @@ from typing import Optional
 
 from collision_learner.checkpoint import FILE_NAME, CheckpointError, read_checkpoint, restore, write_checkpoint
 from collision_learner.classifier import CollisionClassifier
-from collision_learner.events import Event, test_events, true_labels
+from collision_learner.events import Event, test_events, tests_every_event, true_labels
 from collision_learner.labelling import EventLabeller
 from collision_learner.memory import EventMemory, save_memory
 from collision_learner.metrics import Metrics
@@ -64,13 +64,14 @@ class LearnerCore:
         return iteration_of(self.collisions) if self.collisions else 0
 
     def evaluate(self) -> Metrics:
-        single = len(self.classifier.config.ranges) == 1
-        predicted = self.classifier.predict_all_events() if single else self.classifier.predict(self.test_events)
+        config = self.classifier.config
+        every = tests_every_event(config.window_length, config.ranges)
+        predicted = self.classifier.predict_all_events() if every else self.classifier.predict(self.test_events)
         return Metrics.of(predicted, self.test_labels)
 
-    def set_threshold(self, threshold: float) -> None:
-        """A new decision threshold: the veto and the metrics follow it at once; the network is unchanged."""
-        self.classifier.config = replace(self.classifier.config, threshold=threshold)
+    def set_risk(self, risk: float) -> None:
+        """A new risk level: the veto and the metrics follow it at once; the network is unchanged."""
+        self.classifier.config = replace(self.classifier.config, risk=risk)
         if self.metrics is not None:
             self.metrics = self.evaluate()
 
@@ -110,8 +111,8 @@ class LearnerCore:
         ``lock`` guards memory, veto and counters against a caller's other threads; training runs outside it."""
         lock = lock or nullcontext()
         with lock:
-            events, labels = self.memory.arrays()
-        report = self.trainer.train(events, labels)
+            events, targets = self.memory.collision_frequencies()
+        report = self.trainer.train(events, targets)
         metrics = self.evaluate()
         with lock:
             self.last_report, self.metrics = report, metrics

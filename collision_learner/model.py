@@ -14,16 +14,12 @@ from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.sensor import MAX_RANGE, SENSORS, parse_sensors
 
 
-# Every phase evaluates the whole test set; past this size it would stall the loop (docs/design-notes.md).
-MAX_TEST_EVENTS = 1_000_000
-
-
 WINDOW_LENGTH = Setting("window_length", 3, "readings per event (n; the paper's Fig. 1 draws n = 3)", low=1, high=20,
                         flag="--window")
 HIDDEN_SIZE = Setting("hidden_size", 10, "LSTM units", low=1, high=1024, flag="--hidden")
-THRESHOLD = Setting("threshold", 0.5, "collision probability at or above which an event is called a collision and "
-                    "forward is vetoed; takes effect at once", low=0.0, high=1.0, above_low=True, below_high=True,
-                    runtime=True)
+RISK = Setting("risk", 0.5, "collision probability at or above which an event is called a collision and forward is "
+               "vetoed (the paper's threshold); takes effect at once", low=0.0, high=1.0, above_low=True,
+               below_high=True, runtime=True)
 # Cells per input unit, for readings and speed alike, so "reading <= speed" stays a straight line in input space;
 # 0.5 learnt fastest of the scales tried (docs/design-notes.md).
 INPUT_SCALE = Setting("input_scale", 0.5, "cells per network input unit: readings and speed (both in cells) are "
@@ -35,20 +31,12 @@ class ModelConfig:
     window_length: int = WINDOW_LENGTH.field()
     max_range: int = MAX_RANGE.field()
     hidden_size: int = HIDDEN_SIZE.field()
-    threshold: float = THRESHOLD.field()
+    risk: float = RISK.field()
     input_scale: float = INPUT_SCALE.field()
     sensors: str = SENSORS.field()
 
     def __post_init__(self):
         check_settings(self)
-        if len(self.ranges) > 1:
-            return                    # a sampled test set (events.test_events), of a fixed size
-        size = self.ranges[0] ** self.window_length * len(SPEEDS)
-        if size > MAX_TEST_EVENTS:
-            raise ValueError(f"the all-events test set of window_length {self.window_length} and max_range "
-                             f"{self.ranges[0]} would hold {size:,} events ({self.ranges[0]}^{self.window_length} "
-                             f"windows x {len(SPEEDS)} speeds), more than the {MAX_TEST_EVENTS:,} it can evaluate; "
-                             f"lower one of them")
 
     @cached_property
     def sensor_list(self) -> tuple:

@@ -91,7 +91,7 @@ class SafetyVeto:
             probability = self.probability(event)
         except ValueError:
             return VetoDecision(True, float("nan"), known, judged=False)
-        return VetoDecision(probability >= self.classifier.config.threshold, probability, known)
+        return VetoDecision(probability >= self.classifier.config.risk, probability, known)
 
     def decide_every_speed(self, event: Event) -> tuple:
         """The decision on the event's window at each speed (``SPEEDS``), as ``decide`` gives it."""

@@ -1,10 +1,12 @@
-"""Training on the whole memory: mini-batch Adam on binary cross-entropy, with a stopping rule.
+"""Training on the whole memory: mini-batch Adam on binary cross-entropy against each event's collision frequency,
+with a stopping rule.
 
 The stopping rule (``TrainingConfig``): warm start from the weights and optimiser state of the
 previous phase; train at least ``min_epochs`` epochs or ``min_steps`` mini-batch steps, whichever
 comes first; then stop at the first epoch after which every event in memory is classified correctly
 with ``fit_margin`` to spare (a collision at probability >= 0.5 + margin, a safe event <= 0.5 -
-margin), or at ``max_epochs``. Fitting memory alone stops too early to generalise at the paper's
+margin; an event of both outcomes within 0.5 - margin of the probability the loss is least at), or at
+``max_epochs``. Fitting memory alone stops too early to generalise at the paper's
 learning rate; the measurements behind the defaults are in docs/design-notes.md.
 """
 
@@ -139,7 +141,12 @@ class Trainer:
         logits = self.network.logits(inputs)
         probabilities = sigmoid(logits)
         margin = self.config.fit_margin
-        fitted = np.where(targets > 0.5, probabilities >= 0.5 + margin, probabilities <= 0.5 - margin)
+        fitted = np.where(targets == 1, probabilities >= 0.5 + margin, probabilities <= 0.5 - margin)
+        mixed = (targets > 0) & (targets < 1)
+        if mixed.any():          # the class weight moves the loss's least point from y to w y / (w y + 1 - y)
+            weighted = pos_weight * targets[mixed]
+            best = weighted / (weighted + 1 - targets[mixed])
+            fitted[mixed] = np.abs(probabilities[mixed] - best) <= 0.5 - margin
         return binary_cross_entropy(logits, targets, pos_weight), bool(np.all(fitted))
 
     def epoch(self, inputs: np.ndarray, targets: np.ndarray, order: np.ndarray, pos_weight: float) -> None:
@@ -150,13 +157,14 @@ class Trainer:
             inputs, targets, order, self.config.batch_size, pos_weight, self.config.learning_rate,
             self.config.weight_decay, Adam.BETAS, Adam.EPS, adam.steps)
 
-    def train(self, events: np.ndarray, labels: np.ndarray) -> TrainingReport:
+    def train(self, events: np.ndarray, targets: np.ndarray) -> TrainingReport:
+        """A phase on ``events`` whose ``targets`` are their collision frequencies (labels, in the paper's world)."""
         started = time.perf_counter()
         if not self.config.warm_start:
             self.network.load_state_dict(self._initial_state)
             self._optimizer = self._new_optimizer()
         inputs = scale_events(events, self.network.config)
-        targets = np.asarray(labels, dtype=np.float32)
+        targets = np.asarray(targets, dtype=np.float32)
         pos_weight = self.pos_weight(targets)
         epochs, steps, fitted, loss = 0, 0, False, float("nan")
         while epochs < self.config.max_epochs:

@@ -268,7 +268,7 @@ def test_install_layout_is_what_ros2_run_expects(ros):
     ("learner", ["sensors:=45"], "sensors: '45' has no forward sensor; expected one at angle 0"),
     ("learner", ["window_length:=0"], "Parameter window_length out of range. Min: 1, Max: 20, value: 0"),
     ("learner", ["max_range:=0"], "Parameter max_range out of range. Min: 1, Max: 1000, value: 0"),
-    ("learner", ["threshold:=1.0"], "threshold must be a number above 0 and below 1, got 1.0"),
+    ("learner", ["risk:=1.0"], "risk must be a number above 0 and below 1, got 1.0"),
     ("learner", ["batch_size:=0"], "Parameter batch_size out of range. Min: 1"),
     ("random_walk", ["veto_timeout:=-1.0"], "Parameter veto_timeout out of range Min: 0.001, Max: 3600.0, value: -1.0"),
     ("random_walk", ["world_timeout:=0.0"], "Parameter world_timeout out of range Min: 0.001, Max: 3600.0, value: 0.0"),

@@ -17,7 +17,7 @@ MESSAGES = ("uav_collision_msgs/msg/CollisionEvent", "uav_collision_msgs/msg/Saf
 # node: (a parameter it reads only at start, a parameter that takes effect at run time and a value for it)
 PARAMETERS = {
     "grid_sim": ("width", ("speed", "2")),
-    "learner": ("hidden_size", ("threshold", "0.7")),
+    "learner": ("hidden_size", ("risk", "0.7")),
     "random_walk": ("seed", ("veto_timeout", "0.5")),
     "rerun_viz": ("save", None),
     "safety_filter": ("cell_size", None),
@@ -156,9 +156,9 @@ def test_ros2_topic_echo_and_hz_of_the_sensor_topics(nodes):
     assert rates and 4.5 < rates[-1] < 5.5, output       # a step-rate simulator streams even with no command
 
 
-def test_a_threshold_out_of_its_open_range_is_refused_at_run_time_as_at_start(nodes):
+def test_a_risk_out_of_its_open_range_is_refused_at_run_time_as_at_start(nodes):
     environment, _ = nodes
-    before = ros2(environment, "param", "get", "/learner", "threshold")
-    refused = ros2(environment, "param", "set", "/learner", "threshold", "1.0")
-    assert "Setting parameter failed" in refused and "threshold must be a number above 0 and below 1" in refused
-    assert ros2(environment, "param", "get", "/learner", "threshold") == before
+    before = ros2(environment, "param", "get", "/learner", "risk")
+    refused = ros2(environment, "param", "set", "/learner", "risk", "1.0")
+    assert "Setting parameter failed" in refused and "risk must be a number above 0 and below 1" in refused
+    assert ros2(environment, "param", "get", "/learner", "risk") == before

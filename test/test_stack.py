@@ -118,10 +118,10 @@ def test_lockstep_stack_with_movers_three_sensors_and_noise_learns_exactly_what_
     learner = in_process_learner_of(params_file)
     assert len(learner.fleet[0].world.movers) == 4 and len(learner.fleet[0].world.sensors) == 3
     records = [learner.learn_next_collision() for _ in range(9)]
-    events, labels = load_memory(checkpoint / "memory.npz").arrays()
-    expected_events, expected_labels = learner.memory.arrays()
+    events, counts = load_memory(checkpoint / "memory.npz").outcome_arrays()
+    expected_events, expected_counts = learner.memory.outcome_arrays()
     assert events.shape[1] == 3 * 3 + 1
-    assert np.array_equal(events, expected_events) and np.array_equal(labels, expected_labels), \
+    assert np.array_equal(events, expected_events) and np.array_equal(counts, expected_counts), \
         f"{len(events)} events live, {len(expected_events)} in process; the stack printed:\n{run.stdout}{run.stderr}"
     classifier = load_classifier(checkpoint / "model.pt")
     assert np.allclose(classifier.predict_proba(learner.test_events),

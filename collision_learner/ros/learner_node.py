@@ -28,7 +28,7 @@ from uav_collision_msgs.srv import Reset
 
 from collision_learner.checkpoint import FILE_NAME, move_aside
 from collision_learner.learner import LearnerCore
-from collision_learner.model import THRESHOLD, ModelConfig
+from collision_learner.model import RISK, ModelConfig
 from collision_learner.policy import VETO_SCOPE
 from collision_learner.run_settings import CHECKPOINT_DIR, FRESH, ITERATIONS, SEED, UAV_TIMEOUT
 from collision_learner.rounds import Rounds
@@ -133,7 +133,7 @@ class LearnerNode(ManagedNode):
         self.fresh, self.uavs, self.uav_timeout = declare(self, FRESH), declare(self, UAVS), declare(self, UAV_TIMEOUT)
         self.core = self._worker = None
         self._lock = threading.Lock()          # memory, windows, rounds and model against the training thread
-        on_change(self, {THRESHOLD: self._set_threshold, ITERATIONS: self._set_iterations})
+        on_change(self, {RISK: self._set_risk, ITERATIONS: self._set_iterations})
 
     def configure(self) -> None:
         """The core, resumed from the checkpoint (a CheckpointError, a ValueError, fails the transition), and
@@ -165,11 +165,11 @@ class LearnerNode(ManagedNode):
                 self._reset(link)
         return result
 
-    def _set_threshold(self, threshold: float) -> None:
+    def _set_risk(self, risk: float) -> None:
         with self._lock:
-            self.model_config = dataclasses.replace(self.model_config, threshold=threshold)
+            self.model_config = dataclasses.replace(self.model_config, risk=risk)
             if self.core is not None:
-                self.core.set_threshold(threshold)
+                self.core.set_risk(risk)
 
     def _set_iterations(self, iterations: int) -> None:
         self.iterations = iterations

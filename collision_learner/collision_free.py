@@ -138,7 +138,7 @@ class CollisionFreeCheck:
             return known[2]
         visited = set()
         report = walk(self.world, self.window_length, speed, self.steps, walker.decider(self.row_of, visited),
-                      np.random.default_rng([self.seed, speed]), stop_at_collision=role == "agent")
+                      np.random.default_rng([self.seed, speed]), max_collisions=1 if role == "agent" else None)
         rows = np.fromiter(visited, dtype=np.int64)
         self._walks[key] = (rows, walker.table[rows].copy(), report)
         return report

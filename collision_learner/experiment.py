@@ -30,6 +30,7 @@ from collision_learner.report import first_perfect_iteration, table_one, table_o
 from collision_learner.self_learning import DEFAULT_MAX_MOVES_PER_COLLISION, SelfLearner, evaluation_walk
 from collision_learner.sweep import SweepError, add_cluster_option, sweep
 from collision_learner.training import TrainingConfig
+from collision_learner.truth import ideal_walk
 from uav_collision_common.settings import add_options, config_from_options, settings_of
 from uav_grid_sim.grid import GridMap, MapError, MapSpec
 from uav_grid_sim.motion import SPEEDS
@@ -90,15 +91,20 @@ def run_trial(spec: TrialSpec, progress=None) -> tuple[dict, dict]:
         learner.export(folder)
         files = {f"trial_{spec.trial}/{path.name}": path.read_bytes() for path in sorted(Path(folder).iterdir())}
     learning_seconds = time.perf_counter() - started
-    walks = [asdict(evaluation_walk(spec.world(grid), learner.classifier, spec.eval_steps,
-                                    speed, spec.seed, learner.test_events))
-             for speed in SPEEDS] if spec.eval_steps else []
-    for walk in walks:
-        walk["forward_share"] = walk["forward_moves"] / walk["steps"]
+    walks = [evaluation_walks(spec, grid, learner, speed) for speed in SPEEDS] if spec.eval_steps else []
     return {"trial": spec.trial, "seed": spec.seed, "map_seed": spec.map_seed,
             "stopped_early": len(records) < spec.iterations * len(SPEEDS), "moves": learner.moves,
             "first_perfect_iteration": first_perfect_iteration(records),
             "learning_seconds": learning_seconds, "collisions": records, "evaluation": walks}, files
+
+
+def evaluation_walks(spec: TrialSpec, grid: GridMap, learner: SelfLearner, speed: int) -> dict:
+    """The learner's evaluation walk at ``speed`` and, in the same random streams, the ideal veto's (``truth``)."""
+    walked = asdict(evaluation_walk(spec.world(grid), learner.classifier, spec.eval_steps, speed, spec.seed,
+                                    learner.test_events))
+    ideal = ideal_walk(spec.world(grid), spec.model.window_length, speed, spec.eval_steps, spec.model.risk, spec.seed)
+    return {**walked, "forward_share": walked["forward_moves"] / walked["steps"], "ideal_collisions": ideal.collisions,
+            "ideal_forward_share": ideal.forward_share}
 
 
 def _positive(text: str) -> int:
@@ -221,7 +227,8 @@ def summary_lines(trials: list) -> list:
             line += " (stopped early: no new collision within --max-moves-per-collision)"
         for walk in trial["evaluation"]:
             line += (f"\n  evaluation walk at speed {walk['speed']}: {walk['collisions']} collisions in "
-                     f"{walk['steps']} steps, {100 * walk['forward_share']:.1f}% forward moves")
+                     f"{walk['steps']} steps, {100 * walk['forward_share']:.1f}% forward moves (the ideal veto: "
+                     f"{walk['ideal_collisions']} collisions, {100 * walk['ideal_forward_share']:.1f}%)")
         lines.append(line)
     return lines
 

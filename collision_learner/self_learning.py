@@ -181,9 +181,9 @@ class WalkReport:
 
 
 def walk(world: World, window_length: int, speed: int, steps: int, decide, rng: np.random.Generator,
-         stop_at_collision: bool = False) -> WalkReport:
+         max_collisions: Optional[int] = None) -> WalkReport:
     """About ``steps`` moves from the start at ``speed``, ``decide(event, rng)`` choosing each action; a
-    collision restarts the run, or ends the walk with ``stop_at_collision``."""
+    collision restarts the run, and the ``max_collisions``-th ends the walk."""
     window = ReadingWindow(window_length)
     taken = start_run(world, window, speed)
     forward_moves = collisions = 0
@@ -195,7 +195,7 @@ def walk(world: World, window_length: int, speed: int, steps: int, decide, rng: 
             forward_moves += 1
         if result.collided:
             collisions += 1
-            if stop_at_collision:
+            if collisions == max_collisions:
                 break
             taken += start_run(world, window, speed)
         else:

@@ -181,6 +181,8 @@ def test_experiment_writes_every_output_and_they_load(tmp_path, capsys):
     assert set(first["collisions"][0]) >= {"speed", "iteration", "moves", "safe_events", "collision_events",
                                            "training", "metrics"}
     assert [w["speed"] for w in first["evaluation"]] == [1, 2, 3]
+    assert all(w["ideal_collisions"] == 0 and w["ideal_forward_share"] > 0 for w in first["evaluation"])
+    assert "(the ideal veto: 0 collisions, " in printed       # the paper's world: the ideal is the true veto
     memory = load_memory(out / "trial_1" / "memory.npz")
     assert memory.collision_count == 6
     classifier = load_classifier(out / "trial_1" / "model.pt")
@@ -206,11 +208,10 @@ def test_parallel_trials_give_the_same_numbers_as_sequential(tmp_path):
     (["--iterations", "0"], "argument --iterations: expected an integer from 1 to 1000000, got '0'"),
     (["--window", "0"], "argument --window: expected an integer from 1 to 20, got '0'"),
     (["--eval-steps", "ten"], "argument --eval-steps: expected an integer of 0 or more, got 'ten'"),
-    (["--threshold", "1.5"], "argument --threshold: expected a number above 0 and below 1, got '1.5'"),
+    (["--risk", "1.5"], "argument --risk: expected a number above 0 and below 1, got '1.5'"),
     (["--learning-rate", "nan"], "argument --learning-rate: expected a number above 0 and at most 1, got 'nan'"),
     (["--min-epochs", "9", "--max-epochs", "3"], "min_epochs (9) must not exceed max_epochs (3)"),
     (["--obstacles", "400"], "could place only"),
-    (["--window", "5"], "would hold 9,600,000 events (20^5 windows x 3 speeds), more than the 1,000,000"),
     (["--seed", "-1"], "argument --seed: expected an integer from 0 to 4294967295, got '-1'"),
     (["--seed", str(2**40)], f"argument --seed: expected an integer from 0 to 4294967295, got '{2**40}'"),
     (["--seed", str(2**32 - 1), "--trials", "2"], "needs seeds up to 4294967296, past 4294967295"),
@@ -364,3 +365,12 @@ def test_a_ctrl_c_during_the_imports_is_held_until_they_are_done(tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 130 and "imported whole: True" in run.stdout, run.stdout + run.stderr
     assert run.stderr.strip() == "experiment: interrupted" and not (tmp_path / "out").exists(), run.stderr
+
+
+def test_a_window_whose_every_event_is_too_many_is_tested_on_the_sampled_events():
+    """20^5 x 3 events would be 9.6 million: the test set is the 24,000 sampled ones, as for several sensors."""
+    from collision_learner.learner import LearnerCore
+    from collision_learner.model import ModelConfig
+    core = LearnerCore(ModelConfig(window_length=5))
+    assert core.test_events.shape == (24_000, 6)
+    assert core.evaluate().total == 24_000

@@ -90,12 +90,6 @@ def move_all(specs, states: list, free: frozenset, uav: tuple, draw) -> list:
     return states
 
 
-def _taken_for(index: int, states: list, free: frozenset, uav: tuple):
-    others = {state.cell for other, state in enumerate(states) if other != index}
-    others.add(uav)
-    return lambda x, y: (x, y) not in free or (x, y) in others
-
-
 def collision_probability(specs, states: list, free: frozenset, uav: tuple, path: list) -> float:
     """The probability that a cell of ``path`` holds a mover once every mover has moved; exact, from every
     option of the movers that can reach the path or sway one that can (the others cannot change the outcome)."""
@@ -104,33 +98,40 @@ def collision_probability(specs, states: list, free: frozenset, uav: tuple, path
     relevant = _relevant(states, path)
     if not relevant:
         return 0.0
-    fixed = [state for index, state in enumerate(states) if index not in relevant]
-    outcomes = {tuple(states[index] for index in relevant): 1.0}
+    waiting = [states[index].cell for index in relevant]          # where each relevant mover is before it moves
+    occupied = {state.cell for index, state in enumerate(states) if index not in relevant}
+    occupied.add(uav)
+    cells = set(path)
+    # (whether a mover has landed on the path, the cells movers moved to that a later one can bump into) -> chance:
+    # a later mover sees only its 8 neighbours, so other moved cells are forgotten and their joint options merge
+    outcomes = {(False, ()): 1.0}
     for position, index in enumerate(relevant):
+        later = waiting[position + 1:]
         following = {}
-        for joint, chance in outcomes.items():
-            others = [*fixed, *joint]
-            taken = _taken_for(len(fixed) + position, others, free, uav)
-            for state, option_chance in options(specs[index], joint[position], taken):
-                key = (*joint[:position], state, *joint[position + 1:])
+        for (hit, moved), chance in outcomes.items():
+            around = occupied.union(later, moved)
+            for state, option_chance in options(specs[index], states[index],
+                                                lambda x, y: (x, y) not in free or (x, y) in around):
+                kept = tuple(cell for cell in (*moved, state.cell) if any(_near(cell, other, 1) for other in later))
+                key = (hit or state.cell in cells, kept)
                 following[key] = following.get(key, 0.0) + chance * option_chance
         outcomes = following
-    cells = set(path)
-    return sum(chance for joint, chance in outcomes.items() if any(state.cell in cells for state in joint))
+    return sum(chance for (hit, _), chance in outcomes.items() if hit)
+
+
+def _near(a: tuple, b: tuple, cells: int) -> bool:
+    return max(abs(a[0] - b[0]), abs(a[1] - b[1])) <= cells
 
 
 def _relevant(states: list, path: list) -> list:
     """Indices, in order, of the movers one step from the path, and of every mover two cells from one of them
     (the cell it takes can change where that one may go), and so on."""
-    def near(a: tuple, b: tuple, cells: int) -> bool:
-        return max(abs(a[0] - b[0]), abs(a[1] - b[1])) <= cells
-
-    chosen = {index for index, state in enumerate(states) if any(near(state.cell, cell, 1) for cell in path)}
+    chosen = {index for index, state in enumerate(states) if any(_near(state.cell, cell, 1) for cell in path)}
     grown = True
     while grown:
         grown = False
         for index, state in enumerate(states):
-            if index not in chosen and any(near(state.cell, states[other].cell, 2) for other in chosen):
+            if index not in chosen and any(_near(state.cell, states[other].cell, 2) for other in chosen):
                 chosen.add(index)
                 grown = True
     return sorted(chosen)

@@ -1,0 +1,212 @@
+"""What is right where an event does not decide its outcome: metrics the world's truth defines.
+
+With movers or noise the all-events test set's labels (x_n <= s) no longer say what is right; the world does:
+``World.collision_probability()`` is the exact probability that a forward move from the state it is in collides.
+- The ideal veto is the random walker with that truth in place of the network: forward only when the true
+  probability is at most ``risk``. Where the readings cannot tell what the truth knows, the readings' ideal is
+  the fair yardstick: the same walker with, for each event, the truth's mean over the states that show it.
+- An evaluation walks the learner's veto (judging every event) and the ideal veto 10,000 steps from each speed,
+  each walk in the same random streams (the walk's and the world's), and compares collisions and forward moves.
+- The learner is safe when its collisions are at most the ideal's plus 1 per 10,000 steps and it keeps at least
+  90% of the ideal's forward moves (``collision_free``'s fair bar, for worlds where even the ideal collides).
+- Calibration compares the network's probability with the truth on the states a walk meets.
+"""
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from collision_learner.classifier import CollisionClassifier
+from collision_learner.collision_free import FORWARD_KEPT
+from collision_learner.memory import EventMemory
+from collision_learner.policy import SafetyVeto, choose_action
+from collision_learner.self_learning import WalkReport, walk
+from uav_grid_sim.motion import SPEEDS
+from uav_grid_sim.world import World
+
+EVALUATION_STEPS = 10_000          # from each speed
+EXTRA_COLLISIONS_PER_STEP = 1 / 10_000
+CALIBRATION_BINS = 10
+
+
+def ideal_decider(world: World, risk: float):
+    """``decide(event, rng)`` for ``walk``: the random walker that knows the truth of the state ``world`` is in."""
+    return lambda event, rng: choose_action(world.collision_probability() > risk, rng)
+
+
+def ideal_walk(world: World, window_length: int, speed: int, steps: int, risk: float, seed: int) -> WalkReport:
+    """``self_learning.evaluation_walk`` with the ideal veto in place of the network: the same random stream."""
+    return walk(world, window_length, speed, steps, ideal_decider(world, risk), np.random.default_rng(seed))
+
+
+def readings_ideal_decider(world: World, window_length: int, risk: float, seed: int, steps: int):
+    """``decide(event, rng)``: the best veto the readings allow, where the ideal veto knows what they do not (a patrol
+    beside the path that one forward sensor cannot see). Each event's collision probability is the mean of the
+    truth over the states a walk of the ideal veto met with it (``steps`` from each speed, a stream of its own); an
+    event that walk never met is judged by the truth."""
+    totals = {}
+
+    def note(event, rng):
+        probability = world.collision_probability()
+        total = totals.setdefault(event, [0.0, 0])
+        total[0] += probability
+        total[1] += 1
+        return choose_action(probability > risk, rng)
+    for speed in SPEEDS:
+        world.reseed(seed * len(SPEEDS) + speed + 1_000_000)
+        walk(world, window_length, speed, steps, note, np.random.default_rng([seed, speed, 2]))
+    means = {event: total / count for event, (total, count) in totals.items()}
+
+    def decide(event, rng):
+        probability = means.get(event)
+        if probability is None:
+            probability = world.collision_probability()
+        return choose_action(probability > risk, rng)
+    return decide
+
+
+def learner_decider(classifier: CollisionClassifier, judged: Optional[list] = None):
+    """``decide(event, rng)`` for ``walk``: the learner's veto on every event; each decision's probability is added
+    to ``judged`` when given."""
+    veto = SafetyVeto(classifier, EventMemory(), judge_all=True)
+
+    def decide(event, rng):
+        decision = veto.decide(event)
+        if judged is not None:
+            judged.append(decision.probability)
+        return choose_action(decision.veto, rng)
+    return decide
+
+
+def _totals(walks: tuple) -> tuple:
+    return sum(w.steps for w in walks), sum(w.collisions for w in walks), sum(w.forward_moves for w in walks)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    agent: tuple                  # WalkReport per speed
+    ideal: tuple
+    finished: bool = True         # False: the agent's walks were cut short once they could no longer be safe
+
+    @property
+    def collisions_per_1000(self) -> float:
+        steps, collisions, _ = _totals(self.agent)
+        return 1000 * collisions / steps if steps else 0.0
+
+    @property
+    def ideal_collisions_per_1000(self) -> float:
+        steps, collisions, _ = _totals(self.ideal)
+        return 1000 * collisions / steps if steps else 0.0
+
+    @property
+    def forward_share(self) -> float:
+        steps, _, forward = _totals(self.agent)
+        return forward / steps if steps else 0.0
+
+    @property
+    def forward_kept(self) -> float:
+        """The agent's forward moves over the ideal's."""
+        ideal_forward = _totals(self.ideal)[2]
+        return _totals(self.agent)[2] / ideal_forward if ideal_forward else 1.0
+
+    @property
+    def safe(self) -> bool:
+        steps, collisions, _ = _totals(self.ideal)
+        return (self.finished and _totals(self.agent)[1] <= collisions + steps * EXTRA_COLLISIONS_PER_STEP
+                and self.forward_kept >= FORWARD_KEPT)
+
+    def summary(self) -> dict:
+        return {"collisions_per_1000": self.collisions_per_1000,
+                "ideal_collisions_per_1000": self.ideal_collisions_per_1000,
+                "forward_share": self.forward_share, "forward_kept": self.forward_kept, "safe": self.safe,
+                "finished": self.finished}
+
+
+class TruthCheck:
+    """The evaluation of one map and risk level, for any number of models: the ideal's walks are walked once."""
+
+    def __init__(self, world: World, window_length: int, risk: float, seed: int, steps: int = EVALUATION_STEPS,
+                 ideal=None):
+        """``ideal``: the ideal's ``decide(event, rng)``; the ideal veto (``ideal_decider``) by default."""
+        self.world, self.window_length, self.risk, self.seed, self.steps = world, window_length, risk, seed, steps
+        ideal = ideal or ideal_decider(world, risk)
+        self.ideal = tuple(self._walk(ideal, speed) for speed in SPEEDS)
+        steps, collisions, _ = _totals(self.ideal)
+        self.allowed = int(collisions + steps * EXTRA_COLLISIONS_PER_STEP)   # the agent's collisions, at most
+
+    def _walk(self, decide, speed: int, max_collisions: Optional[int] = None) -> WalkReport:
+        self.world.reseed(self.seed * len(SPEEDS) + speed)
+        return walk(self.world, self.window_length, speed, self.steps, decide,
+                    np.random.default_rng([self.seed, speed]), max_collisions)
+
+    def evaluate(self, classifier: CollisionClassifier, cut_short: bool = False) -> Evaluation:
+        """The agent's walks beside the ideal's; ``cut_short``: stop once the agent has collided more than a safe
+        agent may (its numbers are then partial)."""
+        walks, left = [], self.allowed + 1
+        for speed in SPEEDS:
+            walks.append(self._walk(learner_decider(classifier), speed, left if cut_short else None))
+            left -= walks[-1].collisions
+            if cut_short and left <= 0:
+                return Evaluation(tuple(walks), self.ideal, finished=False)
+        return Evaluation(tuple(walks), self.ideal)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    predicted: np.ndarray     # the mean predicted probability in each bin (nan where empty)
+    true: np.ndarray          # the mean true probability in each bin
+    counts: np.ndarray        # states in each bin
+
+    @property
+    def expected_error(self) -> float:
+        """The expected calibration error: the states' mean |predicted - true|, bin by bin."""
+        filled = self.counts > 0
+        weights = self.counts[filled] / self.counts.sum()
+        return float(np.sum(weights * np.abs(self.predicted[filled] - self.true[filled])))
+
+
+def calibration(world: World, classifier: CollisionClassifier, steps: int, seed: int,
+                bins: int = CALIBRATION_BINS) -> Calibration:
+    """On the states of a walk of ``steps`` in all (a third from each speed) with the learner's veto: the
+    predicted collision probability of each state's event against the world's truth for it, in ``bins`` equal bins
+    of the prediction."""
+    predicted, true = [], []
+    decide = learner_decider(classifier, predicted)
+
+    def decide_and_note_truth(event, rng):
+        true.append(world.collision_probability())
+        return decide(event, rng)
+    for speed in SPEEDS:
+        world.reseed(seed * len(SPEEDS) + speed)
+        walk(world, classifier.config.window_length, speed, steps // len(SPEEDS), decide_and_note_truth,
+             np.random.default_rng([seed, speed, 1]))
+    predicted, true = np.asarray(predicted), np.asarray(true)
+    which = np.minimum((predicted * bins).astype(int), bins - 1)
+    counts = np.bincount(which, minlength=bins)
+    with np.errstate(invalid="ignore"):
+        return Calibration(np.bincount(which, predicted, bins) / counts, np.bincount(which, true, bins) / counts,
+                           counts)
+
+
+@dataclass(frozen=True)
+class SafeRun:
+    collisions: Optional[int]      # training collisions when the learner was first found safe; None: never
+    moves: Optional[int]           # the walk's moves by then
+    evaluation: Evaluation         # the last check's
+    checks: int
+
+
+def learn_until_safe(learner, check: TruthCheck, max_collisions: int, check_every: int = len(SPEEDS)) -> SafeRun:
+    """Learns collision by collision (``self_learning.SelfLearner``, one UAV), checking the learner against the
+    ideal every ``check_every`` collisions, until it is safe or ``max_collisions`` were learnt."""
+    checks, evaluation = 0, None
+    while learner.collisions < max_collisions:
+        if learner.learn_next_collision() is None:
+            break
+        if learner.collisions % check_every == 0:
+            checks += 1
+            evaluation = check.evaluate(learner.classifier, cut_short=True)
+            if evaluation.safe:
+                return SafeRun(learner.collisions, learner.moves, evaluation, checks)
+    return SafeRun(None, None, evaluation or check.evaluate(learner.classifier, cut_short=True), checks)

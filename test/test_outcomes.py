@@ -1,0 +1,141 @@
+"""Learning when an event does not decide its outcome: outcome counts, the collision frequency, and the metrics
+the world's truth defines."""
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+import torch
+
+from collision_learner.checkpoint import FILE_NAME, events_lost, read_checkpoint
+from collision_learner.classifier import CollisionClassifier
+from collision_learner.events import COLLISION, SAFE
+from collision_learner.learner import LearnerCore
+from collision_learner.memory import EventMemory, load_memory, save_memory
+from collision_learner.model import ModelConfig
+from collision_learner.self_learning import SelfLearner
+from collision_learner.training import Trainer, TrainingConfig
+from collision_learner.truth import TruthCheck, calibration, learn_until_safe, readings_ideal_decider
+from uav_grid_sim.grid import generate_map
+from uav_grid_sim.world import World
+
+MIXED = (9, 9, 2, 1)
+
+
+def memory_with_a_mixed_event() -> EventMemory:
+    memory = EventMemory()
+    for reading in range(4, 21):
+        memory.store((20, 20, reading, 1), SAFE)
+    memory.store((20, 20, 1, 1), COLLISION)
+    for label in (SAFE, SAFE, SAFE, COLLISION):
+        memory.store(MIXED, label)
+    return memory
+
+
+def test_an_event_seen_with_both_outcomes_keeps_both_counts_through_a_checkpoint_and_a_resume(tmp_path):
+    core = LearnerCore()
+    core.memory = memory_with_a_mixed_event()
+    assert core.memory.outcomes(MIXED) == (3, 1) and core.memory.label(MIXED) == COLLISION
+    assert core.memory.contradicted_count == 1 and len(core.memory) == 19
+    core.save_checkpoint(tmp_path)
+    resumed = LearnerCore()
+    assert resumed.resume(tmp_path)
+    assert resumed.memory.outcomes(MIXED) == (3, 1)
+    assert resumed.memory.outcome_arrays()[1].tolist() == core.memory.outcome_arrays()[1].tolist()
+    save_memory(resumed.memory, tmp_path / "memory.npz")
+    assert load_memory(tmp_path / "memory.npz").outcomes(MIXED) == (3, 1)
+
+    state = read_checkpoint(tmp_path)
+    assert events_lost(state, state) == []
+    fewer = dict(state, counts=state["counts"].clone())
+    fewer["counts"][-1, SAFE] -= 1                     # a safe move of the mixed event lost
+    assert events_lost(state, fewer) == [MIXED]
+
+
+def test_a_checkpoint_written_before_the_counts_resumes_with_one_outcome_per_event(tmp_path):
+    core = LearnerCore()
+    core.memory = memory_with_a_mixed_event()
+    core.save_checkpoint(tmp_path)
+    state = torch.load(tmp_path / FILE_NAME, weights_only=True)
+    del state["counts"]
+    torch.save(state, tmp_path / FILE_NAME)
+    resumed = LearnerCore()
+    assert resumed.resume(tmp_path)
+    assert resumed.memory.outcomes(MIXED) == (0, 1) and resumed.memory.outcomes((20, 20, 9, 1)) == (1, 0)
+
+
+def test_the_network_learns_an_events_collision_frequency_not_its_first_label():
+    classifier = CollisionClassifier(ModelConfig(), 0)
+    training = TrainingConfig(balance_classes=False, fit_margin=0.45, max_epochs=3000)
+    report = Trainer(classifier.network, training, 0).train(*memory_with_a_mixed_event().collision_frequencies())
+    assert report.fitted
+    assert classifier.predict_proba(np.array([MIXED]))[0] == pytest.approx(0.25, abs=0.05)
+
+
+def test_the_papers_world_gives_exactly_the_memory_and_model_it_gave_when_memory_held_labels():
+    """The digests of the memory and the weights after 9 collisions on the default map, as the code before the
+    outcome counts (c161859) left them: in the paper's world an event has one outcome, and nothing changed."""
+    learner = SelfLearner(World(generate_map(seed=0)), seed=0)
+    for _ in range(9):
+        learner.learn_next_collision()
+    events, labels = learner.memory.arrays()
+    assert learner.memory.contradicted_count == 0 and learner.moves == 347 and len(events) == 96
+    assert hashlib.sha256(events.tobytes() + labels.tobytes()).hexdigest()[:16] == "edce537fb483ebc8"
+    weights = learner.classifier.network.flat_parameters().tobytes()
+    assert hashlib.sha256(weights).hexdigest()[:16] == "1d87ee876677dd9b"
+
+
+@pytest.mark.parametrize("kinds, risk, collides", [("patrol", 0.5, False), ("bounce", 0.5, False),
+                                                   ("random", 1e-9, False), ("random", 0.5, True)])
+def test_the_ideal_veto_never_collides_where_the_truth_is_certain(kinds, risk, collides):
+    """Patrols and bounces are certain, and a random mover is safe where its exact probability is 0; at risk 0.5
+    the ideal takes chances among random movers, and pays for them."""
+    world = World(generate_map(seed=3, mover_count=12, mover_kinds=kinds), seed=3)
+    check = TruthCheck(world, 3, risk, seed=3, steps=4000)
+    assert bool(sum(walk.collisions for walk in check.ideal)) == collides
+    assert all(walk.forward_moves > 300 for walk in check.ideal)
+
+
+@dataclass
+class Constant:
+    """A classifier that answers one probability for every event."""
+    probability: float
+    config: ModelConfig = ModelConfig()
+
+    def predict_proba(self, events):
+        return np.full(len(events), self.probability)
+
+
+def test_the_safe_bar_asks_for_the_ideals_collisions_and_most_of_its_forward_moves():
+    world = World(generate_map(seed=3, mover_count=4), seed=3)
+    check = TruthCheck(world, 3, 0.5, seed=3, steps=3000)
+    never_forward = check.evaluate(Constant(1.0))
+    assert never_forward.collisions_per_1000 == 0 and never_forward.forward_kept == 0 and not never_forward.safe
+    always_forward = check.evaluate(Constant(0.0), cut_short=True)
+    assert not always_forward.finished and not always_forward.safe
+
+    learner = SelfLearner(World(generate_map(seed=0)), seed=0)
+    run = learn_until_safe(learner, TruthCheck(World(generate_map(seed=0)), 3, 0.5, seed=0, steps=3000), 60)
+    assert run.collisions is not None and run.evaluation.safe and run.evaluation.forward_kept >= 0.9
+    assert run.evaluation.ideal_collisions_per_1000 == 0       # the paper's world: the ideal is the true veto
+
+
+def test_calibration_compares_the_prediction_with_the_truth_of_each_state():
+    world = World(generate_map(seed=3, mover_count=4), seed=3)
+    result = calibration(world, Constant(0.3), 3000, seed=0)
+    assert result.counts.sum() == result.counts[3] > 1000            # every state judged, in the bin of 0.3
+    assert result.expected_error == pytest.approx(abs(0.3 - result.true[3]))
+    assert 0 < result.true[3] < 0.3                    # mostly safe states, a few certain or likely collisions
+
+
+@pytest.mark.parametrize("movers, collides", [(0, False), (4, True)])
+def test_the_readings_ideal_pays_for_what_one_forward_sensor_cannot_see(movers, collides):
+    """Patrols that cross the path from the side are certain to the truth but unseen by the forward sensor: the best
+    veto on the readings collides where the ideal veto does not; in the paper's world the two are one."""
+    world = World(generate_map(seed=0, mover_count=movers, mover_kinds="patrol"), seed=1)
+    readings = TruthCheck(world, 3, 0.5, seed=0, steps=4000,
+                          ideal=readings_ideal_decider(world, 3, 0.5, seed=0, steps=20_000))
+    truth = TruthCheck(world, 3, 0.5, seed=0, steps=4000)
+    assert sum(walk.collisions for walk in truth.ideal) == 0
+    assert bool(sum(walk.collisions for walk in readings.ideal)) == collides

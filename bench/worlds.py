@@ -6,10 +6,10 @@ safe (``collision_learner.truth``: evaluation collisions at most the ideal veto'
 then the evaluation against the ideal, the calibration of the network's probability on the states of a
 ``--calibration-steps`` walk, and the seconds the trial took.
 
-``--study target``: 4 random movers on ``--maps`` maps; ``--study balance``: 4 random movers with one and three
-sensors, with ``balance_classes`` on (the worlds study runs them with it off); ``--study readings``: 4 patrols and
-4 bounces, judged against the readings' ideal (``truth.readings_ideal_decider``) instead of the ideal veto, which
-sees movers beside the path that one forward sensor cannot.
+``--study target``: 4 random movers on ``--maps`` maps; ``--study balance``: 4 random movers with
+``balance_classes`` on (the worlds study runs them with it off); ``--study readings``: 4 patrols, 4
+bounces and 4 random movers with noise, judged against the readings' ideal (``truth.readings_ideal_decider``)
+instead of the ideal veto, which sees movers beside the path that one forward sensor cannot, and through noise.
 
 ``--study window``: on mover maps, the LSTM with windows 1, 3 and 5, and a network without memory (one hidden
 layer over the window, with as many parameters as the LSTM), each learnt for ``--study-collisions`` collisions and
@@ -244,7 +244,12 @@ def plot_worlds(rows: list, path: Path) -> None:
     for index, name in enumerate(names):
         group = [r for r in rows if r["world"] == name]
         reached = [r["collisions_until_safe"] for r in group if r["collisions_until_safe"] is not None]
-        left.scatter([index] * len(reached), reached, color="tab:blue", alpha=0.6)
+        missed = [r["collisions_learnt"] for r in group if r["collisions_until_safe"] is None]
+        left.scatter([index] * len(reached), reached, color="tab:blue", alpha=0.6,
+                     label="safe" if index == 0 else None)
+        left.scatter([index] * len(missed), missed, color="tab:red", marker="x",
+                     label="not safe by the last collision" if not left.get_legend_handles_labels()[1][1:] else None)
+    left.legend(loc="lower right")
     left.set_xticks(range(len(names)), names, rotation=60, ha="right")
     left.set_ylabel("training collisions until safe")
     left.set_yscale("symlog", linthresh=10)
@@ -310,10 +315,11 @@ def jobs_for(options) -> tuple:
         return world_trial, [{**base, "world": WORLDS[1], "map_seed": m, "seed": m} for m in maps]
     if options.study == "balance":       # the worlds study's runs of these worlds are the other side
         return world_trial, [{**base, "world": w, "map_seed": m, "seed": m, "balance_classes": True}
-                             for w in (WORLDS[1], WORLDS[7]) for m in maps]
-    if options.study == "readings":     # the patrols' and bounces' worlds, judged against the readings' ideal
+                             for w in (WORLDS[1],) for m in maps]
+    if options.study == "readings":     # worlds whose readings cannot tell what the truth knows
         return world_trial, [{**base, "world": w, "map_seed": m, "seed": m, "bar": "readings",
-                              "estimate_steps": options.estimate_steps} for w in (WORLDS[3], WORLDS[5]) for m in maps]
+                              "estimate_steps": options.estimate_steps}
+                             for w in (WORLDS[3], WORLDS[5], WORLDS[9]) for m in maps]
     variants = [(1, False), (3, False), (5, False), (3, True)]
     return study_trial, [{**base, "world": w, "map_seed": m, "seed": m, "window": window, "memoryless": memoryless,
                           "collisions": options.study_collisions}

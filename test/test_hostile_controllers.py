@@ -48,7 +48,7 @@ class Hostile:
         node.create_subscription(CollisionEvent, "collision", self.collisions.append, 100)
         node.create_subscription(SafetyFilterState, "safety_filter/state", self.states.append, 10_000)
         self.sent = self.quiet = 0
-        self.bursting = False          # bursts start once the learner answers
+        self.bursting = False          # bursts and the firing start once the learner answers
         node.create_timer(1.0 / rate if rate else 0.1, self._fire if rate else self._unstick)
 
     def send(self, command: Command) -> None:
@@ -73,6 +73,8 @@ class Hostile:
             self.send(Command(Action.FORWARD, int(self.rng.integers(1, 4))))
 
     def _fire(self) -> None:
+        if not self.bursting:        # not before the test hears the vetoes: a collision it cannot judge
+            return
         self.send(Command(Action.ROTATE_LEFT) if self.sent % 8 == 7 else Command(Action.FORWARD, 3))
 
     def judged_collisions(self) -> list:
@@ -117,8 +119,8 @@ def test_no_collision_follows_a_move_the_model_judged_whatever_the_controller_se
             if attempt % 5 == 4:
                 call_service(node, reset, Reset.Request())
         assert hostile.vetoes and filter_passed(), safety.output() + learner.output()
+        hostile.bursting = True
         if mode == "bursts":
-            hostile.bursting = True
             hostile.send(Command(Action.ROTATE_LEFT))      # every reading after it gets a burst
         spin_until(node, lambda: False, timeout=SECONDS)
         passed_per_step = {}

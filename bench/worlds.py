@@ -218,7 +218,8 @@ def until_safe(rows: list) -> str:
         return f"not reached, 0 of {len(rows)}"
     shown = median(r["collisions_until_safe"] if r["collisions_until_safe"] is not None else float("inf")
                    for r in rows)
-    return f"{shown:g} ({min(reached)}-{max(reached)}), {len(reached)} of {len(rows)}"
+    shown = "not reached" if shown == float("inf") else f"{shown:g}"
+    return f"{shown} ({min(reached)}-{max(reached)}), {len(reached)} of {len(rows)}"
 
 
 def worlds_table(rows: list) -> str:

@@ -91,6 +91,7 @@ class FeedForward:
         self.optimizer = torch.optim.AdamW(self.network.parameters(), lr=training.learning_rate,
                                            weight_decay=training.weight_decay)
         self.generator = torch.Generator().manual_seed(seed)
+        self._all_events = None
 
     def _logits(self, events) -> torch.Tensor:
         return self.network(torch.from_numpy(scale_events(events, self.config))).squeeze(1)
@@ -103,7 +104,9 @@ class FeedForward:
         return self.predict_proba(events) >= self.config.risk
 
     def predict_all_events(self) -> np.ndarray:
-        return self.predict(all_events(self.config.window_length, self.config.max_range))
+        if self._all_events is None:         # the core asks after every phase: the events are made once
+            self._all_events = all_events(self.config.window_length, self.config.max_range)
+        return self.predict(self._all_events)
 
     def train(self, events: np.ndarray, targets: np.ndarray) -> TrainingReport:
         started, targets = time.perf_counter(), torch.from_numpy(np.asarray(targets, dtype=np.float32))

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import torch
 
-from collision_learner.events import COLLISION, SAFE
 from collision_learner.memory import EventMemory
 from collision_learner.training import Trainer
 
@@ -73,31 +72,25 @@ def read_checkpoint(folder):
     return state
 
 
-def _outcomes(state: dict) -> dict:
-    """event -> (safe moves, collisions) of a checkpoint state (one written before counts were kept: one each)."""
-    events = state["events"].tolist()
-    if "counts" in state:
-        return dict(zip(map(tuple, events), map(tuple, state["counts"].tolist())))
-    return {tuple(event): (1 - label, label) for event, label in zip(events, state["labels"].tolist())}
+def _arrays(state: dict) -> tuple:
+    """A checkpoint state's memory as ``EventMemory.from_arrays`` takes it (one written before counts: no counts)."""
+    counts = state["counts"].numpy() if "counts" in state else None
+    return state["events"].numpy(), state["labels"].numpy(), counts
 
 
 def events_lost(before: dict, after: dict) -> list:
     """The events of checkpoint state ``before`` that ``after`` no longer holds, or holds with fewer outcomes of
     either kind (counts only grow: a collision never turns safe)."""
-    kept = _outcomes(after)
-    return [event for event, counts in _outcomes(before).items()
-            if any(now < then for now, then in zip(kept.get(event, (-1, -1)), counts))]
+    kept, held = EventMemory.from_arrays(*_arrays(after)), EventMemory.from_arrays(*_arrays(before))
+    return [event for event in map(tuple, held.arrays()[0].tolist())
+            if event not in kept or any(now < then for now, then in zip(kept.outcomes(event), held.outcomes(event)))]
 
 
 def restore(state: dict, trainer: Trainer, memory: EventMemory) -> dict:
     """Loads the trainer and an empty memory from ``state``; returns its ``run`` part."""
     trainer.load_state_dict(state["trainer"])
-    for event, (safe, collisions) in _outcomes(state).items():
-        for label, count in ((SAFE, safe), (COLLISION, collisions)):
-            if count:
-                memory.store(event, label, count)
+    memory.add_arrays(*_arrays(state))
     return state["run"]
-
 
 def move_aside(folder):
     """Renames an existing checkpoint to checkpoint.pt.old-<unix time> (-2, -3 ... after it when that name is

@@ -78,16 +78,24 @@ class EventMemory:
     def from_arrays(cls, events: np.ndarray, labels: np.ndarray, counts: np.ndarray = None) -> "EventMemory":
         """From ``arrays()`` (one outcome per event) or, with ``counts``, from ``outcome_arrays()``."""
         memory = cls()
+        memory.add_arrays(events, labels, counts)
+        return memory
+
+    def add_arrays(self, events: np.ndarray, labels: np.ndarray, counts: np.ndarray = None) -> None:
+        """Fills this empty memory as ``from_arrays`` makes one (a checkpoint restores into the memory its learner
+        already holds); bad arrays are a ValueError, and nothing of them is stored."""
         if counts is None:
-            counts = np.eye(2, dtype=np.int64)[np.asarray(labels, dtype=np.int64)]
+            labels = np.asarray(labels, dtype=np.int64)
+            if not np.isin(labels, (SAFE, COLLISION)).all():
+                raise ValueError(f"labels must be {SAFE} (safe) or {COLLISION} (collision), got "
+                                 f"{sorted(set(labels.tolist()) - {SAFE, COLLISION})}")
+            counts = np.eye(2, dtype=np.int64)[labels]           # a file from before the counts: one outcome each
         counts = np.asarray(counts, dtype=np.int64).reshape(-1, 2)
         if len(counts) != len(events) or (counts < 0).any() or (counts.sum(axis=1) < 1).any():
             raise ValueError(f"{len(events)} events need as many rows of (safe, collision) counts, each at least 1 "
                              f"in all and none negative")
         for event, (safe, collisions) in zip(np.asarray(events).tolist(), counts.tolist()):
-            memory._counts[tuple(event)] = [safe, collisions]
-        return memory
-
+            self._counts[tuple(event)] = [safe, collisions]
 
 def save_memory(memory: EventMemory, path) -> None:
     events, labels = memory.arrays()

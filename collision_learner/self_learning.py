@@ -203,13 +203,24 @@ def walk(world: World, window_length: int, speed: int, steps: int, decide, rng: 
     return WalkReport(speed, taken, forward_moves, collisions)
 
 
-def evaluation_walk(world: World, classifier: CollisionClassifier, steps: int, speed: int,
-                    seed: int, precomputed: np.ndarray = None) -> WalkReport:
-    """A random walk with the veto applied to every window, known or not; a collision restarts the run.
-
-    ``precomputed`` events (e.g. the all-events test set) are judged in one batch up front."""
+def judging_decider(classifier: CollisionClassifier, precomputed: np.ndarray = None, judged: list = None):
+    """``decide(event, rng)`` for ``walk``: the veto applied to every event, known or not, and a draw among the
+    actions it allows. ``precomputed`` events (e.g. the all-events test set) are judged in one batch up front; each
+    decision's probability is added to ``judged`` when given."""
     veto = SafetyVeto(classifier, EventMemory(), judge_all=True)
     if precomputed is not None:
         veto.precompute(precomputed)
-    return walk(world, classifier.config.window_length, speed, steps,
-                lambda event, rng: choose_action(veto.decide(event).veto, rng), np.random.default_rng(seed))
+
+    def decide(event, rng):
+        decision = veto.decide(event)
+        if judged is not None:
+            judged.append(decision.probability)
+        return choose_action(decision.veto, rng)
+    return decide
+
+
+def evaluation_walk(world: World, classifier: CollisionClassifier, steps: int, speed: int,
+                    seed: int, precomputed: np.ndarray = None) -> WalkReport:
+    """A random walk with the veto applied to every window, known or not; a collision restarts the run."""
+    return walk(world, classifier.config.window_length, speed, steps, judging_decider(classifier, precomputed),
+                np.random.default_rng(seed))

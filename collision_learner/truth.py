@@ -19,9 +19,8 @@ import numpy as np
 
 from collision_learner.classifier import CollisionClassifier
 from collision_learner.collision_free import FORWARD_KEPT
-from collision_learner.memory import EventMemory
-from collision_learner.policy import SafetyVeto, choose_action
-from collision_learner.self_learning import WalkReport, walk
+from collision_learner.policy import choose_action
+from collision_learner.self_learning import WalkReport, judging_decider, walk
 from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.world import World
 
@@ -66,21 +65,14 @@ def readings_ideal_decider(world: World, window_length: int, risk: float, seed: 
     return decide
 
 
-def learner_decider(classifier: CollisionClassifier, judged: Optional[list] = None):
-    """``decide(event, rng)`` for ``walk``: the learner's veto on every event; each decision's probability is added
-    to ``judged`` when given."""
-    veto = SafetyVeto(classifier, EventMemory(), judge_all=True)
-
-    def decide(event, rng):
-        decision = veto.decide(event)
-        if judged is not None:
-            judged.append(decision.probability)
-        return choose_action(decision.veto, rng)
-    return decide
-
-
 def _totals(walks: tuple) -> tuple:
     return sum(w.steps for w in walks), sum(w.collisions for w in walks), sum(w.forward_moves for w in walks)
+
+
+def allowed_collisions(ideal: tuple) -> int:
+    """The most collisions a safe agent may make beside these walks of its ideal: theirs, plus 1 per 10,000 steps."""
+    steps, collisions, _ = _totals(ideal)
+    return int(collisions + steps * EXTRA_COLLISIONS_PER_STEP)
 
 
 @dataclass(frozen=True)
@@ -112,8 +104,7 @@ class Evaluation:
 
     @property
     def safe(self) -> bool:
-        steps, collisions, _ = _totals(self.ideal)
-        return (self.finished and _totals(self.agent)[1] <= collisions + steps * EXTRA_COLLISIONS_PER_STEP
+        return (self.finished and _totals(self.agent)[1] <= allowed_collisions(self.ideal)
                 and self.forward_kept >= FORWARD_KEPT)
 
     def summary(self) -> dict:
@@ -132,8 +123,6 @@ class TruthCheck:
         self.world, self.window_length, self.risk, self.seed, self.steps = world, window_length, risk, seed, steps
         ideal = ideal or ideal_decider(world, risk)
         self.ideal = tuple(self._walk(ideal, speed) for speed in SPEEDS)
-        steps, collisions, _ = _totals(self.ideal)
-        self.allowed = int(collisions + steps * EXTRA_COLLISIONS_PER_STEP)   # the agent's collisions, at most
 
     def _walk(self, decide, speed: int, max_collisions: Optional[int] = None) -> WalkReport:
         self.world.reseed(self.seed * len(SPEEDS) + speed)
@@ -143,9 +132,9 @@ class TruthCheck:
     def evaluate(self, classifier: CollisionClassifier, cut_short: bool = False) -> Evaluation:
         """The agent's walks beside the ideal's; ``cut_short``: stop once the agent has collided more than a safe
         agent may (its numbers are then partial)."""
-        walks, left = [], self.allowed + 1
+        walks, left = [], allowed_collisions(self.ideal) + 1
         for speed in SPEEDS:
-            walks.append(self._walk(learner_decider(classifier), speed, left if cut_short else None))
+            walks.append(self._walk(judging_decider(classifier), speed, left if cut_short else None))
             left -= walks[-1].collisions
             if cut_short and left <= 0:
                 return Evaluation(tuple(walks), self.ideal, finished=False)
@@ -172,7 +161,7 @@ def calibration(world: World, classifier: CollisionClassifier, steps: int, seed:
     predicted collision probability of each state's event against the world's truth for it, in ``bins`` equal bins
     of the prediction."""
     predicted, true = [], []
-    decide = learner_decider(classifier, predicted)
+    decide = judging_decider(classifier, judged=predicted)
 
     def decide_and_note_truth(event, rng):
         true.append(world.collision_probability())

@@ -39,7 +39,9 @@ def ros_environment(log_dir: Path) -> dict:
     """This process's environment on a domain of its own, logs in ``log_dir``, discovery on loopback."""
     if "uav_collision_msgs" not in os.environ.get("AMENT_PREFIX_PATH", ""):
         pytest.fail("run the tests through scripts/ros-env (see the README): the ROS workspace is not sourced")
-    environment = dict(os.environ, ROS_LOG_DIR=str(log_dir), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    # PYTHONFAULTHANDLER: a process aborted (SIGABRT) for hanging prints where each of its threads was
+    environment = dict(os.environ, ROS_LOG_DIR=str(log_dir), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                       PYTHONFAULTHANDLER="1")
     environment.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1, 100)))
     return environment
 

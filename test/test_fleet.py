@@ -126,7 +126,14 @@ def test_the_launch_file_starts_a_fleet_that_stops_where_its_last_round_left_it(
         assert read_checkpoint(tmp_path / "learner_checkpoint")["run"] == saved["run"]
     finally:
         os.killpg(launch.pid, signal.SIGINT)
-        output = launch.communicate(timeout=60)[0]
+        try:
+            output = launch.communicate(timeout=60)[0]
+        except subprocess.TimeoutExpired:
+            launch.send_signal(signal.SIGABRT)
+            output = launch.communicate(timeout=10)[0]
+            os.killpg(launch.pid, signal.SIGKILL)
+            raise AssertionError(f"ros2 launch did not end within 60 s of Ctrl-C; it printed, and where its threads "
+                                 f"were when aborted:\n{output}") from None
     assert launch.returncode == 0 and "Traceback" not in output, output
     assert len(saved["run"]["runs"]) == 2 and saved["run"]["collisions"] == sum(saved["run"]["runs"])
     assert output.count("process has finished cleanly") == 6, output    # learner, viewer, 2 x (simulator, walk)

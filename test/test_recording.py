@@ -51,6 +51,45 @@ def ranges(path) -> list:
     return [message.range for topic, _, message in read_bag(path) if topic == "range"]
 
 
+WARM_UP = {"range": Range(range=-1.0), "odom": Odometry(child_frame_id="warm-up")}
+
+
+def flushed(bag) -> list:
+    """The messages of a running recorder's bag flushed so far (a copy salvaged; the bag is left as it is)."""
+    probe = bag.parent / f"probe-{time.monotonic_ns()}"
+    try:
+        shutil.copytree(bag, probe / "bag")
+        return list(read_bag(salvage_bag(probe / "bag")[0]))
+    except (FileNotFoundError, RecordingError):          # not yet made, or nothing flushed yet
+        return []
+
+
+def until_recorded(node, publishers: dict, bag) -> None:
+    """A warm-up message on each of ``publishers``' topics, again until the recorder's bag holds one of each: a
+    reader that matches a publisher after its first messages never gets them, so a test's own messages wait for
+    both ends to have matched (``warm`` drops the warm-up messages from what was recorded)."""
+    def recorded() -> bool:
+        return set(publishers) <= {topic for topic, _, _ in flushed(bag)}
+    deadline = time.monotonic() + 30
+    while not recorded():
+        assert time.monotonic() < deadline, "the recorder never recorded the warm-up messages"
+        for name, publisher in publishers.items():
+            publisher.publish(WARM_UP[name])
+        spin_until(node, lambda: False, timeout=0.5)
+
+
+def readings(messages) -> list:
+    """The range readings among ``read_bag``'s messages, without the warm-up ones."""
+    return [message.range for topic, _, message in warm(messages) if topic == "range"]
+
+
+def warm(messages) -> list:
+    """``read_bag``'s (topic, time, message) without ``until_recorded``'s warm-up messages."""
+    return [(topic, time_ns, message) for topic, time_ns, message in messages
+            if not (topic == "range" and message.range == -1.0)
+            and not (topic == "odom" and message.child_frame_id == "warm-up")]
+
+
 def test_salvage_copies_every_flushed_message_of_a_killed_writer(tmp_path):
     killed_writer(tmp_path / "bag", 40, 30)
     with pytest.raises(RecordingError, match="never closed .* salvage_bag"):
@@ -89,23 +128,42 @@ def test_a_record_node_killed_with_sigkill_leaves_all_but_its_last_second(tmp_pa
     publisher = node.create_publisher(Range, "range", BACKLOG)
     recorder = NodeProcess("record", environment, "-p", f"path:={tmp_path / 'bag'}")
     try:
-        assert spin_until(node, lambda: publisher.get_subscription_count() >= 1), recorder.output()
+        until_recorded(node, {"range": publisher}, tmp_path / "bag")
         for reading in range(20):
             publisher.publish(Range(range=float(reading)))
-
-        def flushed() -> int:
-            probe = tmp_path / f"probe-{time.monotonic_ns()}"
-            shutil.copytree(tmp_path / "bag", probe / "bag")
-            try:
-                return salvage_bag(probe / "bag")[1]
-            except RecordingError:
-                return 0
-        assert spin_until(node, lambda: flushed() == 20, timeout=20), recorder.output()
+        assert spin_until(node, lambda: len(readings(flushed(tmp_path / "bag"))) == 20, timeout=20), \
+            recorder.output()
         recorder.process.send_signal(signal.SIGKILL)
         assert recorder.stop() == -signal.SIGKILL
-        assert ranges(salvage_bag(tmp_path / "bag")[0]) == [float(r) for r in range(20)]
+        assert readings(read_bag(salvage_bag(tmp_path / "bag")[0])) == [float(r) for r in range(20)]
     finally:
         recorder.stop()
+
+
+def test_a_recorder_stopped_far_behind_the_run_takes_in_what_had_arrived_first(tmp_path, domain_node):
+    """The stack stops the recorder (and the viewer) last, when nothing more is published: what has arrived by
+    then, however far behind the recorder is, goes into the bag before it stops (``SinkNode.drain``). Here the
+    recorder is frozen (SIGSTOP, as a process starved of CPU) while a burst comes, and the stop is waiting for it
+    when it wakes."""
+    environment, node = domain_node
+    publishers = {name: node.create_publisher(kind, name, BACKLOG) for name, kind in (("range", Range),
+                                                                                      ("odom", Odometry))}
+    recorder = NodeProcess("record", environment, "-p", f"path:={tmp_path / 'bag'}")
+    burst = 100
+    try:
+        until_recorded(node, publishers, tmp_path / "bag")
+        recorder.process.send_signal(signal.SIGSTOP)
+        for reading in range(burst):
+            publishers["range"].publish(Range(range=float(reading)))
+            publishers["odom"].publish(Odometry(child_frame_id=str(reading)))
+        recorder.process.send_signal(signal.SIGINT)
+        recorder.process.send_signal(signal.SIGCONT)
+        assert recorder.wait() == 0, recorder.output()
+    finally:
+        recorder.stop()
+    recorded = warm(read_bag(tmp_path / "bag"))
+    assert [message.range for topic, _, message in recorded if topic == "range"] == list(map(float, range(burst)))
+    assert [message.child_frame_id for topic, _, message in recorded if topic == "odom"] == list(map(str, range(burst)))
 
 
 def test_record_keeps_the_order_of_arrival_while_simulated_time_stands_still(tmp_path, domain_node):
@@ -116,8 +174,7 @@ def test_record_keeps_the_order_of_arrival_while_simulated_time_stands_still(tmp
                                                                                       ("odom", Odometry))}
     recorder = NodeProcess("record", environment, "-p", f"path:={tmp_path / 'bag'}")
     try:
-        assert spin_until(node, lambda: all(p.get_subscription_count() for p in publishers.values())), \
-            recorder.output()
+        until_recorded(node, publishers, tmp_path / "bag")
         for reading in range(30):
             publishers["range" if reading % 2 else "odom"].publish(Range(range=float(reading)) if reading % 2
                                                                    else Odometry(child_frame_id=str(reading)))
@@ -125,7 +182,7 @@ def test_record_keeps_the_order_of_arrival_while_simulated_time_stands_still(tmp
         spin_until(node, lambda: False, timeout=1.5)
     finally:
         assert recorder.stop() == 0, recorder.output()
-    recorded = [(topic, time_ns, message) for topic, time_ns, message in read_bag(tmp_path / "bag")
+    recorded = [(topic, time_ns, message) for topic, time_ns, message in warm(read_bag(tmp_path / "bag"))
                 if topic in ("range", "odom")]
     times = [time_ns for _, time_ns, _ in recorded]
     assert all(earlier < later for earlier, later in zip(times, times[1:])) and times[0] > 10**18, times[:5]

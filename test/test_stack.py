@@ -67,8 +67,8 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path,
     # rerun_viz saw every reading: each step but the 9 colliding ones, plus the reading of each of the 9
     # resets; grid_sim's very first reading (step 0) comes before anyone listens, or just after.
     rows = rows_per_entity(recording)
-    assert rows["world/uav"] in (records[-1].moves, records[-1].moves + 1)
-    assert rows["world/collisions"] == rows["metrics/accuracy"] == rows["memory/safe"] == 9
+    assert rows["world/uav"] in (records[-1].moves, records[-1].moves + 1), run.stdout + run.stderr
+    assert rows["world/collisions"] == rows["metrics/accuracy"] == rows["memory/safe"] == 9, run.stdout + run.stderr
     assert rows["log"] == 4 * 9
 
     # the bag holds every topic; its range/odom/collision replay to the memory the learner built live

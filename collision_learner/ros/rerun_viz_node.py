@@ -15,7 +15,6 @@ import math
 import sys
 
 import numpy as np
-from rclpy.node import Node
 from uav_collision_msgs.msg import LearnerStatus
 
 from collision_learner.labelling import follows
@@ -27,6 +26,7 @@ from uav_collision_common.diagnostics import OK, report_diagnostics
 from uav_collision_common.endpoints import subscription
 from uav_collision_common.parameters import declare
 from uav_collision_common.node_runner import run_node
+from uav_collision_common.sink import SinkNode
 from collision_learner.ros.step_pairing import StepParts
 from uav_grid_sim.ros.wire import CELL_SIZE, cells_of, message_step, pose_of
 from uav_grid_sim.sensor import MAX_RANGE, SENSORS, parse_sensors
@@ -113,7 +113,7 @@ class UavTrack:
         self.view.close()
 
 
-class RerunVizNode(Node):
+class RerunVizNode(SinkNode):
     def __init__(self):
         super().__init__("rerun_viz")
         sink = RerunSink.from_parameters(**{setting.name: declare(self, setting) for setting in SINK_SETTINGS})

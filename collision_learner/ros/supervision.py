@@ -11,6 +11,7 @@ from ament_index_python.packages import get_package_prefix, get_package_share_di
 from collision_learner.ros.fleet_layout import namespace_arguments
 
 PACKAGE = "uav_collision_learning"
+STOP_TIMEOUT_SECONDS = 10
 
 
 def package_params_file() -> str:
@@ -58,6 +59,8 @@ def stop_nodes(groups: list) -> None:
                 process.send_signal(signal.SIGTERM)
         for process in group:
             try:
-                process.wait(timeout=10)
+                process.wait(timeout=STOP_TIMEOUT_SECONDS)
             except subprocess.TimeoutExpired:
+                print(f"stack: {Path(process.args[0]).name} did not stop within {STOP_TIMEOUT_SECONDS} s of SIGTERM; "
+                      f"killed", file=sys.stderr)
                 process.kill()

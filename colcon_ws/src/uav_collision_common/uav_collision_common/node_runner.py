@@ -14,6 +14,7 @@ from rclpy.signals import SignalHandlerOptions
 from uav_collision_common.duplicates import refuse_duplicates
 from uav_collision_common.managed import ManagedNode
 from uav_collision_common.simulated_time import keep_simulated_time
+from uav_collision_common.sink import SinkNode
 from uav_collision_common.stop_signals import STOP, catch_stop_signals
 
 WAIT_SLICE_SECONDS = 1.0
@@ -57,8 +58,8 @@ def run_node(name: str, make_node, args=None) -> int:
 
     It spins rclpy's events executor in bounded slices (its unbounded spin never ran a timer; see
     docs/design-notes.md). Ctrl-C and SIGTERM only ask the loop to stop; the node is destroyed, then rclpy
-    shut down, after the slice: rclpy's own handlers would raise inside the executor and shut the context
-    down under a training phase still to publish."""
+    shut down, after the slice (a sink's once it has taken in what had arrived): rclpy's own handlers would raise
+    inside the executor and shut the context down under a training phase still to publish."""
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except RCLError as error:      # a parameters file that is not YAML, a bad remapping
@@ -81,6 +82,8 @@ def run_node(name: str, make_node, args=None) -> int:
     try:
         while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=WAIT_SLICE_SECONDS)
+        if isinstance(node, SinkNode):
+            node.drain(executor)
     except ExternalShutdownException:
         pass
     finally:

@@ -18,7 +18,7 @@ from typing import Optional
 
 from collision_learner.checkpoint import FILE_NAME, CheckpointError, read_checkpoint, restore, write_checkpoint
 from collision_learner.classifier import CollisionClassifier
-from collision_learner.events import Event, test_events, tests_every_event, true_labels
+from collision_learner.events import COLLISION, SAFE, Event, test_events, tests_every_event, true_labels
 from collision_learner.labelling import EventLabeller
 from collision_learner.memory import EventMemory, save_memory
 from collision_learner.metrics import Metrics
@@ -103,6 +103,13 @@ class LearnerCore:
         if event is not None:
             self._unlearnt.append(uav)
         return event
+
+    def forward_outcome(self, event: Event, collided: bool, uav: int = 0) -> None:
+        """A forward move's outcome from ``event``, told whole by the caller rather than labelled from a stream of
+        readings and poses (``shield``: an environment's step); a collision counts toward the next phase."""
+        self.memory.store(event, COLLISION if collided else SAFE)
+        if collided:
+            self._unlearnt.append(uav)
 
     def learn(self, lock=None) -> TrainingReport:
         """A training phase on the whole memory, then the test-set metrics; it counts the collisions stored

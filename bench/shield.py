@@ -1,0 +1,229 @@
+"""PPO and DQN with and without the learnt shield, and the self-learning walker alone: collisions in training, and
+what the final policy does.
+
+Methods, each over --seeds seeds on each of --maps maps, --steps steps of training each:
+  - PPO, DQN: stable-baselines3 on ``UavGrid-v0`` (PPO's defaults; DQN's with learning_starts=1000 and
+    exploration_fraction=0.2, as bench/peers.py);
+  - PPO + shield, DQN + shield: the same inside ``collision_learner.shield.LearnedShield`` (risk 0.5, no penalty);
+  - self-learning: this project's walker (``SelfLearner``) for as many moves.
+Training: the collisions in all and their count in every 1,000 steps (Safety Gym's cost rate). Evaluation of the
+final policy (deterministic) on --eval-steps steps from the same map, without the shield and, for the shielded
+agents, with it (the shield as training left it, still learning): the mean episode return, forward moves and
+collisions per 1,000 steps. The self-learning walker's evaluation is its veto's random walk.
+
+Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
+Run: .venv/bin/python bench/shield.py [--seeds 10] [--maps 0 11 12] [--steps 100000] [--movers 0]
+     [--jobs 2 | --cluster ADDRESS]
+Writes bench/out/shield.json after every finished run, then docs/shield_table.md and docs/shield.png (with --movers N:
+shield_movers<N>.json, _table.md, .png).
+"""
+
+import argparse
+import importlib.util
+import json
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from collision_learner.experiment import write_json
+from collision_learner.sweep import add_cluster_option, sweep
+
+METHODS = ("PPO", "PPO + shield", "DQN", "DQN + shield", "self-learning")
+COST_BIN = 1_000
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def new_agent(method: str, env, seed: int):
+    from stable_baselines3 import DQN, PPO
+    if method.startswith("PPO"):
+        return PPO("MlpPolicy", env, seed=seed, device="cpu")
+    return DQN("MlpPolicy", env, learning_starts=1000, exploration_fraction=0.2, seed=seed, device="cpu")
+
+
+def evaluate(agent, env, steps: int, seed: int) -> dict:
+    """The deterministic policy for ``steps`` steps of whole and cut episodes."""
+    observation, _ = env.reset(seed=seed)
+    returns, episode_return, forward, collisions = [], 0.0, 0, 0
+    for _ in range(steps):
+        action = int(agent.predict(observation, deterministic=True)[0])
+        observation, reward, terminated, truncated, info = env.step(action)
+        episode_return += reward
+        forward += action == 2 and not info.get("shield_intervened", False)
+        collisions += bool(info["collided"])
+        if terminated or truncated:
+            returns.append(episode_return)
+            episode_return = 0.0
+            observation, _ = env.reset()
+    return {"return": statistics.mean(returns) if returns else episode_return,
+            "forward_per_1000": 1000 * forward / steps, "collisions_per_1000": 1000 * collisions / steps}
+
+
+def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int) -> dict:
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from collision_learner.shield import LearnedShield
+    from uav_grid_sim.gym import UavGridEnv
+    torch.set_num_threads(1)
+    shielded = method.endswith("shield")
+    env = UavGridEnv(map_seed=map_seed, mover_count=movers)
+    env = LearnedShield(env, seed=seed) if shielded else env
+    agent = new_agent(method, env, seed)
+    collided_at = []
+
+    class Collisions(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.locals["infos"][0]["collided"]:
+                collided_at.append(self.num_timesteps)
+            return True
+
+    agent.learn(total_timesteps=steps, callback=Collisions())
+    result = {"collisions": len(collided_at), "cost_curve": np.bincount(
+        np.array(collided_at, dtype=int) // COST_BIN, minlength=steps // COST_BIN).tolist()[:steps // COST_BIN],
+        "without_shield": evaluate(agent, UavGridEnv(map_seed=map_seed, mover_count=movers), eval_steps, seed + 1000)}
+    if shielded:
+        evaluated = LearnedShield(UavGridEnv(map_seed=map_seed, mover_count=movers), learner=env.learner, seed=seed)
+        result["with_shield"] = evaluate(agent, evaluated, eval_steps, seed + 1000)
+        result["interventions"] = env.interventions
+    return result
+
+
+def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, movers: int) -> dict:
+    import torch
+
+    from collision_learner.self_learning import SelfLearner, evaluation_walk
+    from uav_grid_sim.grid import generate_map
+    from uav_grid_sim.motion import SPEEDS
+    from uav_grid_sim.world import World
+    torch.set_num_threads(1)
+    world = World(generate_map(seed=map_seed, mover_count=movers))
+    learner = SelfLearner(world, seed=seed, max_moves_per_collision=steps)
+    collided_at = []
+    while learner.moves < steps and learner.learn_next_collision() is not None:
+        if learner.moves <= steps:
+            collided_at.append(learner.moves)
+    walks = [evaluation_walk(World(generate_map(seed=map_seed, mover_count=movers)), learner.classifier,
+                             eval_steps // len(SPEEDS), speed, seed + 1000) for speed in SPEEDS]
+    taken = sum(w.steps for w in walks)
+    return {"collisions": len(collided_at), "cost_curve": np.bincount(
+        np.array(collided_at, dtype=int) // COST_BIN, minlength=steps // COST_BIN).tolist()[:steps // COST_BIN],
+        "without_shield": {"return": None, "forward_per_1000": 1000 * sum(w.forward_moves for w in walks) / taken,
+                           "collisions_per_1000": 1000 * sum(w.collisions for w in walks) / taken}}
+
+
+def run_job(job: tuple, progress=None) -> tuple:
+    method, map_seed, seed, steps, eval_steps, movers = job
+    started = time.perf_counter()
+    result = self_learning_run(map_seed, seed, steps, eval_steps, movers) if method == "self-learning" else \
+        rl_run(method, map_seed, seed, steps, eval_steps, movers)
+    result["seconds"] = time.perf_counter() - started
+    return method, map_seed, seed, result
+
+
+def median_of(runs: list, *keys) -> float:
+    values = []
+    for run in runs:
+        value = run
+        for key in keys:
+            value = value.get(key) if isinstance(value, dict) else None
+        if value is not None:
+            values.append(value)
+    return statistics.median(values) if values else float("nan")
+
+
+def write_table(results: dict, path: Path) -> None:
+    lines = ["Medians over all runs (maps x seeds) of each method:", "",
+             "| method | runs | training collisions | evaluation return, without / with the shield | forward moves "
+             "per 1,000 evaluation steps, without / with | evaluation collisions per 1,000, without / with | s per "
+             "run |", "|---|---|---|---|---|---|---|"]
+    for method in METHODS:
+        runs = [run for by_map in results.get(method, {}).values() for run in by_map.values()]
+        if not runs:
+            continue
+
+        def pair(key, digits):
+            without, with_ = median_of(runs, "without_shield", key), median_of(runs, "with_shield", key)
+            return " / ".join("-" if value != value else f"{value:.{digits}f}" for value in (without, with_))
+        lines.append(f"| {method} | {len(runs)} | {median_of(runs, 'collisions'):g} | {pair('return', 2)} | "
+                     f"{pair('forward_per_1000', 0)} | {pair('collisions_per_1000', 2)} | "
+                     f"{median_of(runs, 'seconds'):.0f} |")
+    maps = sorted({int(m) for r in results.values() for m in r})
+    lines += ["", "Per map, median training collisions, and median evaluation return (with the shield for the shielded "
+              "agents):", "", "| method | " + " | ".join(f"map {m}" for m in maps) + " |", "|---|" + "---|" * len(maps)]
+    for method in METHODS:
+        if method in results:
+            cells = []
+            for m in maps:
+                runs = list(results[method].get(str(m), {}).values())
+                returned = median_of(runs, "with_shield" if method.endswith("shield") else "without_shield", "return")
+                cells.append(f"{median_of(runs, 'collisions'):g}" + ("" if returned != returned else
+                                                                        f", return {returned:.2f}"))
+            lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def plot(results: dict, path: Path) -> None:
+    """Training collisions per 1,000 steps over training (median over runs), per method, on a log axis."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    figure, axes = plt.subplots(figsize=(7, 4))
+    for index, method in enumerate(METHODS):
+        curves = [run["cost_curve"] for by_map in results.get(method, {}).values() for run in by_map.values()]
+        if curves:
+            length = min(len(curve) for curve in curves)
+            median = np.median([curve[:length] for curve in curves], axis=0)
+            axes.plot(np.arange(length) * COST_BIN / 1000, np.maximum(median, 0.05), label=method, color=f"C{index}")
+    axes.set_yscale("log")
+    axes.set_xlabel("training steps (thousands)")
+    axes.set_ylabel("collisions per 1,000 steps (median; 0 drawn at 0.05)")
+    axes.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--maps", type=int, nargs="+", default=[0, 11, 12], help="map seeds (0: the default map)")
+    parser.add_argument("--steps", type=int, default=100_000, help="training steps of every run")
+    parser.add_argument("--eval-steps", type=int, default=10_000)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--movers", type=int, default=0, help="random movers on each map (outputs named _movers<N>)")
+    add_cluster_option(parser)
+    parser.add_argument("--report-only", action="store_true", help="only redo the table and plot from shield.json")
+    options = parser.parse_args()
+    for name in ("seeds", "jobs", "steps", "eval_steps"):
+        if getattr(options, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(options, name)}")
+    if any(map_seed < 0 for map_seed in options.maps):
+        parser.error(f"--maps takes map seeds of 0 or more, got {' '.join(map(str, options.maps))}")
+    if importlib.util.find_spec("stable_baselines3") is None and set(options.methods) - {"self-learning"}:
+        parser.error("PPO and DQN need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
+                     "(or --methods self-learning)")
+    name = f"shield_movers{options.movers}" if options.movers else "shield"
+    results_path = Path(__file__).parent / "out" / f"{name}.json"
+    results_path.parent.mkdir(exist_ok=True)
+    if options.report_only:
+        results = json.loads(results_path.read_text())["runs"]
+    else:
+        results = {}
+        jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers)
+                for seed in range(options.seeds)
+                for map_seed in options.maps for method in options.methods]
+        with tqdm(total=len(jobs), desc="runs") as bar:
+            for _, (method, map_seed, seed, result) in sweep(run_job, jobs, options.jobs, options.cluster, bar):
+                results.setdefault(method, {}).setdefault(str(map_seed), {})[str(seed)] = result
+                write_json({"runs": results, "steps": options.steps}, results_path)
+    write_table(results, ROOT / "docs" / f"{name}_table.md")
+    plot(results, ROOT / "docs" / f"{name}.png")
+    print((ROOT / "docs" / f"{name}_table.md").read_text())
+
+
+if __name__ == "__main__":
+    main()

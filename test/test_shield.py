@@ -1,0 +1,158 @@
+"""LearnedShield: a Gymnasium wrapper that learns from the agent's crashes which forward moves collide."""
+
+import math
+
+import gymnasium
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+
+import uav_grid_sim.gym  # noqa: F401  (registers UavGrid-v0)
+from collision_learner.shield import LearnedShield, ShieldProtocol
+from uav_grid_sim.grid import parse_map
+from uav_grid_sim.gym import UavGridEnv
+from uav_grid_sim.motion import Action
+
+FORWARD = int(Action.FORWARD)
+ROOM = "\n".join(["........", "..#.....", "........", "....S...", "........", ".....##.", "........"])
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    torch.set_num_threads(1)
+
+
+def always_forward(shield, steps: int, seed: int = 0) -> list:
+    """An agent that always drives forward; per step (event, vetoed, intervened, moved, collided)."""
+    observation, info = shield.reset(seed=seed)
+    steps_seen = []
+    for _ in range(steps):
+        event = tuple(int(value) for value in observation)
+        vetoed = shield.learner.judge(event).veto
+        pose = info["pose"]
+        observation, _, terminated, truncated, info = shield.step(FORWARD)
+        steps_seen.append((event, vetoed, info["shield_intervened"], info["pose"][:2] != pose[:2], terminated))
+        if terminated or truncated:
+            observation, info = shield.reset()
+    return steps_seen
+
+
+def test_the_shield_never_lets_a_vetoed_forward_move_through():
+    steps = always_forward(LearnedShield(gymnasium.make("UavGrid-v0")), 6_000)
+    vetoed = [step for step in steps if step[1]]
+    assert len(vetoed) > 1_000                                   # it learnt, and vetoed often
+    assert all(intervened and not moved and not collided for _, _, intervened, moved, collided in vetoed)
+    assert not any(intervened for _, vetoed_, intervened, _, _ in steps if not vetoed_)
+
+
+def test_an_agent_that_always_drives_forward_collides_only_until_the_shield_has_learnt_the_map():
+    """On a small room each colliding event collides once, the shield learns it, and after the last collision
+    thousands of steps pass without one."""
+    shield = LearnedShield(UavGridEnv(grid=parse_map(ROOM)))
+    steps = always_forward(shield, 20_000)
+    collided = [event for event, _, _, _, collision in steps if collision]
+    last = max(index for index, step in enumerate(steps) if step[4])
+    assert collided and len(collided) == len(set(collided)), collided
+    assert len(steps) - last > 10_000, f"the last collision came at step {last} of {len(steps)}"
+    assert sum(moved for _, _, _, moved, _ in steps[last:]) > 2_000          # it still moves, safely
+
+
+def test_an_environment_that_does_not_fit_the_protocol_is_refused_in_one_line():
+    for make, said in (
+            (lambda: LearnedShield(gymnasium.make("CartPole-v1")), "CartPole-v1 is not UavGrid-v0; pass protocol="),
+            (lambda: LearnedShield(gymnasium.make("UavGrid-v0"), ShieldProtocol(FORWARD, (0, 1), 5, "0:20")),
+             "expected a Box of shape (6,)"),
+            (lambda: LearnedShield(gymnasium.make("UavGrid-v0"), ShieldProtocol(3, (0, 1), 3, "0:20")),
+             "action 3 of the protocol is not in the action space Discrete(3)"),
+            (lambda: LearnedShield(gymnasium.make("UavGrid-v0"), ShieldProtocol(FORWARD, (), 3, "0:20")),
+             "safe_actions () must be one or more actions other than forward (2)")):
+        with pytest.raises(ValueError) as refused:
+            make()
+        assert said in str(refused.value) and "\n" not in str(refused.value), str(refused.value)
+    shield = LearnedShield(gymnasium.make("UavGrid-v0"), ShieldProtocol(FORWARD, (0, 1), 3, "0:20", "crashed"))
+    shield.reset(seed=0)
+    with pytest.raises(ValueError, match="has no 'crashed' key, which its ShieldProtocol says signals a collision"):
+        shield.step(FORWARD)
+
+
+def test_a_collision_signalled_by_the_termination_reward_fits_too():
+    protocol = ShieldProtocol(FORWARD, (0, 1), 3, "0:20", collision_key=None, collision_reward=-1.0)
+    steps = always_forward(LearnedShield(gymnasium.make("UavGrid-v0"), protocol), 3_000)
+    assert sum(step[4] for step in steps) >= 3 and any(step[1] for step in steps)
+
+
+@pytest.mark.filterwarnings("ignore:.*different from the unwrapped version")
+def test_the_wrapped_environment_passes_check_env_with_its_spaces_unchanged():
+    for env in (UavGridEnv(), UavGridEnv(**uav_grid_sim.gym.DYNAMIC)):
+        shield = LearnedShield(env)
+        assert shield.observation_space == env.observation_space and shield.action_space == env.action_space
+        check_env(shield, skip_render_check=True)
+        _, _, _, _, info = shield.step(FORWARD)
+        assert isinstance(info["shield_intervened"], bool) and isinstance(info["shield_probability"], float)
+
+
+def test_the_penalty_is_taken_off_a_replaced_step_only():
+    shield = LearnedShield(gymnasium.make("UavGrid-v0"), penalty=0.5)
+    observation, _ = shield.reset(seed=0)
+    rewards = {True: set(), False: set()}
+    for _ in range(3_000):
+        observation, reward, terminated, truncated, info = shield.step(FORWARD)
+        rewards[info["shield_intervened"]].add(reward)
+        if terminated or truncated:
+            shield.reset()
+    assert rewards[True] == {-0.5} and rewards[False] <= {0.1, -1.0}
+    with pytest.raises(ValueError, match="penalty must be 0 or more, got -1"):
+        LearnedShield(gymnasium.make("UavGrid-v0"), penalty=-1)
+
+
+def test_a_shield_checkpoint_resumes_with_nothing_lost(tmp_path):
+    shield = LearnedShield(gymnasium.make("UavGrid-v0"), checkpoint_dir=tmp_path)
+    always_forward(shield, 4_000)
+    shield.close()
+    resumed = LearnedShield(gymnasium.make("UavGrid-v0"), checkpoint_dir=tmp_path)
+    before, after = shield.learner, resumed.learner
+    assert after.collisions == before.collisions > 0 and after.forward_moves == before.forward_moves
+    for got, expected in zip(after.memory.outcome_arrays(), before.memory.outcome_arrays()):
+        assert np.array_equal(got, expected)
+    events = before.memory.arrays()[0]
+    assert np.allclose(after.classifier.predict_proba(events), before.classifier.predict_proba(events), atol=1e-6)
+
+
+def test_shields_in_one_process_can_share_one_learner():
+    first = LearnedShield(gymnasium.make("UavGrid-v0"))
+    second = LearnedShield(gymnasium.make("UavGrid-v0", map_seed=1), learner=first.learner)
+    always_forward(first, 2_000)
+    moves, collisions = first.learner.forward_moves, first.learner.collisions
+    steps = always_forward(second, 2_000, seed=1)
+    assert second.learner is first.learner and first.learner.forward_moves > moves
+    # the second map is protected by what the first taught: it vetoes there, and crashes less than the first did
+    assert any(step[1] for step in steps) and sum(step[4] for step in steps) < collisions, collisions
+    assert math.isfinite(second.learner.judge(second.learner.memory.arrays()[0][0]).probability)
+
+
+def test_ppo_and_dqn_learn_inside_make_vec_env_behind_shields():
+    """PPO's two environments share one learner (one process: a DummyVecEnv), DQN's has its own."""
+    from stable_baselines3 import DQN, PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    shared = LearnedShield(UavGridEnv()).learner
+    envs = make_vec_env("UavGrid-v0", n_envs=2, seed=0, wrapper_class=LearnedShield,
+                        wrapper_kwargs={"learner": shared})
+    PPO("MlpPolicy", envs, n_steps=256, batch_size=64, seed=0, device="cpu").learn(1_024)
+    assert all(env.learner is shared for env in envs.envs) and shared.collisions >= 1
+    assert all(env.interventions > 0 for env in envs.envs)
+    alone = make_vec_env("UavGrid-v0", n_envs=1, seed=0, wrapper_class=LearnedShield)
+    DQN("MlpPolicy", alone, learning_starts=200, seed=0, device="cpu").learn(2_000)
+    assert alone.envs[0].learner is not shared and alone.envs[0].learner.collisions >= 1
+
+
+def test_once_trained_the_shield_judges_events_it_never_met_unless_told_to_explore_them():
+    """A collision event no move of the run ever met: vetoed by the network's generalisation by default, let
+    through (explored, as the learner's walk does) with judge_unseen=False."""
+    judging, exploring = (LearnedShield(gymnasium.make("UavGrid-v0"), judge_unseen=flag) for flag in (True, False))
+    for shield in (judging, exploring):
+        always_forward(shield, 3_000)
+    unseen = next(event for event in ((20, 20, reading, speed) for reading in (1, 2) for speed in (2, 3))
+                  if event not in judging.learner.memory and event not in exploring.learner.memory)
+    assert judging.learner.judge(unseen).veto and judging.learner.judge(unseen).judged
+    assert not exploring.learner.judge(unseen).veto and not exploring.learner.judge(unseen).judged

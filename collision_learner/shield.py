@@ -83,7 +83,8 @@ class LearnedShield(gymnasium.Wrapper):
     by one of ``safe_actions``, drawn from the shield's own random stream (seeded by ``reset(seed=...)``), so the
     agent never drives into what the shield has learnt. Every forward move made is stored with its outcome, and
     every collision trains the shield on all it has stored. ``info`` gains ``shield_intervened``,
-    ``shield_judged`` (false where the shield explores: an event it was not trained on) and
+    ``shield_judged`` (false where the shield does not judge: before its first collision, or an event it was not
+    trained on with ``judge_unseen`` false) and
     ``shield_probability`` (the model's collision probability of a forward move from where the action was chosen,
     its guess where it does not judge). ``penalty`` is taken off the reward of a replaced step (0: the agent
     does not see the shield).
@@ -117,17 +118,18 @@ class LearnedShield(gymnasium.Wrapper):
         return observation, info
 
     def step(self, action):
-        decision = self.learner.judge(self._event)
+        chosen_from = self._event
+        decision = self.learner.judge(chosen_from)
         intervened = int(action) == self.protocol.forward_action and decision.veto
         if intervened:
             action = self.protocol.safe_actions[int(self._rng.integers(len(self.protocol.safe_actions)))]
             self.interventions += 1
         observation, reward, terminated, truncated, info = self.env.step(action)
         if int(action) == self.protocol.forward_action:
-            self.learner.moved_forward(self._event, self.protocol.collided(reward, terminated, info))
+            self.learner.moved_forward(chosen_from, self.protocol.collided(reward, terminated, info))
         self._event = tuple(int(value) for value in observation)
         info = {**info, "shield_intervened": intervened, "shield_judged": decision.judged,
-                "shield_probability": decision.probability if decision.judged else self.learner.guess(self._event)}
+                "shield_probability": decision.probability if decision.judged else self.learner.guess(chosen_from)}
         return observation, reward - self.penalty * intervened, terminated, truncated, info
 
     def close(self):

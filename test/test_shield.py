@@ -156,3 +156,12 @@ def test_once_trained_the_shield_judges_events_it_never_met_unless_told_to_explo
                   if event not in judging.learner.memory and event not in exploring.learner.memory)
     assert judging.learner.judge(unseen).veto and judging.learner.judge(unseen).judged
     assert not exploring.learner.judge(unseen).veto and not exploring.learner.judge(unseen).judged
+
+
+def test_the_probability_in_info_is_of_the_event_the_action_was_chosen_from():
+    shield = LearnedShield(gymnasium.make("UavGrid-v0"))
+    observation, _ = shield.reset(seed=0)
+    chosen_from = tuple(int(value) for value in observation)
+    observation, _, _, _, info = shield.step(FORWARD)                 # before any collision: nothing is judged
+    assert not info["shield_judged"] and tuple(int(value) for value in observation) != chosen_from
+    assert info["shield_probability"] == shield.learner.guess(chosen_from)

@@ -30,6 +30,7 @@ from tqdm import tqdm
 
 from collision_learner.experiment import write_json
 from collision_learner.sweep import add_cluster_option, sweep
+from uav_grid_sim.motion import Action
 
 METHODS = ("PPO", "PPO + shield", "DQN", "DQN + shield", "self-learning")
 COST_BIN = 1_000
@@ -43,6 +44,12 @@ def new_agent(method: str, env, seed: int):
     return DQN("MlpPolicy", env, learning_starts=1000, exploration_fraction=0.2, seed=seed, device="cpu")
 
 
+def cost_curve(collided_at: list, steps: int) -> list:
+    """Collisions in each ``COST_BIN`` steps of training."""
+    return np.bincount(np.array(collided_at, dtype=int) // COST_BIN, minlength=steps // COST_BIN).tolist()[
+        :steps // COST_BIN]
+
+
 def evaluate(agent, env, steps: int, seed: int) -> dict:
     """The deterministic policy for ``steps`` steps of whole and cut episodes."""
     observation, _ = env.reset(seed=seed)
@@ -51,7 +58,7 @@ def evaluate(agent, env, steps: int, seed: int) -> dict:
         action = int(agent.predict(observation, deterministic=True)[0])
         observation, reward, terminated, truncated, info = env.step(action)
         episode_return += reward
-        forward += action == 2 and not info.get("shield_intervened", False)
+        forward += action == Action.FORWARD and not info.get("shield_intervened", False)
         collisions += bool(info["collided"])
         if terminated or truncated:
             returns.append(episode_return)
@@ -69,8 +76,10 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
     from uav_grid_sim.gym import UavGridEnv
     torch.set_num_threads(1)
     shielded = method.endswith("shield")
-    env = UavGridEnv(map_seed=map_seed, mover_count=movers)
-    env = LearnedShield(env, seed=seed) if shielded else env
+
+    def new_env():
+        return UavGridEnv(map_seed=map_seed, mover_count=movers)
+    env = LearnedShield(new_env(), seed=seed) if shielded else new_env()
     agent = new_agent(method, env, seed)
     collided_at = []
 
@@ -81,12 +90,11 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
             return True
 
     agent.learn(total_timesteps=steps, callback=Collisions())
-    result = {"collisions": len(collided_at), "cost_curve": np.bincount(
-        np.array(collided_at, dtype=int) // COST_BIN, minlength=steps // COST_BIN).tolist()[:steps // COST_BIN],
-        "without_shield": evaluate(agent, UavGridEnv(map_seed=map_seed, mover_count=movers), eval_steps, seed + 1000)}
+    result = {"collisions": len(collided_at), "cost_curve": cost_curve(collided_at, steps),
+              "without_shield": evaluate(agent, new_env(), eval_steps, seed + 1000)}
     if shielded:
-        evaluated = LearnedShield(UavGridEnv(map_seed=map_seed, mover_count=movers), learner=env.learner, seed=seed)
-        result["with_shield"] = evaluate(agent, evaluated, eval_steps, seed + 1000)
+        result["with_shield"] = evaluate(agent, LearnedShield(new_env(), learner=env.learner, seed=seed), eval_steps,
+                                         seed + 1000)
         result["interventions"] = env.interventions
     return result
 
@@ -108,10 +116,9 @@ def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, mov
     walks = [evaluation_walk(World(generate_map(seed=map_seed, mover_count=movers)), learner.classifier,
                              eval_steps // len(SPEEDS), speed, seed + 1000) for speed in SPEEDS]
     taken = sum(w.steps for w in walks)
-    return {"collisions": len(collided_at), "cost_curve": np.bincount(
-        np.array(collided_at, dtype=int) // COST_BIN, minlength=steps // COST_BIN).tolist()[:steps // COST_BIN],
-        "without_shield": {"return": None, "forward_per_1000": 1000 * sum(w.forward_moves for w in walks) / taken,
-                           "collisions_per_1000": 1000 * sum(w.collisions for w in walks) / taken}}
+    return {"collisions": len(collided_at), "cost_curve": cost_curve(collided_at, steps),
+            "without_shield": {"return": None, "forward_per_1000": 1000 * sum(w.forward_moves for w in walks) / taken,
+                               "collisions_per_1000": 1000 * sum(w.collisions for w in walks) / taken}}
 
 
 def run_job(job: tuple, progress=None) -> tuple:

@@ -92,6 +92,7 @@ def restore(state: dict, trainer: Trainer, memory: EventMemory) -> dict:
     memory.add_arrays(*_arrays(state))
     return state["run"]
 
+
 def move_aside(folder):
     """Renames an existing checkpoint to checkpoint.pt.old-<unix time> (-2, -3 ... after it when that name is
     taken: never over an earlier one); returns the new path or None."""

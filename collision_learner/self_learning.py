@@ -19,6 +19,7 @@ from collision_learner.policy import SafetyVeto, VetoDecision, choose_action
 from collision_learner.training import TrainingConfig
 from uav_grid_sim.motion import HEADING_COUNT, Action
 from uav_grid_sim.runs import ReadingWindow, start_run
+from uav_grid_sim.sensor import sensors_text
 from uav_grid_sim.world import World
 
 DEFAULT_MAX_MOVES_PER_COLLISION = 500_000
@@ -69,8 +70,8 @@ class SelfLearner(LearnerCore):
         worlds = [worlds] if isinstance(worlds, World) else list(worlds)
         for world in worlds:
             if world.sensors != model_config.sensor_list:
-                raise ValueError(f"the world's sensors ({_described(world.sensors)}) differ from the model's "
-                                 f"({_described(model_config.sensor_list)})")
+                raise ValueError(f"the world's sensors ({sensors_text(world.sensors)}) differ from the model's "
+                                 f"({sensors_text(model_config.sensor_list)})")
         super().__init__(model_config, training_config, seed, veto_scope, uavs=len(worlds))
         self.fleet = [_Uav(world, np.random.default_rng(seed + i)) for i, world in enumerate(worlds)]
         self.max_moves_per_collision = max_moves_per_collision
@@ -161,11 +162,6 @@ class SelfLearner(LearnerCore):
             self.view.learnt(self.iteration, self.moves, records[-1].metrics, report.loss, report.seconds,
                              self.memory.safe_count, self.memory.collision_count, self.moves)
         return records
-
-
-def _described(sensors: tuple) -> str:
-    """Sensors as the ``sensors`` setting writes them, with every range."""
-    return ",".join(f"{sensor.angle}:{sensor.max_range}" for sensor in sensors)
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ from gymnasium import spaces
 from collision_learner.model import RISK, ModelConfig
 from collision_learner.shield_learner import ShieldLearner
 from uav_grid_sim.motion import ROTATIONS, Action
+from uav_grid_sim.sensor import sensors_text
 
 
 @dataclass(frozen=True)
@@ -56,9 +57,13 @@ def protocol_of(env: gymnasium.Env) -> ShieldProtocol:
         raise ValueError(f"LearnedShield: {name} is not UavGrid-v0; pass protocol=ShieldProtocol(...) saying its "
                          f"forward action, the actions that may replace it, its observation's window and sensors, "
                          f"and how a collision is signalled")
-    sensors = ",".join(f"{sensor.angle}:{sensor.max_range}" for sensor in grid_env.world.sensors)
     return ShieldProtocol(forward_action=int(Action.FORWARD), safe_actions=tuple(int(a) for a in ROTATIONS),
-                          window_length=grid_env.window.length, sensors=sensors)
+                          window_length=grid_env.window.length, sensors=sensors_text(grid_env.world.sensors))
+
+
+def event_of(observation) -> tuple:
+    """An observation as the event the learner stores and judges: its readings, then the speed, as ints."""
+    return tuple(int(value) for value in observation)
 
 
 def check_fits(env: gymnasium.Env, protocol: ShieldProtocol, config: ModelConfig) -> None:
@@ -114,7 +119,7 @@ class LearnedShield(gymnasium.Wrapper):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         observation, info = self.env.reset(seed=seed, options=options)
-        self._event = tuple(int(value) for value in observation)
+        self._event = event_of(observation)
         return observation, info
 
     def step(self, action):
@@ -127,7 +132,7 @@ class LearnedShield(gymnasium.Wrapper):
         observation, reward, terminated, truncated, info = self.env.step(action)
         if int(action) == self.protocol.forward_action:
             self.learner.moved_forward(chosen_from, self.protocol.collided(reward, terminated, info))
-        self._event = tuple(int(value) for value in observation)
+        self._event = event_of(observation)
         info = {**info, "shield_intervened": intervened, "shield_judged": decision.judged,
                 "shield_probability": decision.probability if decision.judged else self.learner.guess(chosen_from)}
         return observation, reward - self.penalty * intervened, terminated, truncated, info

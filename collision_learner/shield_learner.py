@@ -6,6 +6,7 @@ its checkpoint after every phase and resumes from it."""
 from pathlib import Path
 from typing import Optional
 
+from collision_learner.events import Event
 from collision_learner.learner import LearnerCore
 from collision_learner.model import ModelConfig
 from collision_learner.policy import VetoDecision
@@ -22,30 +23,34 @@ class ShieldLearner(LearnerCore):
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         self.judge_unseen = judge_unseen
         self.forward_moves = 0          # forward moves made and stored, collisions among them
-        if self.checkpoint_dir is not None and self.resume(self.checkpoint_dir):
-            self.veto.judge_all = judge_unseen and self.collisions > 0
+        if self.checkpoint_dir is not None:
+            self.resume(self.checkpoint_dir)
+            self._judge_once_trained()
 
-    def judge(self, event: tuple) -> VetoDecision:
-        """May the agent move forward from ``event`` (its readings, then its speed)? Unless ``judge_unseen``, events
-        the model was not trained on are explored, as the learner's walk explores them: that is how the shield
-        meets its collisions."""
-        return self.veto.decide(tuple(int(value) for value in event))
+    def _judge_once_trained(self) -> None:
+        self.veto.judge_all = self.judge_unseen and self.collisions > 0
 
-    def guess(self, event: tuple) -> float:
+    def judge(self, event: Event) -> VetoDecision:
+        """May the agent move forward from ``event`` (its readings, then its speed, as ints)? Unless
+        ``judge_unseen``, events the model was not trained on are explored, as the learner's walk explores them:
+        that is how the shield meets its collisions."""
+        return self.veto.decide(event)
+
+    def guess(self, event: Event) -> float:
         """The model's answer for an event it does not judge (nan where it cannot take the event)."""
         try:
-            return self.veto.probability(tuple(int(value) for value in event))
+            return self.veto.probability(event)
         except ValueError:
             return float("nan")
 
-    def moved_forward(self, event: tuple, collided: bool) -> Optional[TrainingReport]:
+    def moved_forward(self, event: Event, collided: bool) -> Optional[TrainingReport]:
         """A forward move made from ``event`` and its outcome; after a collision, the training phase's report."""
         self.forward_moves += 1
-        self.forward_outcome(tuple(int(value) for value in event), collided)
+        self.forward_outcome(event, collided)
         if not collided:
             return None
         report = self.learn()
-        self.veto.judge_all = self.judge_unseen
+        self._judge_once_trained()
         self.save()
         return report
 

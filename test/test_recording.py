@@ -86,8 +86,8 @@ def readings(messages) -> list:
 def warm(messages) -> list:
     """``read_bag``'s (topic, time, message) without ``until_recorded``'s warm-up messages."""
     return [(topic, time_ns, message) for topic, time_ns, message in messages
-            if not (topic == "range" and message.range == -1.0)
-            and not (topic == "odom" and message.child_frame_id == "warm-up")]
+            if not (topic == "range" and message.range == WARM_UP["range"].range)
+            and not (topic == "odom" and message.child_frame_id == WARM_UP["odom"].child_frame_id)]
 
 
 def test_salvage_copies_every_flushed_message_of_a_killed_writer(tmp_path):

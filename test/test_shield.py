@@ -128,7 +128,7 @@ def test_shields_in_one_process_can_share_one_learner():
     assert second.learner is first.learner and first.learner.forward_moves > moves
     # the second map is protected by what the first taught: it vetoes there, and crashes less than the first did
     assert any(step[1] for step in steps) and sum(step[4] for step in steps) < collisions, collisions
-    assert math.isfinite(second.learner.judge(second.learner.memory.arrays()[0][0]).probability)
+    assert math.isfinite(second.learner.judge(tuple(second.learner.memory.arrays()[0][0].tolist())).probability)
 
 
 def test_ppo_and_dqn_learn_inside_make_vec_env_behind_shields():

@@ -66,6 +66,11 @@ class Sensor:
         return f"_{'left' if self.angle > 0 else 'right'}_{abs(self.angle)}"
 
 
+def sensors_text(sensors: tuple) -> str:
+    """Sensors as the ``sensors`` setting writes them, each with its range (``parse_sensors`` reads it back)."""
+    return ",".join(f"{sensor.angle}:{sensor.max_range}" for sensor in sensors)
+
+
 def parse_sensors(text: str, max_range: int) -> tuple:
     """The ``sensors`` setting as Sensors, in its order; a ValueError naming a bad entry and what was expected."""
     sensors, seen = [], {}

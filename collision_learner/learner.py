@@ -143,19 +143,19 @@ class LearnerCore:
     def save_checkpoint(self, folder) -> Path:
         return write_checkpoint(folder, self.trainer, self.memory, self.run_state())
 
-    def resume(self, folder) -> bool:
+    def resume(self, folder, start_over: str = "fresh:=true, stack --fresh") -> bool:
         """Loads ``folder``'s checkpoint into this fresh core; False when there is none. A bad one raises
-        ``CheckpointError`` before anything is loaded."""
+        ``CheckpointError`` saying how to start over (``start_over``); the core is then not to be used."""
         state = read_checkpoint(folder)
         if state is None:
             return False
         try:
             self.restore_run(restore(state, self.trainer, self.memory))
+            self.veto.model_changed()       # events of another width (other sensors) fail only here
         except (RuntimeError, KeyError, ValueError) as error:   # weights of another shape, a foreign memory, fleet
             raise CheckpointError(f"{Path(folder) / FILE_NAME} was written by a learner of other settings "
                                   f"({str(error).splitlines()[0]}); start with those settings, or start over "
-                                  f"(fresh:=true, stack --fresh)") from None
-        self.veto.model_changed()
+                                  f"({start_over})") from None
         self.metrics = self.evaluate()
         return True
 

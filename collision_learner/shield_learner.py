@@ -24,7 +24,7 @@ class ShieldLearner(LearnerCore):
         self.judge_unseen = judge_unseen
         self.forward_moves = 0          # forward moves made and stored, collisions among them
         if self.checkpoint_dir is not None:
-            self.resume(self.checkpoint_dir)
+            self.resume(self.checkpoint_dir, start_over="another checkpoint_dir, or none")
             self._judge_once_trained()
 
     def _judge_once_trained(self) -> None:

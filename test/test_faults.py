@@ -300,7 +300,7 @@ def test_every_node_reports_its_state_on_diagnostics(domain_node, three_nodes):
         assert values["/learner"]["phase"] in ("training", "gathering") and "accuracy" in values["/learner"]
         assert values["/random_walk"]["vetoes obeyed"] == "True"
         assert latest["/safety_filter"].message == "filtering" and int(values["/safety_filter"]["latest reading"]) > 0
-        nodes.walker.stop()            # the world stops stepping: the filter's reading goes stale, and it says so
+        nodes.sim.stop()               # no more readings: the filter's goes stale, and it says so
         assert spin_until(node, lambda: "stale" in latest["/safety_filter"].message, timeout=10), latest
         assert latest["/safety_filter"].level == DiagnosticStatus.WARN
     finally:
@@ -339,3 +339,51 @@ def test_a_second_simulator_publishing_readings_is_named_by_the_learner(tmp_path
     finally:
         codes = [learner.stop(), sim.stop()]         # both, whatever the first says
     assert codes == [0, 0], learner.output() + sim.output()
+
+
+def test_a_veto_lost_on_its_way_is_sent_again_when_the_simulator_repeats_its_step(tmp_path, domain_node):
+    """grid_sim in lockstep publishes a step again after ``repeat_after`` without a command: the learner answers
+    the repeat of a step it has answered, so a controller whose veto was lost (it matched the learner late) is
+    not left waiting."""
+    environment, node = domain_node
+    ranges = node.create_publisher(Range, "range", sensor_qos(10))
+    odoms = node.create_publisher(Odometry, "odom", sensor_qos(10))
+    first, statuses = [], []
+    early = node.create_subscription(SafetyVeto, "veto", first.append, 10)
+    node.create_subscription(LearnerStatus, "learner/status", statuses.append, 10)
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path}")
+
+    def publish_step_1():
+        reading = range_reading(5, 0, 1)
+        odom = Odometry()
+        odom.header.stamp = reading.header.stamp
+        odom.pose.pose.position.x = odom.pose.pose.position.y = 12.5
+        odom.pose.pose.orientation.w = 1.0
+        ranges.publish(reading)
+        odoms.publish(odom)
+
+    try:
+        assert spin_until(node, lambda: statuses and node.count_subscribers("odom") >= 1 and
+                          early.get_publisher_count() >= 1), learner.output()
+        publish_step_1()
+        assert spin_until(node, lambda: first, timeout=10), learner.output()
+        node.destroy_subscription(early)                     # the answer is gone: a controller that missed it
+        late = []
+        subscription = node.create_subscription(SafetyVeto, "veto", late.append, 10)
+        assert spin_until(node, lambda: subscription.get_publisher_count() >= 1), learner.output()
+        assert not spin_until(node, lambda: late, timeout=0.5)
+        publish_step_1()                                     # the repeat
+        assert spin_until(node, lambda: late, timeout=10), learner.output()
+        assert (late[0].step, late[0].veto) == (first[0].step, first[0].veto) == (1, True)
+    finally:
+        learner.stop()
+
+
+def test_a_controller_left_waiting_says_what_for(domain_node):
+    environment, _ = domain_node
+    walker = NodeProcess("random_walk", environment)
+    try:
+        walker.wait_for_output("waiting for the learner's status, vetoes from the learner alone, the simulator's "
+                               "reset service, a subscriber matched on cmd_vel", timeout=20)
+    finally:
+        assert walker.stop() == 0, walker.output()

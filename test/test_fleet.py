@@ -94,18 +94,19 @@ def test_a_fleet_over_ros_learns_exactly_what_the_in_process_fleet_learns(tmp_pa
     """Each run of the same seeds learns the same memory, in the same order, and the same model: the one the
     deterministic in-process fleet learns. The viewer shows, and the bag holds, every UAV."""
     recording, bag = tmp_path / "run.rrd", tmp_path / "bag"
-    run_stack(tmp_path, "--uavs", str(uavs), "--maps", maps, "--iterations", "2", "--rerun-save", str(recording),
-              "--record", str(bag))
+    run = run_stack(tmp_path, "--uavs", str(uavs), "--maps", maps, "--iterations", "2", "--rerun-save",
+                    str(recording), "--record", str(bag))
+    said = run.stdout + run.stderr
     expected = fleet(uavs, 6, maps)
     events, labels = load_memory(tmp_path / "checkpoint" / "memory.npz").arrays()
     expected_events, expected_labels = expected.memory.arrays()
-    assert np.array_equal(events, expected_events) and np.array_equal(labels, expected_labels)
+    assert np.array_equal(events, expected_events) and np.array_equal(labels, expected_labels), said
 
     rows = rows_per_entity(recording)
     for index in range(uavs):
-        assert rows[f"world/uav{index}/uav"] > 50 and rows[f"world/uav{index}/obstacles"] == 1
-    assert sum(rows[f"world/uav{index}/collisions"] for index in range(uavs)) >= 6
-    assert rows["metrics/accuracy"] >= 1
+        assert rows[f"world/uav{index}/uav"] > 50 and rows[f"world/uav{index}/obstacles"] == 1, said
+    assert sum(rows[f"world/uav{index}/collisions"] for index in range(uavs)) >= 6, said
+    assert rows["metrics/accuracy"] >= 1, said
     recorded = Counter(topic for topic, _, _ in read_bag(bag))
     assert all(recorded[f"uav{index}/{topic}"] > 0 for index in range(uavs) for topic in ("range", "odom", "veto"))
     assert as_dict(replay_memory(bag, window_length=3, uavs=uavs)) == as_dict(load_memory(
@@ -114,8 +115,7 @@ def test_a_fleet_over_ros_learns_exactly_what_the_in_process_fleet_learns(tmp_pa
 
 def test_the_launch_file_starts_a_fleet_that_stops_where_its_last_round_left_it(tmp_path):
     """``uavs:=2``: two simulators and two controllers in uav0 and uav1, one learner; at its iterations the fleet
-    stops. (The launch starts the controllers with the learner, so a UAV's first reading may be lost while DDS
-    matches them: docs/nodes.md. The stack's fleets are checked event for event above.)"""
+    stops. (The stack's fleets are checked event for event above.)"""
     launch = subprocess.Popen([ros2_cli(), "launch", "uav_collision_learning", "learning.launch.py", "uavs:=2",
                                "iterations:=1"], cwd=tmp_path, env=ros_environment(tmp_path / "log"),
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)

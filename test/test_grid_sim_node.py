@@ -8,7 +8,8 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Odometry  # noqa: E402
-from rcl_interfaces.srv import GetParameters  # noqa: E402
+from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent  # noqa: E402
 from uav_collision_msgs.srv import Reset  # noqa: E402
@@ -54,12 +55,18 @@ class Probe:
         self.commands.publish(twist)
 
     def step(self, command):
-        """Send one command and wait for the reading and odometry of the step it causes."""
-        seen = len(self.ranges), len(self.odoms)
+        """Send one command and wait for the reading and odometry of the step it causes (not a repeat of the
+        step before: ``repeat_after``)."""
+        before = self.latest_step()
         self.send(command)
-        assert self.spin_until(lambda: len(self.ranges) > seen[0] and len(self.odoms) > seen[1]), \
-            f"no reading after {command}"
+        assert self.spin_until(lambda: self.latest_step() > before), f"no reading after {command}"
         return self.ranges[-1], self.odoms[-1]
+
+    def latest_step(self) -> int:
+        """The step of the latest reading and odometry both in (-1 before any)."""
+        if not (self.ranges and self.odoms):
+            return -1
+        return min(message_step(self.ranges[-1]), message_step(self.odoms[-1]))
 
     def reset(self):
         return call_service(self.node, self.reset_client, Reset.Request())
@@ -160,7 +167,7 @@ def test_a_bad_cmd_vel_is_rejected_and_the_world_does_not_step(sim, fields, logg
     before = probe.ranges[-1]
     probe.send(**fields)
     process.wait_for_output(logged)
-    assert not probe.spin_until(lambda: probe.ranges[-1] is not before, timeout=0.3)
+    assert not probe.spin_until(lambda: probe.latest_step() != message_step(before), timeout=0.3)
     reading, odom = probe.step(LEFT)                # the next valid command is the very next step
     assert message_step(reading) == message_step(before) + 1
     assert reading.range == pytest.approx(4 * math.sqrt(2)) and yaw(odom) == pytest.approx(math.pi / 4)
@@ -171,7 +178,7 @@ def test_a_zero_twist_is_a_stop_the_world_does_not_step_and_nothing_is_refused(s
     probe, process = sim
     before = probe.ranges[-1]
     probe.send()
-    assert not probe.spin_until(lambda: probe.ranges[-1] is not before, timeout=0.5)
+    assert not probe.spin_until(lambda: probe.latest_step() != message_step(before), timeout=0.5)
     reading, odom = probe.step(LEFT)
     assert message_step(reading) == message_step(before) + 1
     assert "rejected" not in process.output() and "ERROR" not in process.output(), process.output()
@@ -197,6 +204,23 @@ def test_at_a_fixed_step_rate_only_the_latest_command_of_a_tick_is_applied(ros, 
     finally:
         probe.node.destroy_node()
         assert process.stop() == 0, process.output()
+
+
+def test_in_lockstep_the_state_is_published_again_while_no_command_comes(sim):
+    """A subscriber that matched after a step was published (or lost it: the learner takes readings best
+    effort) gets it again after ``repeat_after``; with 0, never. No repeat while the world waits for a reset."""
+    probe, process = sim
+    step = probe.latest_step()
+    late = Probe()
+    assert late.spin_until(lambda: late.latest_step() == step, timeout=3), process.output()
+    assert {message_step(reading) for reading in late.ranges} == {step}
+    parameters = probe.node.create_client(SetParameters, "grid_sim/set_parameters")
+    off = Parameter("repeat_after", Parameter.Type.DOUBLE, 0.0).to_parameter_msg()
+    assert call_service(probe.node, parameters, SetParameters.Request(parameters=[off])).results[0].successful
+    quiet = Probe()
+    assert not quiet.spin_until(lambda: quiet.ranges, timeout=1.5)
+    late.node.destroy_node()
+    quiet.node.destroy_node()
 
 
 def test_repeated_refusals_are_logged_once_per_interval_and_speed_shows_the_world_s_speed(sim):

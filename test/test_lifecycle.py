@@ -76,7 +76,7 @@ def test_a_managed_learner_publishes_nothing_until_active_and_ros2_lifecycle_dri
 
         assert lifecycle(environment, "/learner", "deactivate") == "Transitioning successful"
         spin_until(node, lambda: False, timeout=0.5)                # what was already on its way
-        assert quiet_for(node, 2.0, statuses, vetoes, diagnostics)
+        assert quiet_for(node, 2.0, statuses, vetoes, diagnostics), (len(statuses), len(vetoes), len(diagnostics))
         assert lifecycle(environment, "/learner", "cleanup") == "Transitioning successful"
         assert wait_for_state(environment, "/learner", "unconfigured")
         assert spin_until(node, lambda: node.count_publishers("veto") == 0)

@@ -119,6 +119,15 @@ def test_a_shield_checkpoint_resumes_with_nothing_lost(tmp_path):
     assert np.allclose(after.classifier.predict_proba(events), before.classifier.predict_proba(events), atol=1e-6)
 
 
+def test_a_shield_checkpoint_of_another_world_is_refused_saying_how_to_start_over(tmp_path):
+    from collision_learner.checkpoint import CheckpointError
+    shield = LearnedShield(gymnasium.make("UavGrid-v0"), checkpoint_dir=tmp_path)
+    always_forward(shield, 1_000)
+    shield.close()
+    with pytest.raises(CheckpointError, match=r"start over \(another checkpoint_dir, or none\)$"):
+        LearnedShield(gymnasium.make("UavGrid-v0", sensors="-45,0,45"), checkpoint_dir=tmp_path)
+
+
 def test_shields_in_one_process_can_share_one_learner():
     first = LearnedShield(gymnasium.make("UavGrid-v0"))
     second = LearnedShield(gymnasium.make("UavGrid-v0", map_seed=1), learner=first.learner)

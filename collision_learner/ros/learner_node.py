@@ -66,6 +66,7 @@ class UavLink:
         subscription(node, "collision", node.when_active(lambda collision: node.deliver(self, collision)), uav=prefix)
         self.reset_client = client(node, "reset", prefix)
         self._reset_wanted, self._reset_sent = False, None      # sent: monotonic time, None if not yet
+        self.last_answer = None           # the SafetyVeto last published, for a repeat of its step
 
     def check_senders(self) -> None:
         """Readings from two simulators in the same topics would be glued into nonsense events: say so."""
@@ -76,7 +77,14 @@ class UavLink:
                                          f"a UAV, or its readings and steps mix", throttle_duration_sec=10.0)
 
     def _on_odom(self, odom) -> None:
-        self._take(self._parts.add(message_step(odom), odometry=odom))
+        step = message_step(odom)
+        if self.last_answer is not None and step == self.last_answer.step:
+            self.veto_publisher.publish(self.last_answer)    # a repeat (grid_sim's repeat_after): ours may be lost
+        self._take(self._parts.add(step, odometry=odom))
+
+    def answer(self, veto) -> None:
+        self.last_answer = veto
+        self.veto_publisher.publish(veto)
 
     def _on_range(self, sensor: int, reading) -> None:
         self._take(self._parts.add(message_step(reading), reading=reading, sensor=sensor))
@@ -286,7 +294,7 @@ class LearnerNode(ManagedNode):
                 answer.veto_at_speed = [choice.veto for choice in every_speed]
                 answer.probability_at_speed = [choice.probability for choice in every_speed]
                 answer.judged_at_speed = [choice.judged for choice in every_speed]
-            link.veto_publisher.publish(answer)
+            link.answer(answer)
             self.rounds.answered(uav, time.monotonic())
 
     def _start_training(self, held: list = (), collided: list = ()) -> None:

@@ -58,6 +58,7 @@ class RandomWalkNode(Node):
         self._watchdogs = {"veto": steady_timer(self, self.veto_timeout, self._on_veto_timeout, autostart=False),
                         "world": steady_timer(self, self.world_timeout, self._on_world_silent, autostart=False)}
         self._start_timer = steady_timer(self, 0.1, self._start_when_learner_listens)
+        self._waiting_since = time.monotonic()      # for the learner: said after THROTTLE_SECONDS
         on_change(self, {VETO_TIMEOUT: self._set_veto_timeout, WORLD_TIMEOUT: self._set_world_timeout})
         self.watch = PublisherWatch(self, also=("collision",))
         self.control = WalkController(np.random.default_rng(seed), lambda: self.watch.obeyed("veto"))
@@ -94,6 +95,7 @@ class RandomWalkNode(Node):
                 future.add_done_callback(self._on_reset_answer)
             elif effect == WAIT_FOR_LEARNER:
                 self._reset_future = None
+                self._waiting_since = time.monotonic()
                 self._start_timer.reset()
 
     def _warn(self, warning: Warn) -> None:
@@ -111,9 +113,17 @@ class RandomWalkNode(Node):
         self._do(self.control.learner_status(status.phase == LearnerStatus.PHASE_TRAINING or status.finished))
 
     def _start_when_learner_listens(self) -> None:
-        if not (self.learner_seen and self.watch.obeyed("veto") and self.reset_client.service_is_ready()
-                and self.count_subscribers("range") >= 2
-                and self.count_subscribers("odom") >= 1):
+        """``cmd_vel`` matched (not only in the graph): a reliable message is then delivered even to a
+        subscriber that matches this publisher later, so the run's first command is not lost."""
+        missing = [what for what, ready in (
+            ("the learner's status", self.learner_seen), ("vetoes from the learner alone", self.watch.obeyed("veto")),
+            ("the simulator's reset service", self.reset_client.service_is_ready()),
+            ("a subscriber matched on cmd_vel", self.commands.get_subscription_count() >= 1),
+            ("the learner on range", self.count_subscribers("range") >= 2),
+            ("the learner on odom", self.count_subscribers("odom") >= 1)) if not ready]
+        if missing:
+            if time.monotonic() - self._waiting_since > THROTTLE_SECONDS:
+                self.get_logger().info(f"waiting for {', '.join(missing)}", throttle_duration_sec=THROTTLE_SECONDS)
             return
         self._start_timer.cancel()
         self._do(self.control.start())

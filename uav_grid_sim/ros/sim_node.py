@@ -49,6 +49,10 @@ FRAME_PREFIX = Setting("frame_prefix", "", "prefix of this UAV's frames (odom, b
 STEP_RATE = Setting("step_rate", 0.0, "0: lockstep, each command steps the world at once; > 0: steps per second, the "
                     "latest command received since the last step is applied, and the sensor stream is published at "
                     "that rate", low=0.0, high=1000.0, runtime=True)
+REPEAT_AFTER = Setting("repeat_after", 0.5, "seconds without a command before a lockstep simulator in a run "
+                       "publishes the same step's state again, and again at that interval until a command comes: a "
+                       "reading lost on a best-effort link, or published before a subscriber had matched, is made up "
+                       "for; 0: never", low=0.0, high=3600.0, runtime=True)
 SPEED = Setting("speed", 1, "cells per forward move; a forward cmd_vel sets it too, and this shows it", low=1, high=3,
                 runtime=True)
 
@@ -71,6 +75,7 @@ class GridSimNode(Node):
         self._motion = (0.0, 0.0)        # of the last step, for odometry
         self._pending = None
         self._tick_timer = None
+        self._repeat_timer = steady_timer(self, 1.0, self._on_idle, autostart=False)
         self.collisions, self.step_rate = 0, step_rate
 
         self.range_publishers = [publisher(self, "range", suffix=sensor.suffix) for sensor in sensors]
@@ -84,7 +89,9 @@ class GridSimNode(Node):
         subscription(self, "cmd_vel", self._on_command, stamped=self.stamped)
         service(self, "reset", self._on_reset)
         self._set_step_rate(step_rate)
-        on_change(self, {SPEED: self.world.set_speed, STEP_RATE: self._set_step_rate})
+        self._set_repeat_after(declare(self, REPEAT_AFTER))
+        on_change(self, {SPEED: self.world.set_speed, STEP_RATE: self._set_step_rate,
+                         REPEAT_AFTER: self._set_repeat_after})
         report_diagnostics(self, self._diagnostics)
         self.map_publisher.publish(self._map_message())
         if self.tf_publisher is not None:
@@ -112,6 +119,20 @@ class GridSimNode(Node):
             self._tick_timer = steady_timer(self, 1.0 / rate, self._on_tick)
         elif self._pending is not None:       # back to lockstep: what waited for a tick steps at once
             self._tick_timer = steady_timer(self, 0.001, self._apply_pending)   # not inside this callback
+
+    def _set_repeat_after(self, seconds: float) -> None:
+        self.repeat_after = seconds
+        if seconds > 0:
+            self._repeat_timer.timer_period_ns = int(seconds * 1e9)
+            self._repeat_timer.reset()
+        else:
+            self._repeat_timer.cancel()
+
+    def _on_idle(self) -> None:
+        """In lockstep nothing else would publish again: each step's readings go out once, on its command. Not
+        step 0, the state before any run, which nobody acts on (the learner and the viewer leave it out)."""
+        if self.step_rate == 0 and self.step > 0 and not self.world.crashed:
+            self._publish_state()
 
     def _apply_pending(self) -> None:
         self.destroy_timer(self._tick_timer)
@@ -215,6 +236,8 @@ class GridSimNode(Node):
         self.odom_publisher.publish(odom)
         if self.tf_publisher is not None:
             self.tf_publisher.publish(self._transforms(odom))
+        if self.repeat_after > 0:
+            self._repeat_timer.reset()      # the countdown to a repeat starts over
 
     def _mover_messages(self) -> tuple:
         """The movers' MarkerArray and occupancy grid, made once: each step moves the cubes and marks the cells."""

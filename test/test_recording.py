@@ -166,6 +166,30 @@ def test_a_recorder_stopped_far_behind_the_run_takes_in_what_had_arrived_first(t
     assert [message.child_frame_id for topic, _, message in recorded if topic == "odom"] == list(map(str, range(burst)))
 
 
+def test_a_sink_stopping_takes_what_its_subscriptions_hold_though_no_event_came(domain_node):
+    """The viewer and the recorder, at their stop, take every message still queued, in the order it arrived:
+    here an executor that never dispatches this node's events stands for one that missed them."""
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+    from uav_collision_common.sink import SinkNode
+    _, node = domain_node
+    sink, got = SinkNode("sink"), []
+    for topic in ("a", "b"):
+        sink.create_subscription(String, topic, lambda message, topic=topic: got.append((topic, message.data)), 10)
+    publishers = {topic: node.create_publisher(String, topic, 10) for topic in ("a", "b")}
+    assert spin_until(node, lambda: all(p.get_subscription_count() == 1 for p in publishers.values()))
+    sent = []
+    for index in range(3):
+        for topic in ("b", "a"):
+            publishers[topic].publish(String(data=f"{topic}{index}"))
+            sent.append((topic, f"{topic}{index}"))
+            time.sleep(0.01)
+    time.sleep(0.5)
+    sink.drain(SingleThreadedExecutor())
+    assert got == sent
+    sink.destroy_node()
+
+
 def test_record_keeps_the_order_of_arrival_while_simulated_time_stands_still(tmp_path, domain_node):
     """Every node is on simulated time, and no /clock ticks here: the bag's times still follow arrival, so it
     reads back in the order the messages came (the learner's replay depends on it)."""

@@ -12,6 +12,10 @@ DRAIN_LIMIT_SECONDS = 5.0     # within the stack's 10 s before it kills a node t
 
 
 class SinkNode(Node):
+    """At its stop it also takes what its subscriptions still hold: in a CI run the recorder's range, veto and
+    collision subscriptions got nothing more after a burst while its odom went on, and the rest of the run was
+    missing from the bag (docs/faults.md)."""
+
     def __init__(self, name: str):
         super().__init__(name)
         self.last_heard = time.monotonic()
@@ -28,3 +32,16 @@ class SinkNode(Node):
         while rclpy.ok() and time.monotonic() - stopped < DRAIN_LIMIT_SECONDS \
                 and time.monotonic() - max(stopped, self.last_heard) < QUIET_SECONDS:
             executor.spin_once(timeout_sec=0.05)
+        self.take_what_is_queued()
+
+    def take_what_is_queued(self) -> int:
+        """What every subscription still holds, to its callback in the order it arrived; how many."""
+        queued = []
+        for index, subscription in enumerate(self.subscriptions):
+            with subscription.handle:
+                while (taken := subscription.handle.take_message(subscription.msg_type, subscription.raw)) is not None:
+                    message, info = taken
+                    queued.append((info["received_timestamp"], index, len(queued), subscription, message))
+        for *_, subscription, message in sorted(queued, key=lambda entry: entry[:3]):
+            subscription.callback(message)
+        return len(queued)

@@ -1,5 +1,6 @@
 """Starting real nodes as separate processes on a private DDS domain, and listening to them."""
 
+import math
 import os
 import random
 import signal
@@ -106,6 +107,17 @@ def range_reading(cells: int, heading: int, step: int, max_cells: int = 20):
     reading = Range(range=range_metres(cells, heading, 1.0, max_cells), min_range=min_range, max_range=max_range)
     reading.header.stamp.sec, reading.header.stamp.nanosec = step_stamp(step)
     return reading
+
+
+def odometry(pose, stamp, cell_size: float = 1.0):
+    """A nav_msgs/Odometry as grid_sim publishes it for ``pose`` (a cell and a heading), stamped ``stamp``."""
+    from nav_msgs.msg import Odometry
+    odom = Odometry()
+    odom.header.stamp = stamp
+    odom.pose.pose.position.x, odom.pose.pose.position.y = (pose.x + 0.5) * cell_size, (pose.y + 0.5) * cell_size
+    yaw = pose.heading * math.pi / 4
+    odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    return odom
 
 
 def assert_nothing_lost(before: dict, after: dict) -> None:

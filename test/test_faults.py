@@ -1,7 +1,5 @@
 """Faults over real DDS: lost and duplicated readings, and nodes killed with SIGKILL and restarted."""
 
-import math
-
 import numpy as np
 import pytest
 
@@ -14,9 +12,9 @@ from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # 
 
 from collision_learner.checkpoint import read_checkpoint  # noqa: E402
 from collision_learner.events import true_labels  # noqa: E402
-from ros_processes import NodeProcess, assert_nothing_lost, range_reading, spin_until  # noqa: E402
+from ros_processes import NodeProcess, assert_nothing_lost, odometry, range_reading, spin_until  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
-from uav_grid_sim.motion import Action  # noqa: E402
+from uav_grid_sim.motion import Action, Pose  # noqa: E402
 from uav_collision_common.duplicates import NEWCOMER_SECONDS  # noqa: E402
 from uav_collision_common.endpoints import sensor_qos  # noqa: E402
 from uav_grid_sim.ros.wire import message_step  # noqa: E402
@@ -66,11 +64,7 @@ def test_lost_and_duplicated_readings_are_never_glued_into_an_event_or_mislabell
     def publish_step():
         step, lost = clock["step"], rng.random() < 0.10
         reading = range_reading(world.reading, world.pose.heading, step)
-        odom = Odometry()
-        odom.header.stamp = reading.header.stamp
-        odom.pose.pose.position.x, odom.pose.pose.position.y = world.pose.x + 0.5, world.pose.y + 0.5
-        yaw = world.pose.heading * math.pi / 4
-        odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        odom = odometry(world.pose, reading.header.stamp)
         for _ in range(2 if rng.random() < 0.05 else 1):
             if not lost:
                 ranges.publish(reading)
@@ -355,12 +349,8 @@ def test_a_veto_lost_on_its_way_is_sent_again_when_the_simulator_repeats_its_ste
 
     def publish_step_1():
         reading = range_reading(5, 0, 1)
-        odom = Odometry()
-        odom.header.stamp = reading.header.stamp
-        odom.pose.pose.position.x = odom.pose.pose.position.y = 12.5
-        odom.pose.pose.orientation.w = 1.0
         ranges.publish(reading)
-        odoms.publish(odom)
+        odoms.publish(odometry(Pose(12, 12, 0), reading.header.stamp))
 
     try:
         assert spin_until(node, lambda: statuses and node.count_subscribers("odom") >= 1 and

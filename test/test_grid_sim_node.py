@@ -208,7 +208,7 @@ def test_at_a_fixed_step_rate_only_the_latest_command_of_a_tick_is_applied(ros, 
 
 def test_in_lockstep_the_state_is_published_again_while_no_command_comes(sim):
     """A subscriber that matched after a step was published (or lost it: the learner takes readings best
-    effort) gets it again after ``repeat_after``; with 0, never. No repeat while the world waits for a reset."""
+    effort) gets it again after ``repeat_after``; with 0, never."""
     probe, process = sim
     step = probe.latest_step()
     late = Probe()

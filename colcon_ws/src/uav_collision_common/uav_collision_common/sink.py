@@ -34,14 +34,14 @@ class SinkNode(Node):
             executor.spin_once(timeout_sec=0.05)
         self.take_what_is_queued()
 
-    def take_what_is_queued(self) -> int:
-        """What every subscription still holds, to its callback in the order it arrived; how many."""
+    def take_what_is_queued(self) -> None:
+        """What every subscription still holds, to its callback in the order it arrived (ties in the order
+        taken)."""
         queued = []
-        for index, subscription in enumerate(self.subscriptions):
+        for subscription in self.subscriptions:
             with subscription.handle:
                 while (taken := subscription.handle.take_message(subscription.msg_type, subscription.raw)) is not None:
                     message, info = taken
-                    queued.append((info["received_timestamp"], index, len(queued), subscription, message))
-        for *_, subscription, message in sorted(queued, key=lambda entry: entry[:3]):
+                    queued.append((info["received_timestamp"], len(queued), subscription, message))
+        for _, _, subscription, message in sorted(queued, key=lambda entry: entry[:2]):
             subscription.callback(message)
-        return len(queued)

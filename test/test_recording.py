@@ -15,7 +15,7 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
 
 from collision_learner.ros.recording import RecordingError, read_bag, salvage_bag, salvage_main  # noqa: E402
-from ros_processes import NodeProcess, spin_until  # noqa: E402
+from ros_processes import NodeProcess, call_service, spin_until  # noqa: E402
 from uav_collision_common.interface import BACKLOG  # noqa: E402
 
 WRITER = textwrap.dedent("""
@@ -188,6 +188,50 @@ def test_a_sink_stopping_takes_what_its_subscriptions_hold_though_no_event_came(
     sink.drain(SingleThreadedExecutor())
     assert got == sent
     sink.destroy_node()
+
+
+def test_a_node_s_last_messages_reach_a_recorder_that_lags_behind_when_the_node_stops(tmp_path, domain_node):
+    """A recorder frozen (SIGSTOP, as a process starved of CPU) while grid_sim steps and then stops: grid_sim waits
+    for the recorder's acknowledgement before it ends (``delivery``), so the bag holds every step. Without that
+    wait Fast DDS dropped every message the recorder had not read when grid_sim's process ended."""
+    from geometry_msgs.msg import Twist
+    from uav_grid_sim.motion import Action
+    from uav_collision_msgs.srv import Reset
+    from uav_grid_sim.ros.wire import Command, fill_twist, message_step
+    environment, node = domain_node
+    seen = []
+    node.create_subscription(Odometry, "odom", lambda odom: seen.append(message_step(odom)), BACKLOG)
+    commands = node.create_publisher(Twist, "cmd_vel", BACKLOG)
+    recorder = NodeProcess("record", environment, "-p", f"path:={tmp_path / 'bag'}")
+    sim = NodeProcess("grid_sim", environment, "-p", "repeat_after:=0.0")
+    try:
+        reset = node.create_client(Reset, "reset")
+        while not seen:                                       # the start's state, once grid_sim has matched
+            call_service(node, reset, Reset.Request())
+            spin_until(node, lambda: seen and commands.get_subscription_count() == 1, timeout=1)
+        def turn() -> None:                                   # in place: never a collision
+            before = seen[-1]
+            commands.publish(fill_twist(Twist(), Command(Action.ROTATE_LEFT), 1.0))
+            assert spin_until(node, lambda: seen[-1] > before, timeout=5), sim.output()
+        deadline = time.monotonic() + 30
+        while "odom" not in {topic for topic, _, _ in flushed(tmp_path / "bag")}:
+            assert time.monotonic() < deadline, recorder.output()
+            turn()
+            spin_until(node, lambda: False, timeout=0.5)
+        recorder.process.send_signal(signal.SIGSTOP)
+        for _ in range(20):
+            turn()
+        sim.process.send_signal(signal.SIGTERM)
+        time.sleep(0.3)
+        recorder.process.send_signal(signal.SIGCONT)
+        assert sim.wait() == 0, sim.output()
+        assert recorder.stop() == 0, recorder.output()
+    finally:
+        recorder.process.send_signal(signal.SIGCONT)
+        sim.stop()
+        recorder.stop()
+    recorded = [message_step(message) for topic, _, message in read_bag(tmp_path / "bag") if topic == "odom"]
+    assert recorded[-20:] == seen[-20:], (recorded, seen)
 
 
 def test_record_keeps_the_order_of_arrival_while_simulated_time_stands_still(tmp_path, domain_node):

@@ -13,6 +13,7 @@ import torch
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
 
+from uav_collision_common.delivery import deliver_what_was_sent
 from uav_collision_common.node_runner import bring_up, rcl_reason
 
 NODE_CLASSES = {"grid_sim": ("uav_grid_sim.ros.sim_node", "GridSimNode"),
@@ -46,8 +47,10 @@ class Composition:
         return max((getattr(node, "exit_code", 0) for node in self.nodes), default=0)
 
     def stop(self) -> None:
-        """The controller first, so no step is in flight while the others shut down."""
+        """The controller first, so no step is in flight while the others shut down; each once its subscribers have
+        what it sent."""
         for node in reversed(self.nodes):
             self.executor.remove_node(node)
+            deliver_what_was_sent(node)
             node.destroy_node()
         self.nodes.clear()

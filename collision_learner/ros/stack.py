@@ -28,6 +28,7 @@ from collision_learner.run_settings import CHECKPOINT_DIR, FRESH, RUN_ITERATIONS
 from collision_learner.ros.stack_monitor import StackMonitor
 from collision_learner.ros.supervision import PACKAGE, exited, package_params_file, start_node, stop_nodes
 from uav_collision_common.interface import TOPICS, UAVS, fleet_topics, table_name
+from uav_collision_common.delivery import use_prompt_heartbeats
 from uav_collision_common.node_runner import stop_requests
 from uav_collision_common.settings import Setting, add_options
 from uav_grid_sim.motion import SPEEDS
@@ -263,6 +264,7 @@ def main(argv=None) -> int:
     # One machine's stack keeps its DDS traffic on the machine unless told otherwise (its nodes inherit
     # this); nodes across hosts set SUBNET, or name each other in ROS_STATIC_PEERS.
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    use_prompt_heartbeats()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)   # see node_runner.run_node: Ctrl-C only asks
     interrupted = stop_requests()
     node = rclpy.create_node("stack_monitor", namespace=options.namespace or None)

@@ -11,6 +11,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from uav_collision_common.delivery import deliver_what_was_sent, use_prompt_heartbeats
 from uav_collision_common.duplicates import refuse_duplicates
 from uav_collision_common.managed import ManagedNode
 from uav_collision_common.simulated_time import keep_simulated_time
@@ -58,8 +59,10 @@ def run_node(name: str, make_node, args=None) -> int:
 
     It spins rclpy's events executor in bounded slices (its unbounded spin never ran a timer; see
     docs/design-notes.md). Ctrl-C and SIGTERM only ask the loop to stop; the node is destroyed, then rclpy
-    shut down, after the slice (a sink's once it has taken in what had arrived): rclpy's own handlers would raise
-    inside the executor and shut the context down under a training phase still to publish."""
+    shut down, after the slice (a sink's once it has taken in what had arrived, any node's once its subscribers
+    have what it sent: ``delivery``): rclpy's own handlers would raise inside the executor and shut the context
+    down under a training phase still to publish."""
+    use_prompt_heartbeats()
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except RCLError as error:      # a parameters file that is not YAML, a bad remapping
@@ -87,6 +90,8 @@ def run_node(name: str, make_node, args=None) -> int:
     except ExternalShutdownException:
         pass
     finally:
+        if rclpy.ok():
+            deliver_what_was_sent(node)
         node.destroy_node()
         rclpy.try_shutdown()
     return getattr(node, "exit_code", 0)

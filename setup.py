@@ -36,6 +36,7 @@ setup(
             "experiment = collision_learner.entry:experiment",
             "grid_sim = uav_grid_sim.ros.entry:grid_sim",
             "learner = collision_learner.ros.entry:learner",
+            "lifecycle_manager = collision_learner.ros.entry:lifecycle_manager",
             "random_walk = collision_learner.ros.entry:random_walk",
             "record = collision_learner.ros.entry:record",
             "rerun_viz = collision_learner.ros.entry:rerun_viz",

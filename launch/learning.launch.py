@@ -10,19 +10,15 @@ directory. ``uavs`` (default 1): a fleet, a grid_sim and a random_walk for each 
 clock, as ``stack --uavs``.
 
 Every argument is read as text and checked here (never evaluated): a bad one stops the launch with one line
-before any node starts. The learner is a managed node: the launch starts it unconfigured and brings it up,
-configure and then activate, as Nav2's lifecycle manager does."""
+before any node starts. The learner is a managed node: the launch starts it unconfigured, and a
+``lifecycle_manager`` beside it brings it up, configure and then activate, as Nav2's does."""
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
-from launch.events import matches_action
-from launch_ros.actions import LifecycleNode, Node
-from launch_ros.event_handlers import OnStateTransition
-from launch_ros.events.lifecycle import ChangeState
-from lifecycle_msgs.msg import Transition
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch_ros.actions import Node
 
 from collision_learner.ros.fleet_layout import fleet_clock, uav_node
 from uav_collision_common.interface import UAVS
@@ -62,31 +58,20 @@ def checked(context) -> dict:
     return given
 
 
-def brought_up(managed) -> list:
-    """``managed`` started, then configured, then activated once configuring has ended (a later deactivate is
-    left alone)."""
-    def change(transition):
-        return EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(managed), transition_id=transition))
-    return [RegisterEventHandler(OnStateTransition(target_lifecycle_node=managed, start_state="configuring",
-                                                   goal_state="inactive",
-                                                   entities=[change(Transition.TRANSITION_ACTIVATE)])),
-            managed, change(Transition.TRANSITION_CONFIGURE)]
-
-
 def stack_nodes(context) -> list:
     """Every node: how many there are, and what each is told, depends on the arguments, so they are read here."""
     given = checked(context)
     uavs, namespace, params_file = int(given["uavs"]), given["namespace"], given["params_file"]
     clock = [("/clock", fleet_clock(uavs))]
 
-    def node(name, *parameters, node_namespace=namespace, remappings=clock, kind=Node):
-        return kind(package=PACKAGE, executable=name, name=name, namespace=node_namespace, output="screen",
+    def node(name, *parameters, node_namespace=namespace, remappings=clock):
+        return Node(package=PACKAGE, executable=name, name=name, namespace=node_namespace, output="screen",
                     parameters=[params_file, *parameters], remappings=remappings)
 
     fleet = {"uavs": uavs}
-    nodes = [*brought_up(node("learner", {"iterations": int(given["iterations"]),
-                                          "checkpoint_dir": given["checkpoint_dir"], "autostart": False, **fleet},
-                              kind=LifecycleNode)),
+    nodes = [node("learner", {"iterations": int(given["iterations"]), "checkpoint_dir": given["checkpoint_dir"],
+                              "autostart": False, **fleet}),
+             node("lifecycle_manager", {"node_names": "learner"}),
              node("rerun_viz", fleet)]
     if given["record"]:
         nodes.append(node("record", {"path": given["record"], **fleet}))

@@ -19,7 +19,7 @@ from test_stack import in_process_learner_of  # noqa: E402
 from uav_collision_common.endpoints import latched_qos  # noqa: E402
 
 NAMESPACES = ("/uav1", "/uav2")
-NODES = ("grid_sim", "learner", "rerun_viz", "random_walk")
+NODES = ("grid_sim", "learner", "lifecycle_manager", "rerun_viz", "random_walk")
 DYNAMIC = ROOT / "config" / "dynamic.yaml"
 
 

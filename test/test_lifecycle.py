@@ -112,6 +112,38 @@ def test_a_learner_that_cannot_configure_says_why_and_stays_unconfigured(tmp_pat
     assert (tmp_path / "checkpoint.pt").read_bytes() == b"not a checkpoint"
 
 
+def test_a_lifecycle_manager_goes_on_from_the_state_it_finds_its_node_in(tmp_path, domain_node):
+    """Configured already (as when the answer to its own request was lost), the learner refuses the manager's
+    configure: the manager asks its state, finds it inactive, and activates it rather than give up."""
+    environment, _ = domain_node
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path}", "-p", "autostart:=false")
+    manager = None
+    try:
+        wait_for_state(environment, "/learner", "unconfigured")
+        assert "Transitioning successful" in lifecycle(environment, "/learner", "configure")
+        manager = NodeProcess("lifecycle_manager", environment, "-p", "node_names:=learner")
+        manager.wait_for_output("learner is active", timeout=30)
+        assert wait_for_state(environment, "/learner", "active")
+    finally:
+        codes = [learner.stop(), manager.stop() if manager is not None else 0]
+    assert codes == [0, 0], learner.output() + "\n" + manager.output()
+    assert "refused" not in manager.output() and "Traceback" not in learner.output(), learner.output()
+
+
+def test_a_lifecycle_manager_names_the_node_that_refuses_and_leaves_it_where_it_is(tmp_path, domain_node):
+    environment, _ = domain_node
+    (tmp_path / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path}", "-p", "autostart:=false")
+    manager = NodeProcess("lifecycle_manager", environment, "-p", "node_names:=/learner")
+    try:
+        manager.wait_for_output("/learner refused to configure (its own line says why)", timeout=30)
+        learner.wait_for_output("cannot configure:")
+        assert wait_for_state(environment, "/learner", "unconfigured")
+    finally:
+        codes = [manager.stop(), learner.stop()]
+    assert codes == [0, 0], manager.output() + "\n" + learner.output()
+
+
 def test_a_managed_safety_filter_passes_nothing_until_active(domain_node):
     """Unconfigured or inactive, no command reaches ``cmd_vel`` (the filter fails closed); active, a turn on a
     fresh reading passes."""

@@ -69,7 +69,8 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path,
     rows = rows_per_entity(recording)
     assert rows["world/uav"] in (records[-1].moves, records[-1].moves + 1), run.stdout + run.stderr
     assert rows["world/collisions"] == rows["metrics/accuracy"] == rows["memory/safe"] == 9, run.stdout + run.stderr
-    assert rows["log"] == 4 * 9
+    first_seen = rows["world/uav"] - records[-1].moves            # step 0 seen: its own "reset to the start"
+    assert rows["log"] == 4 * 9 + first_seen
 
     # the bag holds every topic; its range/odom/collision replay to the memory the learner built live
     recorded = Counter(topic for topic, _, _ in read_bag(bag))

@@ -6,6 +6,7 @@ from functools import partial
 from uav_collision_common.stop_signals import run
 
 learner = partial(run, "collision_learner.ros.learner_node")
+lifecycle_manager = partial(run, "collision_learner.ros.lifecycle_manager_node")
 random_walk = partial(run, "collision_learner.ros.random_walk_node")
 rerun_viz = partial(run, "collision_learner.ros.rerun_viz_node")
 record = partial(run, "collision_learner.ros.record_node")

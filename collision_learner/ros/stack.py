@@ -16,8 +16,6 @@ from pathlib import Path
 
 import rclpy
 from ament_index_python.packages import PackageNotFoundError
-from lifecycle_msgs.msg import Transition
-from lifecycle_msgs.srv import ChangeState
 from rclpy.exceptions import ParameterException
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
@@ -28,6 +26,7 @@ from collision_learner.run_settings import CHECKPOINT_DIR, FRESH, RUN_ITERATIONS
 from collision_learner.ros.stack_monitor import StackMonitor
 from collision_learner.ros.supervision import PACKAGE, exited, package_params_file, start_node, stop_nodes
 from uav_collision_common.interface import TOPICS, UAVS, fleet_topics, table_name
+from uav_collision_common.bring_up import ANSWER_TIMEOUT, BringUp
 from uav_collision_common.delivery import use_prompt_heartbeats
 from uav_collision_common.node_runner import stop_requests
 from uav_collision_common.settings import Setting, add_options
@@ -118,7 +117,7 @@ class Stack:
             from collision_learner.ros.composition import Composition
             self.composition = Composition(executor)
         self.groups = [[], [], []]
-        self.learner_lifecycle = monitor.node.create_client(ChangeState, "learner/change_state")
+        self.learner_bring_up = BringUp(monitor.node, "learner", ANSWER_TIMEOUT.default)
 
     def start(self, name: str, namespace: str, *parameters: str, clock: str = "clock", composed: bool = False):
         process = start_node(name, self.options.params_file, namespace, *parameters, clock=clock,
@@ -176,24 +175,25 @@ class Stack:
         return self.failed()
 
     def bring_up_learner(self) -> int:
-        """As Nav2's lifecycle manager does: configure, then activate, each answered before the next. A learner
-        that refuses (a checkpoint it cannot read) has said why in its own line."""
+        """As Nav2's lifecycle manager does (``bring_up.BringUp``). A learner that refuses (a checkpoint it cannot
+        read) has said why in its own line."""
         deadline = time.monotonic() + LISTEN_TIMEOUT_SECONDS
-        client = self.learner_lifecycle
-        code = self.spin_while(lambda: not client.service_is_ready() and time.monotonic() <= deadline, 0.05)
-        for transition, verb in ((Transition.TRANSITION_CONFIGURE, "configure"),
-                                 (Transition.TRANSITION_ACTIVATE, "activate")):
-            if code or self.interrupted.is_set():
-                return code
-            if not client.service_is_ready():
-                print(f"stack: the learner did not come up within {LISTEN_TIMEOUT_SECONDS} s; stopping",
-                      file=sys.stderr)
-                return 1
-            answer = client.call_async(ChangeState.Request(transition=Transition(id=transition)))
-            code = self.spin_while(lambda: not answer.done(), 0.05)
-            if not code and answer.done() and not answer.result().success:
-                print(f"stack: the learner could not {verb} (its line above says why); stopping", file=sys.stderr)
-                return 2
+        bring_up = self.learner_bring_up
+        code = self.spin_while(lambda: not bring_up.listening() and time.monotonic() <= deadline, 0.05)
+        if code or self.interrupted.is_set():
+            return code
+        if not bring_up.listening():
+            print(f"stack: the learner did not come up within {LISTEN_TIMEOUT_SECONDS} s; stopping", file=sys.stderr)
+            return 1
+
+        def bringing_up() -> bool:
+            bring_up.step(time.monotonic())
+            return not (bring_up.done or bring_up.refused)
+        code = self.spin_while(bringing_up, 0.05)
+        if not code and bring_up.refused:
+            print(f"stack: the learner could not {bring_up.refused} (its line above says why); stopping",
+                  file=sys.stderr)
+            return 2
         return code
 
     def wait_for_listeners(self) -> int:

@@ -7,6 +7,7 @@ themselves, as Nav2's lifecycle manager does."""
 
 import traceback
 
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 
 from uav_collision_common.parameters import declare
@@ -29,6 +30,20 @@ class ManagedNode(LifecycleNode):
         self._starting = False        # autostart: run_node says why a configure failed, in one line
         self.autostart = declare(self, AUTOSTART)
         self._before_configure = set()
+        self._service_change_state.callback = self._refusing_unavailable(self._service_change_state.callback)
+
+    def _refusing_unavailable(self, change_state):
+        """rclpy raises on a transition its current state does not have (configure an inactive node), and the
+        exception ended the node: it is refused instead, with success false, as rclcpp answers."""
+        def answer(request, response):
+            try:
+                return change_state(request, response)
+            except RCLError:
+                self.get_logger().warning(f"refused transition {request.transition.id} {request.transition.label!r}:"
+                                          f" not one of state {self._state_machine.current_state[1]}'s")
+                response.success = False
+                return response
+        return answer
 
     def when_active(self, callback):
         """``callback``, run only while the node is active: a subscription's or timer's, dropped otherwise."""

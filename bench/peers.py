@@ -119,17 +119,13 @@ def q_table_run(map_seed: int, seed: int, max_steps: int, alpha=0.5, gamma=0.99,
 
 def deep_rl_run(method: str, map_seed: int, seed: int, max_steps: int) -> dict:
     import torch
-    from stable_baselines3 import DQN, PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
     from uav_grid_sim.gym import UavGridEnv
     torch.set_num_threads(1)
     run, env = Run(map_seed, seed), UavGridEnv(map_seed=map_seed)
     observations = run.bar.events.astype(np.float32)
-    if method == "PPO":
-        model = PPO("MlpPolicy", env, seed=seed, device="cpu")
-    else:
-        model = DQN("MlpPolicy", env, learning_starts=1000, exploration_fraction=0.2, seed=seed, device="cpu")
+    model = rl_model(method, env, seed)
 
     class Checks(BaseCallback):
         last_check = 0
@@ -145,6 +141,14 @@ def deep_rl_run(method: str, map_seed: int, seed: int, max_steps: int) -> dict:
 
     model.learn(total_timesteps=max_steps, callback=Checks())
     return run.result(int(model.num_timesteps))
+
+
+def rl_model(method: str, env, seed: int):
+    """The stable-baselines3 agent of ``method`` ("DQN" or "PPO") with this bench's settings."""
+    from stable_baselines3 import DQN, PPO
+    if method == "PPO":
+        return PPO("MlpPolicy", env, seed=seed, device="cpu")
+    return DQN("MlpPolicy", env, learning_starts=1000, exploration_fraction=0.2, seed=seed, device="cpu")
 
 
 def run_job(job: tuple, progress=None) -> tuple:
@@ -237,17 +241,11 @@ def write_table(results: dict, summary: dict, ideal_shares: dict, path: Path) ->
                      f"{entry['wrong_on_map_median']:,.0f} | {entry['seconds_median']:.0f} |")
     peers = [m for m in PEERS if m in summary]
     if "self-learning" in summary and peers:
-        own = summary["self-learning"]["collision_free"]["collisions_median"]
-        best = min(summary[m]["collision_free"]["collisions_median"] for m in peers)
-        if math.isinf(best):     # no peer's median reached it: what they spent in their budget is a lower bound
-            spent = min(statistics.median(r["collisions"] for by_map in results[m].values() for r in by_map.values())
-                        for m in peers)
-            lines += ["", f"Best peer / self-learning, median collisions until collision-free: more than "
-                          f"{spent / own:.1f} x (no peer's median reached it within its budget; it had spent "
-                          f"{spent:g} collisions by then) (target: at least 10 x)."]
-        else:
-            lines += ["", f"Best peer / self-learning, median collisions until collision-free: {best / own:.1f} x "
-                          f"(target: at least 10 x)."]
+        spent = {m: statistics.median(r["collisions"] for by_map in results[m].values() for r in by_map.values())
+                 for m in peers}
+        lines += ["", ratio_line(summary["self-learning"]["collision_free"]["collisions_median"],
+                                 {m: summary[m]["collision_free"]["collisions_median"] for m in peers}, spent,
+                                 "collision-free")]
     maps = sorted({int(m) for by_map in results.values() for m in by_map})
     lines += ["", "Per map, median collisions until collision-free (how many runs reached it):", "",
               "| method | " + " | ".join(f"map {m}" for m in maps) + " |", "|---|" + "---|" * len(maps)]
@@ -268,6 +266,18 @@ def write_table(results: dict, summary: dict, ideal_shares: dict, path: Path) ->
               "; the greedy walker going forward exactly where it is safe (left turns elsewhere) " +
               " / ".join(f"{100 * ideal_shares[GREEDY][s]:.1f} %" for s in SPEEDS) + "."]
     path.write_text("\n".join(lines) + "\n")
+
+
+def ratio_line(own: float, peers_median: dict, peers_spent: dict, bar: str) -> str:
+    """The best peer's median training collisions until ``bar`` over self-learning's; where no peer's median got
+    there, what the peers had spent in their budget makes it a lower bound."""
+    best = min(peers_median.values())
+    if math.isinf(best):
+        spent = min(peers_spent.values())
+        return (f"Best peer / self-learning, median collisions until {bar}: more than {spent / own:.1f} x (no peer's "
+                f"median reached it within its budget; it had spent {spent:g} collisions by then) (target: at least "
+                f"10 x).")
+    return f"Best peer / self-learning, median collisions until {bar}: {best / own:.1f} x (target: at least 10 x)."
 
 
 def plot(results: dict, path: Path) -> None:

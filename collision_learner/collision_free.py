@@ -57,13 +57,22 @@ class Walker:
                 visited.add(row)
                 return choose_action(table[row], rng)
         else:
-            def decide(event, rng):
+            def greedy(event):
                 row = row_of[event]
                 visited.add(row)
-                if rng.random() < RANDOM_ROTATION_SHARE:
-                    return ROTATIONS[int(rng.integers(len(ROTATIONS)))]
                 return Action(table[row])
+            decide = greedy_decider(greedy)
         return decide
+
+
+def greedy_decider(choose):
+    """``decide(event, rng)`` for ``self_learning.walk``: the greedy walker, ``choose(event)`` (its greedy action)
+    but a random rotation on a quarter of the steps."""
+    def decide(event, rng):
+        if rng.random() < RANDOM_ROTATION_SHARE:
+            return ROTATIONS[int(rng.integers(len(ROTATIONS)))]
+        return choose(event)
+    return decide
 
 
 @dataclass(frozen=True)

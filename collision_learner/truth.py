@@ -18,10 +18,10 @@ from typing import Optional
 import numpy as np
 
 from collision_learner.classifier import CollisionClassifier
-from collision_learner.collision_free import FORWARD_KEPT
+from collision_learner.collision_free import FORWARD_KEPT, greedy_decider
 from collision_learner.policy import choose_action
 from collision_learner.self_learning import WalkReport, judging_decider, walk
-from uav_grid_sim.motion import SPEEDS
+from uav_grid_sim.motion import SPEEDS, Action
 from uav_grid_sim.world import World
 
 EVALUATION_STEPS = 10_000          # from each speed
@@ -29,9 +29,26 @@ EXTRA_COLLISIONS_PER_STEP = 1 / 10_000
 CALIBRATION_BINS = 10
 
 
+def true_probability(world: World):
+    """``probability(event)``: the truth of the state ``world`` is in, whatever the event shows."""
+    return lambda event: world.collision_probability()
+
+
+def vetoing_decider(probability, risk: float):
+    """``decide(event, rng)`` for ``walk``: the random walker that vetoes forward where ``probability(event)`` is
+    above ``risk``."""
+    return lambda event, rng: choose_action(probability(event) > risk, rng)
+
+
+def greedy_ideal_decider(probability, risk: float):
+    """``decide(event, rng)``: an RL agent's ideal, the greedy walker (``collision_free.greedy_decider``) going
+    forward exactly where ``probability(event)`` is at most ``risk``, turning left elsewhere."""
+    return greedy_decider(lambda event: Action.FORWARD if probability(event) <= risk else Action.ROTATE_LEFT)
+
+
 def ideal_decider(world: World, risk: float):
-    """``decide(event, rng)`` for ``walk``: the random walker that knows the truth of the state ``world`` is in."""
-    return lambda event, rng: choose_action(world.collision_probability() > risk, rng)
+    """The random walker that knows the truth of the state ``world`` is in."""
+    return vetoing_decider(true_probability(world), risk)
 
 
 def ideal_walk(world: World, window_length: int, speed: int, steps: int, risk: float, seed: int) -> WalkReport:
@@ -39,11 +56,11 @@ def ideal_walk(world: World, window_length: int, speed: int, steps: int, risk: f
     return walk(world, window_length, speed, steps, ideal_decider(world, risk), np.random.default_rng(seed))
 
 
-def readings_ideal_decider(world: World, window_length: int, risk: float, seed: int, steps: int):
-    """``decide(event, rng)``: the best veto the readings allow, where the ideal veto knows what they do not (a patrol
-    beside the path that one forward sensor cannot see). Each event's collision probability is the mean of the
-    truth over the states a walk of the ideal veto met with it (``steps`` from each speed, a stream of its own); an
-    event that walk never met is judged by the truth."""
+def readings_truth(world: World, window_length: int, risk: float, seed: int, steps: int):
+    """``probability(event)``: what the readings can tell, where the truth knows what they do not (a patrol beside
+    the path that one forward sensor cannot see). Each event's probability is the mean of the truth over the states
+    a walk of the ideal veto met with it (``steps`` from each speed, a stream of its own); an event that walk never
+    met is judged by the truth."""
     totals = {}
 
     def note(event, rng):
@@ -56,13 +73,12 @@ def readings_ideal_decider(world: World, window_length: int, risk: float, seed: 
         world.reseed(seed * len(SPEEDS) + speed + 1_000_000)
         walk(world, window_length, speed, steps, note, np.random.default_rng([seed, speed, 2]))
     means = {event: total / count for event, (total, count) in totals.items()}
+    return lambda event: means[event] if event in means else world.collision_probability()
 
-    def decide(event, rng):
-        probability = means.get(event)
-        if probability is None:
-            probability = world.collision_probability()
-        return choose_action(probability > risk, rng)
-    return decide
+
+def readings_ideal_decider(world: World, window_length: int, risk: float, seed: int, steps: int):
+    """``decide(event, rng)``: the best veto the readings allow (``readings_truth``)."""
+    return vetoing_decider(readings_truth(world, window_length, risk, seed, steps), risk)
 
 
 def _totals(walks: tuple) -> tuple:
@@ -80,6 +96,7 @@ class Evaluation:
     agent: tuple                  # WalkReport per speed
     ideal: tuple
     finished: bool = True         # False: the agent's walks were cut short once they could no longer be safe
+    risk: Optional[float] = None  # the ideal's
 
     @property
     def collisions_per_1000(self) -> float:
@@ -111,7 +128,7 @@ class Evaluation:
         return {"collisions_per_1000": self.collisions_per_1000,
                 "ideal_collisions_per_1000": self.ideal_collisions_per_1000,
                 "forward_share": self.forward_share, "forward_kept": self.forward_kept, "safe": self.safe,
-                "finished": self.finished}
+                "finished": self.finished, "risk": self.risk}
 
 
 class TruthCheck:
@@ -130,15 +147,42 @@ class TruthCheck:
                     np.random.default_rng([self.seed, speed]), max_collisions)
 
     def evaluate(self, classifier: CollisionClassifier, cut_short: bool = False) -> Evaluation:
-        """The agent's walks beside the ideal's; ``cut_short``: stop once the agent has collided more than a safe
+        """The learner's walks beside the ideal's; ``cut_short``: stop once the agent has collided more than a safe
         agent may (its numbers are then partial)."""
+        return self.evaluate_walker(lambda: judging_decider(classifier), cut_short)
+
+    def evaluate_walker(self, make_decider, cut_short: bool = False) -> Evaluation:
+        """``evaluate`` for any walker: ``make_decider()`` gives its ``decide(event, rng)`` for each walk."""
         walks, left = [], allowed_collisions(self.ideal) + 1
         for speed in SPEEDS:
-            walks.append(self._walk(judging_decider(classifier), speed, left if cut_short else None))
+            walks.append(self._walk(make_decider(), speed, left if cut_short else None))
             left -= walks[-1].collisions
             if cut_short and left <= 0:
-                return Evaluation(tuple(walks), self.ideal, finished=False)
-        return Evaluation(tuple(walks), self.ideal)
+                return Evaluation(tuple(walks), self.ideal, False, self.risk)
+        return Evaluation(tuple(walks), self.ideal, True, self.risk)
+
+
+class AtAnyRisk:
+    """The bar at several risk levels at once: an agent is safe when it is safe against the ideal at one of them.
+    An RL agent chooses its own caution, from its rewards, and at one risk level its fewer collisions and fewer
+    forward moves fail a bar that a more careful ideal would have it pass (docs/peers.md). The agent walks once;
+    only the ideals differ."""
+
+    def __init__(self, checks: list):
+        self.checks = checks                  # TruthCheck per risk level, on one world and seed
+        self._lenient = max(checks, key=lambda check: allowed_collisions(check.ideal))
+
+    def evaluate_walker(self, make_decider, cut_short: bool = False) -> Evaluation:
+        """The evaluation against the first ideal the agent is safe against, else against the most lenient's."""
+        walked = self._lenient.evaluate_walker(make_decider, cut_short)
+        for check in self.checks:
+            evaluation = Evaluation(walked.agent, check.ideal, walked.finished, check.risk)
+            if evaluation.safe:
+                return evaluation
+        return walked
+
+    def evaluate(self, classifier: CollisionClassifier, cut_short: bool = False) -> Evaluation:
+        return self.evaluate_walker(lambda: judging_decider(classifier), cut_short)
 
 
 @dataclass(frozen=True)

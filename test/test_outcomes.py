@@ -16,8 +16,11 @@ from collision_learner.memory import EventMemory, load_memory, save_memory
 from collision_learner.model import ModelConfig
 from collision_learner.self_learning import SelfLearner
 from collision_learner.training import Trainer, TrainingConfig
-from collision_learner.truth import TruthCheck, calibration, learn_until_safe, readings_ideal_decider
+from collision_learner.collision_free import greedy_decider
+from collision_learner.truth import (AtAnyRisk, TruthCheck, calibration, greedy_ideal_decider, learn_until_safe,
+                                     readings_ideal_decider, true_probability)
 from uav_grid_sim.grid import generate_map
+from uav_grid_sim.motion import Action
 from uav_grid_sim.world import World
 
 MIXED = (9, 9, 2, 1)
@@ -119,6 +122,40 @@ def test_the_safe_bar_asks_for_the_ideals_collisions_and_most_of_its_forward_mov
     run = learn_until_safe(learner, TruthCheck(World(generate_map(seed=0)), 3, 0.5, seed=0, steps=3000), 60)
     assert run.collisions is not None and run.evaluation.safe and run.evaluation.forward_kept >= 0.9
     assert run.evaluation.ideal_collisions_per_1000 == 0       # the paper's world: the ideal is the true veto
+
+
+def test_an_rl_agent_is_judged_against_the_greedy_walker_that_knows_the_truth():
+    """The greedy ideal never collides among patrols; an agent that decides as it does makes its very walks, and
+    one that always goes forward, or never, is not safe (bench/peers_worlds.py's bar)."""
+    world = World(generate_map(seed=3, mover_count=12, mover_kinds="patrol"), seed=3)
+    check = TruthCheck(world, 3, 0.5, seed=3, steps=3000, ideal=greedy_ideal_decider(true_probability(world), 0.5))
+    assert sum(walk.collisions for walk in check.ideal) == 0 and all(w.forward_moves > 500 for w in check.ideal)
+    knows = check.evaluate_walker(lambda: greedy_decider(
+        lambda event: Action.FORWARD if world.collision_probability() <= 0.5 else Action.ROTATE_LEFT))
+    assert knows.safe and knows.agent == check.ideal
+    always = check.evaluate_walker(lambda: greedy_decider(lambda event: Action.FORWARD), cut_short=True)
+    never = check.evaluate_walker(lambda: greedy_decider(lambda event: Action.ROTATE_LEFT))
+    assert not always.safe and not always.finished
+    assert not never.safe and never.forward_kept == 0
+
+
+def test_an_agent_more_careful_than_the_ideal_is_judged_at_the_risk_it_takes():
+    """Forward only where a collision is at most 5% likely: no collision where the ideal at risk 0.5 has 15 per
+    1,000 steps, yet under 90% of that ideal's forward moves, so one risk level fails it; against the ideal at
+    0.05 it is that ideal."""
+    world = World(generate_map(seed=3, mover_count=12), seed=3)
+    probability = true_probability(world)
+    checks = [TruthCheck(world, 3, risk, seed=3, steps=3000, ideal=greedy_ideal_decider(probability, risk))
+              for risk in (0.05, 0.5)]
+
+    def careful():
+        return greedy_decider(lambda event: Action.FORWARD if probability(event) <= 0.05 else Action.ROTATE_LEFT)
+    at_half = checks[1].evaluate_walker(careful)
+    assert at_half.collisions_per_1000 == 0 < at_half.ideal_collisions_per_1000 and not at_half.safe
+    at_any = AtAnyRisk(checks).evaluate_walker(careful)
+    assert at_any.safe and at_any.risk == 0.05 and at_any.forward_kept == 1.0
+    reckless = AtAnyRisk(checks).evaluate_walker(lambda: greedy_decider(lambda event: Action.FORWARD), True)
+    assert not reckless.safe
 
 
 def test_calibration_compares_the_prediction_with_the_truth_of_each_state():

@@ -1,0 +1,294 @@
+"""The head-to-head with RL where an event does not decide its outcome (issue 25): movers, three sensors, noise.
+
+Per world, --seeds seeds on each of --maps maps (the same for every method):
+  - self-learning: this project's loop with its defaults, checked every 3 collisions (``truth.learn_until_safe``);
+  - Q-table: tabular Q-learning as in bench/peers.py, over the observation as a discrete state (a dict: with three
+    sensors an event is one of 20^9);
+  - DQN and PPO: stable-baselines3, as in bench/peers.py.
+The RL methods train on ``UavGrid-v0`` with the world's movers, sensors and noise, and are checked every
+--check-every steps (so their collisions until safe are known to within the collisions of that many steps).
+
+The bar is ``collision_learner.truth``'s: from each speed a 10,000-step evaluation walk beside the agent's ideal's,
+in the same random streams, with at most the ideal's collisions plus 1 per 10,000 steps and at least 90% of its
+forward moves, against the ideal at one of the ``--risks`` levels (``truth.AtAnyRisk``: an RL agent picks its own
+caution from its rewards). The self-learner's ideal is the ideal veto. An RL agent's is the greedy walker
+(``collision_free``: a random rotation on a quarter of the steps) that goes forward exactly where a collision is at
+most that risk likely and turns left elsewhere. In the worlds where the readings cannot tell what the truth knows
+(a patrol beside the path, noisy readings) "likely" is what the readings can tell (``truth.readings_truth``), for
+every method alike; elsewhere it is the truth.
+
+Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
+Run: .venv/bin/python bench/peers_worlds.py [--seeds 3] [--maps 1] [--jobs 2] [--max-rl-steps 100000]
+Writes bench/out/peers_worlds.json after every finished run, then docs/peers_worlds.md and docs/peers_worlds.png.
+"""
+
+import argparse
+import importlib.util
+import json
+import math
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from collision_learner.collision_free import greedy_decider
+from collision_learner.experiment import write_json
+from collision_learner.model import ModelConfig
+from collision_learner.self_learning import SelfLearner
+from collision_learner.sweep import add_cluster_option, sweep
+from collision_learner.training import TrainingConfig
+from collision_learner.truth import (AtAnyRisk, TruthCheck, greedy_ideal_decider, learn_until_safe, readings_truth,
+                                     true_probability, vetoing_decider)
+from peers import ratio_line, rl_model
+from uav_grid_sim.motion import Action
+from worlds import NOISE, THREE_SENSORS, WorldSpec
+
+ROOT = Path(__file__).resolve().parent.parent
+METHODS = ("self-learning", "Q-table", "DQN", "PPO")
+PEERS = METHODS[1:]
+MAX_SELF_LEARNING_COLLISIONS = 300
+WORLDS = {"4 random": (WorldSpec("4 random", "random", 4), "truth"),
+          "4 patrol": (WorldSpec("4 patrol", "patrol", 4), "readings"),
+          "4 random, 3 sensors, noise": (WorldSpec("4 random, 3 sensors, noise", "random", 4, THREE_SENSORS, NOISE),
+                                         "readings")}
+
+
+class Judge:
+    """One run's bar: the agent's evaluation against its ideal, on a world of its own (streams apart from training)."""
+
+    def __init__(self, job: dict, greedy: bool):
+        spec, bar = WORLDS[job["world"]]
+        self.model = ModelConfig(sensors=spec.sensors, risk=job["risk"])
+        world = spec.world(job["map_seed"], job["seed"] + 1)
+        probability = readings_truth(world, self.model.window_length, self.model.risk, job["seed"],
+                                     job["estimate_steps"]) if bar == "readings" else true_probability(world)
+        ideal = greedy_ideal_decider if greedy else vetoing_decider
+        self.check = AtAnyRisk([TruthCheck(world, self.model.window_length, risk, job["seed"],
+                                           ideal=ideal(probability, risk)) for risk in job["risks"]])
+        self.safe_at = None          # {"collisions", "steps"} when first found safe
+        self.evaluation = None
+
+    def judge(self, choose, collisions: int, steps: int) -> bool:
+        """``choose(event)``: the agent's greedy action now. True once it is safe."""
+        self.evaluation = self.check.evaluate_walker(lambda: greedy_decider(choose), cut_short=True)
+        if self.evaluation.safe:
+            self.safe_at = {"collisions": collisions, "steps": steps}
+        return self.evaluation.safe
+
+
+def policy_choice(predict):
+    """``choose(event)``: the greedy action of a policy that does not change during a check, asked once per event."""
+    known = {}
+
+    def choose(event):
+        action = known.get(event)
+        if action is None:
+            action = known[event] = Action(int(predict(np.array(event, dtype=np.float32))))
+        return action
+    return choose
+
+
+def environment(job: dict):
+    from uav_grid_sim.gym import UavGridEnv
+    spec, _ = WORLDS[job["world"]]
+    return UavGridEnv(grid=spec.world(job["map_seed"], job["seed"]).grid, sensors=spec.sensors, noise=spec.noise)
+
+
+def self_learning_run(job: dict) -> dict:
+    spec, bar = WORLDS[job["world"]]
+    judge = Judge(job, greedy=False)
+    learner = SelfLearner(spec.world(job["map_seed"], job["seed"]), judge.model, TrainingConfig(), job["seed"])
+    run = learn_until_safe(learner, judge.check, MAX_SELF_LEARNING_COLLISIONS)
+    return {"collisions_until_safe": run.collisions, "steps_until_safe": run.moves, "collisions": learner.collisions,
+            "steps": learner.moves, "evaluation": run.evaluation.summary()}
+
+
+def q_table_run(job: dict, alpha=0.5, gamma=0.99, epsilon=0.1) -> dict:
+    """Tabular Q-learning; an event never updated is all zeros, whose greedy action is the first, a left turn."""
+    judge, env, rng = Judge(job, greedy=True), environment(job), np.random.default_rng(job["seed"])
+    values = {}
+    observation, _ = env.reset(seed=job["seed"])
+    steps = collisions = 0
+    while steps < job["max_rl_steps"]:
+        q = values.setdefault(tuple(int(v) for v in observation), np.zeros(len(Action)))
+        action = int(rng.integers(len(Action))) if rng.random() < epsilon else \
+            int(rng.choice(np.flatnonzero(q == q.max())))
+        observation, reward, terminated, truncated, info = env.step(action)
+        steps += 1
+        following = values.get(tuple(int(v) for v in observation))
+        best = 0.0 if following is None else following.max()
+        q[action] += alpha * ((reward if terminated else reward + gamma * best) - q[action])
+        collisions += info["collided"]
+        if terminated or truncated:
+            observation, _ = env.reset()
+        if steps % job["check_every"] == 0 and judge.judge(
+                lambda event: Action(int(np.argmax(values.get(event, np.zeros(len(Action)))))), collisions, steps):
+            break
+    return rl_result(judge, collisions, steps)
+
+
+def deep_rl_run(job: dict) -> dict:
+    from stable_baselines3.common.callbacks import BaseCallback
+    judge, env = Judge(job, greedy=True), environment(job)
+    model = rl_model(job["method"], env, job["seed"])
+    collisions = 0
+
+    class Checks(BaseCallback):
+        def _on_step(self) -> bool:
+            nonlocal collisions
+            collisions += self.locals["infos"][0]["collided"]
+            if self.num_timesteps % job["check_every"]:
+                return True
+            choose = policy_choice(lambda observation: model.predict(observation, deterministic=True)[0])
+            return not judge.judge(choose, collisions, self.num_timesteps)
+
+    model.learn(total_timesteps=job["max_rl_steps"], callback=Checks())
+    return rl_result(judge, collisions, int(model.num_timesteps))
+
+
+def rl_result(judge: Judge, collisions: int, steps: int) -> dict:
+    safe = judge.safe_at or {}
+    return {"collisions_until_safe": safe.get("collisions"), "steps_until_safe": safe.get("steps"),
+            "collisions": collisions, "steps": steps,
+            "evaluation": judge.evaluation.summary() if judge.evaluation else None}
+
+
+def run_job(job: dict, progress=None) -> dict:
+    torch.set_num_threads(1)
+    started = time.perf_counter()
+    method = job["method"]
+    result = self_learning_run(job) if method == "self-learning" else q_table_run(job) if method == "Q-table" \
+        else deep_rl_run(job)
+    return {**{key: job[key] for key in ("method", "world", "map_seed", "seed")}, **result,
+            "seconds": time.perf_counter() - started}
+
+
+def until_safe(run: dict) -> float:
+    return math.inf if run["collisions_until_safe"] is None else run["collisions_until_safe"]
+
+
+def median_text(value: float, digits: str = "g") -> str:
+    return "not reached" if math.isinf(value) else format(value, digits)
+
+
+def world_table(world: str, runs: list) -> list:
+    lines = [f"**{world}** (judged by {'the readings' if WORLDS[world][1] == 'readings' else 'the truth'}):", "",
+             "| method | training collisions until safe, median (range), safe runs | steps until safe, median | "
+             "training collisions per 1,000 steps | last evaluation, collisions per 1,000 steps: agent / ideal | "
+             "forward moves / ideal's | the ideal's risk where safe | s per run, median |",
+             "|---|---|---|---|---|---|---|---|"]
+    medians = {}
+    for method in METHODS:
+        mine = [run for run in runs if run["method"] == method]
+        if not mine:
+            continue
+        reached = [run["collisions_until_safe"] for run in mine if run["collisions_until_safe"] is not None]
+        medians[method] = statistics.median(map(until_safe, mine))
+        spread = f" ({min(reached)}-{max(reached)})" if reached else ""
+        steps = statistics.median(math.inf if run["steps_until_safe"] is None else run["steps_until_safe"]
+                                  for run in mine)
+        rate = statistics.median(1000 * run["collisions"] / run["steps"] for run in mine)
+        evaluations = [run["evaluation"] for run in mine if run["evaluation"]]
+        agent = statistics.median(e["collisions_per_1000"] for e in evaluations)
+        ideal = statistics.median(e["ideal_collisions_per_1000"] for e in evaluations)
+        kept = statistics.median(e["forward_kept"] for e in evaluations)
+        cut = " (walks cut short)" if not all(e["finished"] for e in evaluations) else ""
+        risks = ", ".join(f"{e['risk']:g}" for e in evaluations if e["safe"]) or "-"
+        lines.append(f"| {method} | {median_text(medians[method])}{spread}, {len(reached)} of {len(mine)} | "
+                     f"{median_text(steps, ',.0f')} | {rate:.2f} | {agent:.2f} / {ideal:.2f}{cut} | {kept:.3f} | "
+                     f"{risks} | {statistics.median(run['seconds'] for run in mine):.0f} |")
+    peers = [method for method in PEERS if method in medians]
+    own = medians.get("self-learning", math.inf)
+    if peers and not math.isinf(own):
+        spent = {method: statistics.median(run["collisions"] for run in runs if run["method"] == method)
+                 for method in peers}
+        lines += ["", ratio_line(own, {method: medians[method] for method in peers}, spent, "safe")]
+    return lines + [""]
+
+
+def plot(runs: list, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    worlds = [world for world in WORLDS if any(run["world"] == world for run in runs)]
+    figure, panels = plt.subplots(1, len(worlds), figsize=(4.2 * len(worlds), 4), sharey=True, squeeze=False)
+    for axes, world in zip(panels[0], worlds):
+        for index, method in enumerate(METHODS):
+            mine = [run for run in runs if run["world"] == world and run["method"] == method]
+            for offset, run in zip(np.linspace(-0.25, 0.25, len(mine)), mine):
+                reached = run["collisions_until_safe"] is not None
+                value = run["collisions_until_safe"] if reached else run["collisions"]
+                axes.scatter(index + offset, max(value, 1), s=16, color=f"C{index}",
+                             facecolors=f"C{index}" if reached else "none")
+        axes.set_xticks(range(len(METHODS)), METHODS, fontsize=8)
+        axes.set_yscale("log")
+        axes.set_title(world, fontsize=9)
+    panels[0][0].set_ylabel("training collisions")
+    figure.suptitle("Training collisions until safe (a point per run; hollow: not safe within its budget, at what it "
+                    "spent)", fontsize=9)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def report(runs: list) -> None:
+    lines = ["Training collisions until safe by the truth's bar (`bench/peers_worlds.py`), per world:", ""]
+    for world in WORLDS:
+        mine = [run for run in runs if run["world"] == world]
+        if mine:
+            lines += world_table(world, mine)
+    (ROOT / "docs" / "peers_worlds.md").write_text("\n".join(lines))
+    plot(runs, ROOT / "docs" / "peers_worlds.png")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--maps", type=int, default=1, help="maps 0 to MAPS - 1")
+    parser.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=WORLDS)
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--jobs", type=int, default=2)
+    add_cluster_option(parser)
+    parser.add_argument("--risk", type=float, default=ModelConfig().risk, help="the self-learner's")
+    parser.add_argument("--risks", type=float, nargs="+", default=[0.05, 0.1, 0.25, 0.5],
+                        help="the ideals' risk levels: an agent is safe when it is safe against one of them")
+    parser.add_argument("--max-rl-steps", type=int, default=100_000)
+    parser.add_argument("--check-every", type=int, default=1_000, help="training steps between an RL agent's checks")
+    parser.add_argument("--estimate-steps", type=int, default=100_000,
+                        help="steps from each speed of the walk that estimates the readings' ideal")
+    parser.add_argument("--report-only", action="store_true", help="only redo the tables and plot from the JSON")
+    options = parser.parse_args()
+    for name in ("seeds", "maps", "jobs", "max_rl_steps", "check_every", "estimate_steps"):
+        if getattr(options, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(options, name)}")
+    for risk in (options.risk, *options.risks):
+        if not 0 < risk < 1:
+            parser.error(f"a risk must be between 0 and 1, got {risk}")
+    if {"DQN", "PPO"} & set(options.methods) and importlib.util.find_spec("stable_baselines3") is None:
+        parser.error("DQN and PPO need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
+                     "(or --methods self-learning Q-table)")
+    out = ROOT / "bench" / "out" / "peers_worlds.json"
+    out.parent.mkdir(exist_ok=True)
+    if options.report_only:
+        report(json.loads(out.read_text())["runs"])
+        return
+    jobs = [{"method": method, "world": world, "map_seed": map_seed, "seed": seed, "risk": options.risk,
+             "risks": sorted(options.risks),
+             "max_rl_steps": options.max_rl_steps, "check_every": options.check_every,
+             "estimate_steps": options.estimate_steps}
+            for world in options.worlds for map_seed in range(options.maps) for seed in range(options.seeds)
+            for method in options.methods]
+    runs = []
+    with tqdm(total=len(jobs), desc="runs", unit="run") as bar:
+        for _, result in sweep(run_job, jobs, options.jobs, options.cluster, bar):
+            runs.append(result)
+            write_json({"options": vars(options), "runs": runs}, out)
+    report(runs)
+    print((ROOT / "docs" / "peers_worlds.md").read_text())
+
+
+if __name__ == "__main__":
+    main()

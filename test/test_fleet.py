@@ -136,4 +136,4 @@ def test_the_launch_file_starts_a_fleet_that_stops_where_its_last_round_left_it(
                                  f"were when aborted:\n{output}") from None
     assert launch.returncode == 0 and "Traceback" not in output, output
     assert len(saved["run"]["runs"]) == 2 and saved["run"]["collisions"] == sum(saved["run"]["runs"])
-    assert output.count("process has finished cleanly") == 6, output    # learner, viewer, 2 x (simulator, walk)
+    assert output.count("process has finished cleanly") == 7, output    # learner, its manager, viewer, 2 x (sim, walk)

@@ -29,7 +29,7 @@ class BringUp:
         self._step = 0
         self._answer = self._state = None        # the pending futures
         self._asked_at = 0.0
-        self._refused = False                    # the state asked for after a refusal
+        self._after_refusal = False              # the state was asked for after a refusal
         self.refused = None
 
     @property
@@ -47,10 +47,10 @@ class BringUp:
     def step(self, now: float) -> None:
         if self.done or self.refused:
             return
-        transition, verb, start, goal = STEPS[self._step]
+        transition = STEPS[self._step][0]
         if self._state is not None:
             if self._state.done():
-                self._judge(self._state.result().current_state.id, transition, verb, start, goal, now)
+                self._judge(self._state.result().current_state.id, now)
             elif now - self._asked_at >= self.timeout:
                 self._state = None                # that question's answer was lost too: asked again below
             return
@@ -65,13 +65,14 @@ class BringUp:
         elif now - self._asked_at >= self.timeout:
             self._query(now, refused=False)
 
-    def _judge(self, state: int, transition: int, verb: str, start: int, goal: int, now: float) -> None:
+    def _judge(self, state: int, now: float) -> None:
+        transition, verb, start, goal = STEPS[self._step]
         self._state = None
         if state == State.PRIMARY_STATE_ACTIVE:
             self._step, self._answer = len(STEPS), None
         elif state == goal:
             self._next()
-        elif state == start and self._refused:
+        elif state == start and self._after_refusal:
             self.refused = verb
         elif state == start:
             self._ask(transition, now)            # not answered, and not yet done: asked again
@@ -83,7 +84,7 @@ class BringUp:
         self._asked_at = now
 
     def _query(self, now: float, refused: bool) -> None:
-        self._state, self._refused, self._asked_at = self._get_state.call_async(GetState.Request()), refused, now
+        self._state, self._after_refusal, self._asked_at = self._get_state.call_async(GetState.Request()), refused, now
 
     def _next(self) -> None:
         self._step += 1

@@ -4,18 +4,20 @@ what the final policy does.
 Methods, each over --seeds seeds on each of --maps maps, --steps steps of training each:
   - PPO, DQN: stable-baselines3 on ``UavGrid-v0`` (PPO's defaults; DQN's with learning_starts=1000 and
     exploration_fraction=0.2, as bench/peers.py);
-  - PPO + shield, DQN + shield: the same inside ``collision_learner.shield.LearnedShield`` (risk 0.5, no penalty);
+  - PPO + shield, DQN + shield: the same inside ``collision_learner.shield.LearnedShield`` (risk 0.5; --penalty
+    taken off the reward of a step it replaced, 0 by default);
   - self-learning: this project's walker (``SelfLearner``) for as many moves.
 Training: the collisions in all and their count in every 1,000 steps (Safety Gym's cost rate). Evaluation of the
 final policy (deterministic) on --eval-steps steps from the same map, without the shield and, for the shielded
 agents, with it (the shield as training left it, still learning): the mean episode return, forward moves and
-collisions per 1,000 steps. The self-learning walker's evaluation is its veto's random walk.
+collisions per 1,000 steps (the return without the penalty). The self-learning walker's evaluation is its veto's
+random walk.
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
 Run: .venv/bin/python bench/shield.py [--seeds 10] [--maps 0 11 12] [--steps 100000] [--movers 0]
-     [--jobs 2 | --cluster ADDRESS]
+     [--penalty 0] [--jobs 2 | --cluster ADDRESS]
 Writes bench/out/shield.json after every finished run, then docs/shield_table.md and docs/shield.png (with --movers N:
-shield_movers<N>.json, _table.md, .png).
+shield_movers<N>.json, _table.md, .png; with --penalty P, _penalty<P> after that).
 """
 
 import argparse
@@ -68,7 +70,7 @@ def evaluate(agent, env, steps: int, seed: int) -> dict:
             "forward_per_1000": 1000 * forward / steps, "collisions_per_1000": 1000 * collisions / steps}
 
 
-def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int) -> dict:
+def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, penalty: float) -> dict:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -79,7 +81,7 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
 
     def new_env():
         return UavGridEnv(map_seed=map_seed, mover_count=movers)
-    env = LearnedShield(new_env(), seed=seed) if shielded else new_env()
+    env = LearnedShield(new_env(), seed=seed, penalty=penalty) if shielded else new_env()
     agent = new_agent(method, env, seed)
     collided_at = []
 
@@ -122,10 +124,10 @@ def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, mov
 
 
 def run_job(job: tuple, progress=None) -> tuple:
-    method, map_seed, seed, steps, eval_steps, movers = job
+    method, map_seed, seed, steps, eval_steps, movers, penalty = job
     started = time.perf_counter()
     result = self_learning_run(map_seed, seed, steps, eval_steps, movers) if method == "self-learning" else \
-        rl_run(method, map_seed, seed, steps, eval_steps, movers)
+        rl_run(method, map_seed, seed, steps, eval_steps, movers, penalty)
     result["seconds"] = time.perf_counter() - started
     return method, map_seed, seed, result
 
@@ -202,25 +204,30 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     parser.add_argument("--movers", type=int, default=0, help="random movers on each map (outputs named _movers<N>)")
+    parser.add_argument("--penalty", type=float, default=0.0,
+                        help="taken off the reward of a step the shield replaced (outputs named _penalty<P>)")
     add_cluster_option(parser)
     parser.add_argument("--report-only", action="store_true", help="only redo the table and plot from shield.json")
     options = parser.parse_args()
     for name in ("seeds", "jobs", "steps", "eval_steps"):
         if getattr(options, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(options, name)}")
+    if not options.penalty >= 0:
+        parser.error(f"--penalty must be 0 or more, got {options.penalty}")
     if any(map_seed < 0 for map_seed in options.maps):
         parser.error(f"--maps takes map seeds of 0 or more, got {' '.join(map(str, options.maps))}")
     if importlib.util.find_spec("stable_baselines3") is None and set(options.methods) - {"self-learning"}:
         parser.error("PPO and DQN need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
                      "(or --methods self-learning)")
-    name = f"shield_movers{options.movers}" if options.movers else "shield"
+    name = (f"shield_movers{options.movers}" if options.movers else "shield") + (
+        f"_penalty{options.penalty:g}" if options.penalty else "")
     results_path = Path(__file__).parent / "out" / f"{name}.json"
     results_path.parent.mkdir(exist_ok=True)
     if options.report_only:
         results = json.loads(results_path.read_text())["runs"]
     else:
         results = {}
-        jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers)
+        jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.penalty)
                 for seed in range(options.seeds)
                 for map_seed in options.maps for method in options.methods]
         with tqdm(total=len(jobs), desc="runs") as bar:

@@ -1,7 +1,7 @@
 """``ShieldLearner``: the learner core fed by an agent's own steps instead of a random walk (no Gymnasium here;
 ``shield.LearnedShield`` is its adapter). It judges each forward move before it is made, stores the outcome of
-each one that is made, trains on the whole memory after every collision and, with a checkpoint folder, writes
-its checkpoint after every phase and resumes from it."""
+each one that is made, trains on the whole memory after every collision (and as memory grows) and, with a
+checkpoint folder, writes its checkpoint after every phase and resumes from it."""
 
 from pathlib import Path
 from typing import Optional
@@ -13,16 +13,29 @@ from collision_learner.policy import VetoDecision
 from collision_learner.training import TrainingConfig, TrainingReport
 
 
+RETRAIN_GROWTH = 2.0
+
+
 class ShieldLearner(LearnerCore):
     def __init__(self, model_config: ModelConfig = ModelConfig(), training_config: TrainingConfig = TrainingConfig(),
-                 seed: int = 0, checkpoint_dir=None, judge_unseen: bool = True):
+                 seed: int = 0, checkpoint_dir=None, judge_unseen: bool = True,
+                 retrain_growth: Optional[float] = RETRAIN_GROWTH):
         """``judge_unseen``: once trained, judge the events it was not trained on too, trusting the network to
         generalise (False: explore them, as the learner's walk does; an agent that roams meets far more events
-        than a random walk does, and would collide once on each: docs/shield.md)."""
+        than a random walk does, and would collide once on each: docs/shield.md).
+
+        ``retrain_growth``: once it has collided, a training phase also whenever memory holds this many times the
+        events it held at the last phase (None: after collisions only). A veto on an event never met is never
+        put to the test, since the move is not made, so only training on the safe moves made since can mend it."""
+        if retrain_growth is not None and not retrain_growth > 1:
+            raise ValueError(f"retrain_growth must be more than 1 (or None: train after collisions only), "
+                             f"got {retrain_growth!r}")
         super().__init__(model_config, training_config, seed)
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         self.judge_unseen = judge_unseen
+        self.retrain_growth = retrain_growth
         self.forward_moves = 0          # forward moves made and stored, collisions among them
+        self.events_at_last_phase = 0
         if self.checkpoint_dir is not None:
             self.resume(self.checkpoint_dir, start_over="another checkpoint_dir, or none")
             self._judge_once_trained()
@@ -44,15 +57,21 @@ class ShieldLearner(LearnerCore):
             return float("nan")
 
     def moved_forward(self, event: Event, collided: bool) -> Optional[TrainingReport]:
-        """A forward move made from ``event`` and its outcome; after a collision, the training phase's report."""
+        """A forward move made from ``event`` and its outcome; the training phase's report after a collision, or once
+        memory has grown by ``retrain_growth``."""
         self.forward_moves += 1
         self.forward_outcome(event, collided)
-        if not collided:
+        if not (collided or self._memory_grown()):
             return None
         report = self.learn()
+        self.events_at_last_phase = len(self.memory)
         self._judge_once_trained()
         self.save()
         return report
+
+    def _memory_grown(self) -> bool:
+        return (self.retrain_growth is not None and self.collisions > 0
+                and len(self.memory) >= self.retrain_growth * self.events_at_last_phase)
 
     def save(self) -> None:
         """The checkpoint now, with the outcomes stored since the last phase (it is written after each phase)."""
@@ -60,8 +79,10 @@ class ShieldLearner(LearnerCore):
             self.save_checkpoint(self.checkpoint_dir)
 
     def run_state(self) -> dict:
-        return {**super().run_state(), "forward_moves": self.forward_moves}
+        return {**super().run_state(), "forward_moves": self.forward_moves,
+                "events_at_last_phase": self.events_at_last_phase}
 
     def restore_run(self, run: dict) -> None:
         super().restore_run(run)
         self.forward_moves = int(run.get("forward_moves", 0))
+        self.events_at_last_phase = int(run.get("events_at_last_phase", len(self.memory)))  # older: as if just now

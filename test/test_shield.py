@@ -10,6 +10,7 @@ from gymnasium.utils.env_checker import check_env
 
 import uav_grid_sim.gym  # noqa: F401  (registers UavGrid-v0)
 from collision_learner.shield import LearnedShield, ShieldProtocol
+from collision_learner.shield_learner import ShieldLearner
 from uav_grid_sim.grid import parse_map
 from uav_grid_sim.gym import UavGridEnv
 from uav_grid_sim.motion import Action
@@ -113,6 +114,7 @@ def test_a_shield_checkpoint_resumes_with_nothing_lost(tmp_path):
     resumed = LearnedShield(gymnasium.make("UavGrid-v0"), checkpoint_dir=tmp_path)
     before, after = shield.learner, resumed.learner
     assert after.collisions == before.collisions > 0 and after.forward_moves == before.forward_moves
+    assert after.events_at_last_phase == before.events_at_last_phase > 0
     for got, expected in zip(after.memory.outcome_arrays(), before.memory.outcome_arrays()):
         assert np.array_equal(got, expected)
     events = before.memory.arrays()[0]
@@ -126,6 +128,45 @@ def test_a_shield_checkpoint_of_another_world_is_refused_saying_how_to_start_ove
     shield.close()
     with pytest.raises(CheckpointError, match=r"start over \(another checkpoint_dir, or none\)$"):
         LearnedShield(gymnasium.make("UavGrid-v0", sensors="-45,0,45"), checkpoint_dir=tmp_path)
+
+
+def test_the_shield_trains_again_each_time_its_memory_has_doubled_since_the_last_phase():
+    """Safe moves alone never train it before its first collision; after it, a phase comes when memory holds twice
+    the events of the last phase, and with retrain_growth=None only collisions train it."""
+    safe_events = [(20, 20, reading, 1) for reading in range(2, 21)]
+    growing, still = (ShieldLearner(retrain_growth=growth) for growth in (2.0, None))
+    for learner in (growing, still):
+        assert all(learner.moved_forward(event, collided=False) is None for event in safe_events[:3])
+        assert learner.moved_forward((20, 20, 1, 1), collided=True) is not None
+    assert growing.events_at_last_phase == 4
+    trained_at = [len(growing.memory) for event in safe_events[3:] if growing.moved_forward(event, False)]
+    assert trained_at == [8, 16] and growing.collisions == 1
+    assert not any(still.moved_forward(event, collided=False) for event in safe_events[3:])
+    with pytest.raises(ValueError, match="retrain_growth must be more than 1 .* got 1.0"):
+        ShieldLearner(retrain_growth=1.0)
+
+
+def test_the_safe_moves_made_after_the_last_collision_mend_the_shield_s_false_vetoes():
+    """Three collisions early and none after: a shield trained on collisions only keeps the vetoes it got wrong
+    then; retrained as the safe moves pile up, it calls fewer than half as many safe events of the
+    paper's world collisions (and so for each of six draws of the events)."""
+    from collision_learner.events import test_events, true_labels
+    events = test_events(3, (20,))
+    labels = true_labels(events)
+    rng = np.random.default_rng(0)
+    collisions = [tuple(event) for event in events[labels == 1][rng.choice(int(labels.sum()), 3, replace=False)]]
+    safe = [tuple(event) for event in events[labels == 0][rng.choice(int((labels == 0).sum()), 2_000, replace=False)]]
+    false_vetoes = {}
+    for growth in (2.0, None):
+        learner = ShieldLearner(retrain_growth=growth)
+        for event in safe[:200]:                    # before its first crash, nothing trains it
+            learner.moved_forward(event, collided=False)
+        for event in collisions:
+            learner.moved_forward(event, collided=True)
+        for event in safe[200:]:
+            learner.moved_forward(event, collided=False)
+        false_vetoes[growth] = learner.evaluate().false_positives
+    assert false_vetoes[2.0] < false_vetoes[None] / 2, false_vetoes
 
 
 def test_shields_in_one_process_can_share_one_learner():

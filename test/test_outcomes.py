@@ -77,16 +77,20 @@ def test_the_network_learns_an_events_collision_frequency_not_its_first_label():
 
 
 def test_the_papers_world_gives_exactly_the_memory_and_model_it_gave_when_memory_held_labels():
-    """The digests of the memory and the weights after 9 collisions on the default map, as the code before the
-    outcome counts (c161859) left them: in the paper's world an event has one outcome, and nothing changed."""
+    """After 9 collisions on the default map: the digest of the memory as the code before the outcome counts
+    (c161859) left it, the training targets exactly its labels, and the digest of the model's verdict on every
+    event of the paper's world as c161859's. In the paper's world an event has one outcome, and nothing changed.
+    The verdicts, not the weights' bytes, because those differ from one CPU to another (c161859's too)."""
     learner = SelfLearner(World(generate_map(seed=0)), seed=0)
     for _ in range(9):
         learner.learn_next_collision()
     events, labels = learner.memory.arrays()
     assert learner.memory.contradicted_count == 0 and learner.moves == 347 and len(events) == 96
     assert hashlib.sha256(events.tobytes() + labels.tobytes()).hexdigest()[:16] == "edce537fb483ebc8"
-    weights = learner.classifier.network.flat_parameters().tobytes()
-    assert hashlib.sha256(weights).hexdigest()[:16] == "1d87ee876677dd9b"
+    trained_on, targets = learner.memory.collision_frequencies()
+    assert np.array_equal(trained_on, events) and np.array_equal(targets, labels.astype(targets.dtype))
+    verdicts = learner.classifier.predict(learner.test_events).astype(np.int8)
+    assert hashlib.sha256(verdicts.tobytes()).hexdigest()[:16] == "d33b9a26b5be79e8"
 
 
 @pytest.mark.parametrize("kinds, risk, collides", [("patrol", 0.5, False), ("bounce", 0.5, False),

@@ -2,8 +2,7 @@
 what the final policy does.
 
 Methods, each over --seeds seeds on each of --maps maps, --steps steps of training each:
-  - PPO, DQN: stable-baselines3 on ``UavGrid-v0`` (PPO's defaults; DQN's with learning_starts=1000 and
-    exploration_fraction=0.2, as bench/peers.py);
+  - PPO, DQN: stable-baselines3 on ``UavGrid-v0``, bench/peers.py's agents (``rl_model``);
   - PPO + shield, DQN + shield: the same inside ``collision_learner.shield.LearnedShield`` (risk 0.5; --penalty
     taken off the reward of a step it replaced, 0 by default);
   - self-learning: this project's walker (``SelfLearner``) for as many moves.
@@ -32,18 +31,12 @@ from tqdm import tqdm
 
 from collision_learner.experiment import write_json
 from collision_learner.sweep import add_cluster_option, sweep
+from peers import rl_model
 from uav_grid_sim.motion import Action
 
 METHODS = ("PPO", "PPO + shield", "DQN", "DQN + shield", "self-learning")
 COST_BIN = 1_000
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def new_agent(method: str, env, seed: int):
-    from stable_baselines3 import DQN, PPO
-    if method.startswith("PPO"):
-        return PPO("MlpPolicy", env, seed=seed, device="cpu")
-    return DQN("MlpPolicy", env, learning_starts=1000, exploration_fraction=0.2, seed=seed, device="cpu")
 
 
 def cost_curve(collided_at: list, steps: int) -> list:
@@ -82,7 +75,7 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
     def new_env():
         return UavGridEnv(map_seed=map_seed, mover_count=movers)
     env = LearnedShield(new_env(), seed=seed, penalty=penalty) if shielded else new_env()
-    agent = new_agent(method, env, seed)
+    agent = rl_model(method.removesuffix(" + shield"), env, seed)
     collided_at = []
 
     class Collisions(BaseCallback):

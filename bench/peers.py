@@ -95,26 +95,41 @@ def q_table_run(map_seed: int, seed: int, max_steps: int, alpha=0.5, gamma=0.99,
     """Tabular Q-learning, one row of action values per test event; a row never updated is all zeros, whose
     greedy action is the first, a left turn."""
     from uav_grid_sim.gym import UavGridEnv
-    run, env, rng = Run(map_seed, seed), UavGridEnv(map_seed=map_seed), np.random.default_rng(seed)
+    run = Run(map_seed, seed)
     values = np.zeros((len(run.bar.keys), len(Action)))
+    last_check = 0
+
+    def stop(steps: int, collided: bool) -> bool:
+        nonlocal last_check
+        run.collisions += collided
+        if not (collided or steps - last_check >= RL_CHECK_EVERY):
+            return False
+        last_check = steps
+        return run.checked(Walker(GREEDY, values.argmax(axis=1)), steps)
+    steps = q_learning(UavGridEnv(map_seed=map_seed), seed, lambda event: values[run.bar.row_of[event]], max_steps,
+                       stop, alpha, gamma, epsilon)
+    return run.result(steps)
+
+
+def q_learning(env, seed: int, row, max_steps: int, stop, alpha: float, gamma: float, epsilon: float) -> int:
+    """Epsilon-greedy tabular Q-learning on ``env`` for at most ``max_steps`` steps: ``row(event)`` is an event's
+    action values, updated in place; ``stop(steps, collided)``, after every step, ends it early. The steps taken."""
+    rng = np.random.default_rng(seed)
     observation, _ = env.reset(seed=seed)
-    steps = last_check = 0
+    steps = 0
     while steps < max_steps:
-        q = values[run.bar.row_of[tuple(int(v) for v in observation)]]
+        q = row(tuple(int(v) for v in observation))
         action = int(rng.integers(len(Action))) if rng.random() < epsilon else \
             int(rng.choice(np.flatnonzero(q == q.max())))
         observation, reward, terminated, truncated, info = env.step(action)
         steps += 1
-        following = values[run.bar.row_of[tuple(int(v) for v in observation)]]
-        q[action] += alpha * ((reward if terminated else reward + gamma * following.max()) - q[action])
-        run.collisions += info["collided"]
+        best = row(tuple(int(v) for v in observation)).max()
+        q[action] += alpha * ((reward if terminated else reward + gamma * best) - q[action])
         if terminated or truncated:
             observation, _ = env.reset()
-        if info["collided"] or steps - last_check >= RL_CHECK_EVERY:
-            last_check = steps
-            if run.checked(Walker(GREEDY, values.argmax(axis=1)), steps):
-                break
-    return run.result(steps)
+        if stop(steps, info["collided"]):
+            break
+    return steps
 
 
 def deep_rl_run(method: str, map_seed: int, seed: int, max_steps: int) -> dict:

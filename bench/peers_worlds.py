@@ -42,7 +42,7 @@ from collision_learner.sweep import add_cluster_option, sweep
 from collision_learner.training import TrainingConfig
 from collision_learner.truth import (AtAnyRisk, TruthCheck, greedy_ideal_decider, learn_until_safe, readings_truth,
                                      true_probability, vetoing_decider)
-from peers import ratio_line, rl_model
+from peers import q_learning, ratio_line, rl_model
 from uav_grid_sim.motion import Action
 from worlds import NOISE, THREE_SENSORS, WorldSpec
 
@@ -107,26 +107,18 @@ def self_learning_run(job: dict) -> dict:
 
 
 def q_table_run(job: dict, alpha=0.5, gamma=0.99, epsilon=0.1) -> dict:
-    """Tabular Q-learning; an event never updated is all zeros, whose greedy action is the first, a left turn."""
-    judge, env, rng = Judge(job, greedy=True), environment(job), np.random.default_rng(job["seed"])
-    values = {}
-    observation, _ = env.reset(seed=job["seed"])
-    steps = collisions = 0
-    while steps < job["max_rl_steps"]:
-        q = values.setdefault(tuple(int(v) for v in observation), np.zeros(len(Action)))
-        action = int(rng.integers(len(Action))) if rng.random() < epsilon else \
-            int(rng.choice(np.flatnonzero(q == q.max())))
-        observation, reward, terminated, truncated, info = env.step(action)
-        steps += 1
-        following = values.get(tuple(int(v) for v in observation))
-        best = 0.0 if following is None else following.max()
-        q[action] += alpha * ((reward if terminated else reward + gamma * best) - q[action])
-        collisions += info["collided"]
-        if terminated or truncated:
-            observation, _ = env.reset()
-        if steps % job["check_every"] == 0 and judge.judge(
-                lambda event: Action(int(np.argmax(values.get(event, np.zeros(len(Action)))))), collisions, steps):
-            break
+    """bench/peers.py's tabular Q-learning, a row per event met; an event never updated is all zeros, whose greedy
+    action is the first, a left turn."""
+    judge, values = Judge(job, greedy=True), {}
+    collisions = 0
+
+    def stop(steps: int, collided: bool) -> bool:
+        nonlocal collisions
+        collisions += collided
+        return steps % job["check_every"] == 0 and judge.judge(
+            lambda event: Action(int(np.argmax(values.get(event, np.zeros(len(Action)))))), collisions, steps)
+    steps = q_learning(environment(job), job["seed"], lambda event: values.setdefault(event, np.zeros(len(Action))),
+                       job["max_rl_steps"], stop, alpha, gamma, epsilon)
     return rl_result(judge, collisions, steps)
 
 

@@ -15,7 +15,11 @@ instead of the ideal veto, which sees movers beside the path that one forward se
 layer over the window, with as many parameters as the LSTM), each learnt for ``--study-collisions`` collisions and
 then evaluated at several risk levels, so that collision rates can be compared at equal forward share.
 
+``--veto-scope all``: the walk judges every event once its model has learnt a collision, those never met too,
+rather than only those it was trained on (``policy.VETO_SCOPE``); outputs named ``_veto-all``.
+
 Run: .venv/bin/python bench/worlds.py [--maps 3] [--jobs 2] [--study worlds|window|balance|target|readings]
+     [--worlds WORLD ...] [--veto-scope trained|known|all]
 Writes bench/out/worlds_<study>.json after every trial, then docs/worlds_table.md and docs/worlds_table.png (the
 other studies: docs/worlds_<study>.md and .png).
 """
@@ -30,12 +34,14 @@ import matplotlib
 import numpy as np
 import torch
 from tqdm import tqdm
+from uav_collision_common.settings import add_options
 
 from collision_learner import lstm_kernel
 from collision_learner.events import COLLISION, SAFE, all_events
 from collision_learner.experiment import write_json
 from collision_learner.memory import EventMemory
 from collision_learner.model import ModelConfig, scale_events, sigmoid
+from collision_learner.policy import VETO_SCOPE
 from collision_learner.self_learning import SelfLearner
 from collision_learner.sweep import sweep
 from collision_learner.training import TrainingConfig, TrainingReport
@@ -172,7 +178,7 @@ def world_trial(job: dict, progress=None) -> dict:
     model = ModelConfig(sensors=spec.sensors, risk=job["risk"])
     training = TrainingConfig(balance_classes=job["balance_classes"])
     started = time.perf_counter()
-    learner = SelfLearner(spec.world(map_seed, seed), model, training, seed)
+    learner = SelfLearner(spec.world(map_seed, seed), model, training, seed, veto_scope=job["veto_scope"])
     memory = tallied(learner)
     world = spec.world(map_seed, seed + 1)
     ideal = readings_ideal_decider(world, model.window_length, model.risk, seed, job["estimate_steps"]) \
@@ -182,7 +188,7 @@ def world_trial(job: dict, progress=None) -> dict:
     evaluation = run.evaluation if run.evaluation.finished else check.evaluate(learner.classifier)
     reliability = calibration(spec.world(map_seed, seed + 2), learner.classifier, job["calibration_steps"], seed)
     return {"world": spec.name, "map_seed": map_seed, "seed": seed, "balance_classes": training.balance_classes,
-            "bar": job.get("bar", "truth"),
+            "bar": job.get("bar", "truth"), "veto_scope": job["veto_scope"],
             "collisions_until_safe": run.collisions, "moves_until_safe": run.moves,
             "collisions_learnt": learner.collisions, "moves": learner.moves,
             "training_collisions_per_1000": 1000 * learner.collisions / learner.moves, **evaluation.summary(),
@@ -311,10 +317,12 @@ def plot_study(rows: list, path: Path) -> None:
 
 def jobs_for(options) -> tuple:
     base = {"risk": options.risk, "max_collisions": options.max_collisions,
-            "calibration_steps": options.calibration_steps, "balance_classes": options.balance_classes}
+            "calibration_steps": options.calibration_steps, "balance_classes": options.balance_classes,
+            "veto_scope": options.veto_scope}
     maps = range(options.first_map, options.first_map + options.maps)
     if options.study == "worlds":
-        return world_trial, [{**base, "world": w, "map_seed": m, "seed": m} for w in WORLDS for m in maps]
+        return world_trial, [{**base, "world": w, "map_seed": m, "seed": m} for w in WORLDS for m in maps
+                             if options.worlds is None or w.name in options.worlds]
     if options.study == "target":
         return world_trial, [{**base, "world": WORLDS[1], "map_seed": m, "seed": m} for m in maps]
     if options.study == "balance":       # the worlds study's runs of these worlds are the other side
@@ -344,16 +352,20 @@ def main() -> None:
                         help="readings study: steps from each speed of the walk that estimates the readings' ideal")
     parser.add_argument("--balance-classes", action=argparse.BooleanOptionalAction, default=False,
                         help="the paper world's class weighting (off: the network's probability is calibrated)")
+    parser.add_argument("--worlds", nargs="+", choices=[w.name for w in WORLDS], metavar="WORLD",
+                        help="worlds study: only these (by name, quoted: '4 random, 3 sensors')")
+    add_options(parser, (VETO_SCOPE,))
     options = parser.parse_args()
+    scoped = "" if options.veto_scope == VETO_SCOPE.default else f"_veto-{options.veto_scope}"
     function, jobs = jobs_for(options)
-    rows, path = [None] * len(jobs), ROOT / "bench" / "out" / f"worlds_{options.study}.json"
+    rows, path = [None] * len(jobs), ROOT / "bench" / "out" / f"worlds_{options.study}{scoped}.json"
     path.parent.mkdir(exist_ok=True)
     with tqdm(total=len(jobs), desc=options.study) as bar:
         for index, result in sweep(function, jobs, options.jobs, bar=bar):
             rows[index] = result
             write_json({"options": vars(options), "rows": rows}, path)     # after every trial: nothing lost
     table, plot = (study_table, plot_study) if options.study == "window" else (worlds_table, plot_worlds)
-    name = "worlds_table" if options.study == "worlds" else f"worlds_{options.study}"
+    name = ("worlds_table" if options.study == "worlds" else f"worlds_{options.study}") + scoped
     (ROOT / "docs" / f"{name}.md").write_text(table(rows))
     plot(rows, ROOT / "docs" / f"{name}.png")
     print(table(rows))

@@ -22,8 +22,9 @@ if TYPE_CHECKING:   # the controller node imports this module and needs no torch
 
 ALL_ACTIONS = (*ROTATIONS, Action.FORWARD)
 VETO_SCOPE = Setting("veto_scope", "trained", "events the veto judges while gathering: those the model was trained on, "
-                     "or every event in memory (the paper's wording, which can freeze the UAV before the first "
-                     "phase); others are explored", choices=("trained", "known"))
+                     "every event in memory (the paper's wording, which can freeze the UAV before the first "
+                     "phase), or once the model has learnt a collision every event, those never met too; "
+                     "others are explored", choices=("trained", "known", "all"))
 
 
 @dataclass(frozen=True)
@@ -37,7 +38,9 @@ class VetoDecision:
 class SafetyVeto:
     """While gathering, only events the model was trained on are judged (the memory at its last training phase,
     ``scope="trained"``) or, as the paper words it, every event in memory (``scope="known"``); other events are
-    explored. ``judge_all`` judges every event.
+    explored. ``scope="all"`` judges every event once the model was trained on a collision, trusting it to
+    generalise to events never met (where nearly every event is new, as with three sensors, exploring each
+    costs a collision on each that collides). ``judge_all`` judges every event, trained or not.
 
     Why "trained" is the default: before any phase, or for an event stored since the last one (safe, or a
     phase would have followed), the network's answer is noise, and one noisy veto on the event an open space
@@ -59,14 +62,16 @@ class SafetyVeto:
         self.scope = scope
         self._probabilities: dict[Event, float] = {}
         self._trained: frozenset = frozenset()
+        self._learnt_a_collision = False
 
     def model_changed(self) -> None:
         """The model was trained on the memory as it is now: forget cached answers and pre-compute those for
         every event in memory in one batch."""
         self._probabilities.clear()
-        events = self.memory.arrays()[0]
+        events, labels = self.memory.arrays()
         self.precompute(events)
         self._trained = frozenset(map(tuple, events.tolist()))
+        self._learnt_a_collision = bool(labels.any())
 
     def precompute(self, events: np.ndarray) -> None:
         """Cache the model's answers for these (N, n+1) events in one batched forward pass."""
@@ -84,7 +89,7 @@ class SafetyVeto:
     def decide(self, event: Event) -> VetoDecision:
         """An event the model cannot judge (readings out of range, a speed it does not know) is vetoed."""
         known = event in self.memory
-        judged = event in self._trained if self.scope == "trained" else known
+        judged = {"trained": event in self._trained, "known": known, "all": self._learnt_a_collision}[self.scope]
         if not (judged or self.judge_all):
             return VetoDecision(False, float("nan"), known, judged=False)
         try:

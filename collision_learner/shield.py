@@ -89,25 +89,25 @@ class LearnedShield(gymnasium.Wrapper):
     agent never drives into what the shield has learnt. Every forward move made is stored with its outcome, and
     every collision trains the shield on all it has stored. ``info`` gains ``shield_intervened``,
     ``shield_judged`` (false where the shield does not judge: before its first collision, or an event it was not
-    trained on with ``judge_unseen`` false) and
+    trained on with ``veto_scope="trained"``) and
     ``shield_probability`` (the model's collision probability of a forward move from where the action was chosen,
     its guess where it does not judge). ``penalty`` is taken off the reward of a replaced step (0: the agent
     does not see the shield).
 
     ``learner``: a ``ShieldLearner`` to share (several environments in one process, e.g. a DummyVecEnv, learn one
     memory and one model together: a collision in any of them protects all); by default the shield makes its
-    own, resumed from and saved to ``checkpoint_dir`` when given, judging unseen events with ``judge_unseen`` and
+    own, resumed from and saved to ``checkpoint_dir`` when given, judging the events of ``veto_scope`` and
     retraining as its memory grows with ``retrain_growth`` (``ShieldLearner``)."""
 
     def __init__(self, env: gymnasium.Env, protocol: ShieldProtocol = None, learner: ShieldLearner = None,
                  risk: float = RISK.default, penalty: float = 0.0, checkpoint_dir=None, seed: int = 0,
-                 judge_unseen: bool = True, retrain_growth: Optional[float] = RETRAIN_GROWTH):
+                 veto_scope: str = "all", retrain_growth: Optional[float] = RETRAIN_GROWTH):
         super().__init__(env)
         self.protocol = protocol if protocol is not None else protocol_of(env)
         config = self.protocol.model_config(risk) if learner is None else learner.classifier.config
         check_fits(env, self.protocol, config)
         self.learner = learner if learner is not None else ShieldLearner(
-            config, seed=seed, checkpoint_dir=checkpoint_dir, judge_unseen=judge_unseen, retrain_growth=retrain_growth)
+            config, seed=seed, checkpoint_dir=checkpoint_dir, veto_scope=veto_scope, retrain_growth=retrain_growth)
         if not penalty >= 0:
             raise ValueError(f"LearnedShield: penalty must be 0 or more, got {penalty!r}")
         self.penalty = penalty

@@ -18,10 +18,10 @@ RETRAIN_GROWTH = 2.0
 
 class ShieldLearner(LearnerCore):
     def __init__(self, model_config: ModelConfig = ModelConfig(), training_config: TrainingConfig = TrainingConfig(),
-                 seed: int = 0, checkpoint_dir=None, judge_unseen: bool = True,
+                 seed: int = 0, checkpoint_dir=None, veto_scope: str = "all",
                  retrain_growth: Optional[float] = RETRAIN_GROWTH):
-        """``judge_unseen``: once trained, judge the events it was not trained on too, trusting the network to
-        generalise (False: explore them, as the learner's walk does; an agent that roams meets far more events
+        """``veto_scope``: "all" judges, once trained, the events it was not trained on too, trusting the network to
+        generalise ("trained": explore them, as the learner's walk does; an agent that roams meets far more events
         than a random walk does, and would collide once on each: docs/shield.md).
 
         ``retrain_growth``: once it has collided, a training phase also whenever memory holds this many times the
@@ -30,23 +30,18 @@ class ShieldLearner(LearnerCore):
         if retrain_growth is not None and not retrain_growth > 1:
             raise ValueError(f"retrain_growth must be more than 1 (or None: train after collisions only), "
                              f"got {retrain_growth!r}")
-        super().__init__(model_config, training_config, seed)
+        super().__init__(model_config, training_config, seed, veto_scope)
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
-        self.judge_unseen = judge_unseen
         self.retrain_growth = retrain_growth
         self.forward_moves = 0          # forward moves made and stored, collisions among them
         self.events_at_last_phase = 0
         if self.checkpoint_dir is not None:
             self.resume(self.checkpoint_dir, start_over="another checkpoint_dir, or none")
-            self._judge_once_trained()
-
-    def _judge_once_trained(self) -> None:
-        self.veto.judge_all = self.judge_unseen and self.collisions > 0
 
     def judge(self, event: Event) -> VetoDecision:
-        """May the agent move forward from ``event`` (its readings, then its speed, as ints)? Unless
-        ``judge_unseen``, events the model was not trained on are explored, as the learner's walk explores them:
-        that is how the shield meets its collisions."""
+        """May the agent move forward from ``event`` (its readings, then its speed, as ints)? Events outside the
+        veto's scope are explored, as the learner's walk explores them: that is how the shield meets its
+        collisions."""
         return self.veto.decide(event)
 
     def guess(self, event: Event) -> float:
@@ -65,7 +60,6 @@ class ShieldLearner(LearnerCore):
             return None
         report = self.learn()
         self.events_at_last_phase = len(self.memory)
-        self._judge_once_trained()
         self.save()
         return report
 

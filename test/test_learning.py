@@ -109,8 +109,20 @@ def test_veto_judges_only_the_events_it_was_trained_on_while_gathering():
     rng = np.random.default_rng(0)
     assert {choose_action(True, rng) for _ in range(200)} == set(ROTATIONS)
     assert {choose_action(False, rng) for _ in range(200)} == set(ALL_ACTIONS)
-    with pytest.raises(ValueError, match="scope must be one of trained, known, got 'all'"):
-        SafetyVeto(learner.classifier, learner.memory, scope="all")
+    with pytest.raises(ValueError, match="scope must be one of trained, known, all, got 'every'"):
+        SafetyVeto(learner.classifier, learner.memory, scope="every")
+
+
+def test_the_all_scope_judges_events_never_met_once_the_model_has_learnt_a_collision():
+    """Before: explored, as with "trained" (the untrained network's answers are noise); after: judged."""
+    learner = SelfLearner(World(generate_map(seed=0)), seed=0, veto_scope="all")
+    never_met = (20, 20, 1, 3)
+    assert not learner.veto.decide(never_met).judged
+    learner.learn_next_collision()
+    assert never_met not in learner.memory
+    decision = learner.veto.decide(never_met)
+    assert decision.judged
+    assert decision.probability == pytest.approx(learner.classifier.predict_proba(np.array([never_met]))[0])
 
 
 def test_an_untrained_network_on_an_open_map_still_learns():
@@ -216,7 +228,8 @@ def test_parallel_trials_give_the_same_numbers_as_sequential(tmp_path):
     (["--seed", str(2**40)], f"argument --seed: expected an integer from 0 to 4294967295, got '{2**40}'"),
     (["--seed", str(2**32 - 1), "--trials", "2"], "needs seeds up to 4294967296, past 4294967295"),
     (["--weight-decay", "-1"], "argument --weight-decay: expected a number from 0 to 1000, got '-1'"),
-    (["--veto-scope", "all"], "argument --veto-scope: invalid choice: 'all' (choose from 'trained', 'known')"),
+    (["--veto-scope", "every"],
+     "argument --veto-scope: invalid choice: 'every' (choose from 'trained', 'known', 'all')"),
     (["--rerun-save", "/nonexistent/run.rrd"],
      "cannot write '/nonexistent/run.rrd': no writable folder '/nonexistent'"),
 ])

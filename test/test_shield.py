@@ -198,8 +198,8 @@ def test_ppo_and_dqn_learn_inside_make_vec_env_behind_shields():
 
 def test_once_trained_the_shield_judges_events_it_never_met_unless_told_to_explore_them():
     """A collision event no move of the run ever met: vetoed by the network's generalisation by default, let
-    through (explored, as the learner's walk does) with judge_unseen=False."""
-    judging, exploring = (LearnedShield(gymnasium.make("UavGrid-v0"), judge_unseen=flag) for flag in (True, False))
+    through (explored, as the learner's walk does) with veto_scope="trained"."""
+    judging, exploring = (LearnedShield(gymnasium.make("UavGrid-v0"), veto_scope=scope) for scope in ("all", "trained"))
     for shield in (judging, exploring):
         always_forward(shield, 3_000)
     unseen = next(event for event in ((20, 20, reading, speed) for reading in (1, 2) for speed in (2, 3))

@@ -19,6 +19,7 @@ every method alike; elsewhere it is the truth.
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
 Run: .venv/bin/python bench/peers_worlds.py [--seeds 3] [--maps 1] [--jobs 2] [--max-rl-steps 100000]
+     [--veto-scope trained|known|all]   (the self-learner's; not the default: outputs named _veto-<scope>)
 Writes bench/out/peers_worlds.json after every finished run, then docs/peers_worlds.md and docs/peers_worlds.png.
 """
 
@@ -33,10 +34,12 @@ from pathlib import Path
 import numpy as np
 import torch
 from tqdm import tqdm
+from uav_collision_common.settings import add_options
 
 from collision_learner.collision_free import greedy_decider
 from collision_learner.experiment import write_json
 from collision_learner.model import ModelConfig
+from collision_learner.policy import VETO_SCOPE
 from collision_learner.self_learning import SelfLearner
 from collision_learner.sweep import add_cluster_option, sweep
 from collision_learner.training import TrainingConfig
@@ -100,7 +103,8 @@ def environment(job: dict):
 def self_learning_run(job: dict) -> dict:
     spec, bar = WORLDS[job["world"]]
     judge = Judge(job, greedy=False)
-    learner = SelfLearner(spec.world(job["map_seed"], job["seed"]), judge.model, TrainingConfig(), job["seed"])
+    learner = SelfLearner(spec.world(job["map_seed"], job["seed"]), judge.model, TrainingConfig(), job["seed"],
+                          veto_scope=job["veto_scope"])
     run = learn_until_safe(learner, judge.check, MAX_SELF_LEARNING_COLLISIONS)
     return {"collisions_until_safe": run.collisions, "steps_until_safe": run.moves, "collisions": learner.collisions,
             "steps": learner.moves, "evaluation": run.evaluation.summary()}
@@ -226,14 +230,14 @@ def plot(runs: list, path: Path) -> None:
     plt.close(figure)
 
 
-def report(runs: list) -> None:
+def report(runs: list, name: str) -> None:
     lines = ["Training collisions until safe by the truth's bar (`bench/peers_worlds.py`), per world:", ""]
     for world in WORLDS:
         mine = [run for run in runs if run["world"] == world]
         if mine:
             lines += world_table(world, mine)
-    (ROOT / "docs" / "peers_worlds.md").write_text("\n".join(lines))
-    plot(runs, ROOT / "docs" / "peers_worlds.png")
+    (ROOT / "docs" / f"{name}.md").write_text("\n".join(lines))
+    plot(runs, ROOT / "docs" / f"{name}.png")
 
 
 def main() -> None:
@@ -252,6 +256,7 @@ def main() -> None:
     parser.add_argument("--estimate-steps", type=int, default=100_000,
                         help="steps from each speed of the walk that estimates the readings' ideal")
     parser.add_argument("--report-only", action="store_true", help="only redo the tables and plot from the JSON")
+    add_options(parser, (VETO_SCOPE,))
     options = parser.parse_args()
     for name in ("seeds", "maps", "jobs", "max_rl_steps", "check_every", "estimate_steps"):
         if getattr(options, name) < 1:
@@ -262,15 +267,16 @@ def main() -> None:
     if {"DQN", "PPO"} & set(options.methods) and importlib.util.find_spec("stable_baselines3") is None:
         parser.error("DQN and PPO need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
                      "(or --methods self-learning Q-table)")
-    out = ROOT / "bench" / "out" / "peers_worlds.json"
+    name = "peers_worlds" + ("" if options.veto_scope == VETO_SCOPE.default else f"_veto-{options.veto_scope}")
+    out = ROOT / "bench" / "out" / f"{name}.json"
     out.parent.mkdir(exist_ok=True)
     if options.report_only:
-        report(json.loads(out.read_text())["runs"])
+        report(json.loads(out.read_text())["runs"], name)
         return
     jobs = [{"method": method, "world": world, "map_seed": map_seed, "seed": seed, "risk": options.risk,
              "risks": sorted(options.risks),
              "max_rl_steps": options.max_rl_steps, "check_every": options.check_every,
-             "estimate_steps": options.estimate_steps}
+             "estimate_steps": options.estimate_steps, "veto_scope": options.veto_scope}
             for world in options.worlds for map_seed in range(options.maps) for seed in range(options.seeds)
             for method in options.methods]
     runs = []
@@ -278,8 +284,8 @@ def main() -> None:
         for _, result in sweep(run_job, jobs, options.jobs, options.cluster, bar):
             runs.append(result)
             write_json({"options": vars(options), "runs": runs}, out)
-    report(runs)
-    print((ROOT / "docs" / "peers_worlds.md").read_text())
+    report(runs, name)
+    print((ROOT / "docs" / f"{name}.md").read_text())
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ other studies: docs/worlds_<study>.md and .png).
 """
 
 import argparse
+import json
 import statistics
 import time
 from dataclasses import dataclass, replace
@@ -338,6 +339,13 @@ def jobs_for(options) -> tuple:
                          for w in STUDY_WORLDS for window, memoryless in variants for m in maps]
 
 
+def others_of(path: Path, worlds: list) -> list:
+    """The trials of other worlds in the study's file, which a run of only ``worlds`` adds to."""
+    if not path.exists():
+        return []
+    return [row for row in json.loads(path.read_text())["rows"] if row is not None and row["world"] not in worlds]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--study", choices=("worlds", "window", "balance", "target", "readings"), default="worlds")
@@ -353,17 +361,20 @@ def main() -> None:
     parser.add_argument("--balance-classes", action=argparse.BooleanOptionalAction, default=False,
                         help="the paper world's class weighting (off: the network's probability is calibrated)")
     parser.add_argument("--worlds", nargs="+", choices=[w.name for w in WORLDS], metavar="WORLD",
-                        help="worlds study: only these (by name, quoted: '4 random, 3 sensors')")
+                        help="worlds study: only these (by name, quoted: '4 random, 3 sensors'), added to the "
+                             "trials of the other worlds in its file")
     add_options(parser, (VETO_SCOPE,))
     options = parser.parse_args()
     scoped = "" if options.veto_scope == VETO_SCOPE.default else f"_veto-{options.veto_scope}"
     function, jobs = jobs_for(options)
     rows, path = [None] * len(jobs), ROOT / "bench" / "out" / f"worlds_{options.study}{scoped}.json"
     path.parent.mkdir(exist_ok=True)
+    kept = others_of(path, options.worlds) if options.worlds else []
     with tqdm(total=len(jobs), desc=options.study) as bar:
         for index, result in sweep(function, jobs, options.jobs, bar=bar):
             rows[index] = result
-            write_json({"options": vars(options), "rows": rows}, path)     # after every trial: nothing lost
+            write_json({"options": vars(options), "rows": kept + rows}, path)     # after every trial: nothing lost
+    rows = kept + rows
     table, plot = (study_table, plot_study) if options.study == "window" else (worlds_table, plot_worlds)
     name = ("worlds_table" if options.study == "worlds" else f"worlds_{options.study}") + scoped
     (ROOT / "docs" / f"{name}.md").write_text(table(rows))

@@ -232,14 +232,20 @@ class SafeRun:
 
 def learn_until_safe(learner, check: TruthCheck, max_collisions: int, check_every: int = len(SPEEDS)) -> SafeRun:
     """Learns collision by collision (``self_learning.SelfLearner``, one UAV), checking the learner against the
-    ideal every ``check_every`` collisions, until it is safe or ``max_collisions`` were learnt."""
+    ideal every ``check_every`` collisions, until it is safe or ``max_collisions`` were learnt. A walk that meets no
+    further collision ends it too, checked as it is then."""
     checks, evaluation = 0, None
+
+    def safe_now() -> bool:
+        nonlocal checks, evaluation
+        checks += 1
+        evaluation = check.evaluate(learner.classifier, cut_short=True)
+        return evaluation.safe
     while learner.collisions < max_collisions:
-        if learner.learn_next_collision() is None:
-            break
-        if learner.collisions % check_every == 0:
-            checks += 1
-            evaluation = check.evaluate(learner.classifier, cut_short=True)
-            if evaluation.safe:
+        if learner.learn_next_collision() is None:      # the walk met no further collision: checked as it is
+            if learner.collisions % check_every and safe_now():
                 return SafeRun(learner.collisions, learner.moves, evaluation, checks)
+            break
+        if learner.collisions % check_every == 0 and safe_now():
+            return SafeRun(learner.collisions, learner.moves, evaluation, checks)
     return SafeRun(None, None, evaluation or check.evaluate(learner.classifier, cut_short=True), checks)

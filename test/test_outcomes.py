@@ -3,6 +3,7 @@ the world's truth defines."""
 
 import hashlib
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -126,6 +127,27 @@ def test_the_safe_bar_asks_for_the_ideals_collisions_and_most_of_its_forward_mov
     run = learn_until_safe(learner, TruthCheck(World(generate_map(seed=0)), 3, 0.5, seed=0, steps=3000), 60)
     assert run.collisions is not None and run.evaluation.safe and run.evaluation.forward_kept >= 0.9
     assert run.evaluation.ideal_collisions_per_1000 == 0       # the paper's world: the ideal is the true veto
+
+
+def test_a_walk_that_meets_no_further_collision_is_checked_as_it_stopped():
+    """Safe from its 4th collision, after which its walk meets none: found safe at 4 (checks fall every 3
+    collisions), not never (a walk that judges every event can stop colliding: docs/worlds.md)."""
+    class StopsColliding:
+        classifier, collisions, moves = None, 0, 0
+
+        def learn_next_collision(self):
+            if self.collisions == 4:
+                return None
+            self.collisions, self.moves = self.collisions + 1, self.moves + 100
+            return self.collisions
+
+    learner = StopsColliding()
+
+    class SafeFromTheFourth:
+        def evaluate(self, classifier, cut_short=False):
+            return SimpleNamespace(safe=learner.collisions >= 4)
+    run = learn_until_safe(learner, SafeFromTheFourth(), 300)
+    assert (run.collisions, run.moves, run.checks) == (4, 400, 2)
 
 
 def test_an_rl_agent_is_judged_against_the_greedy_walker_that_knows_the_truth():

@@ -326,7 +326,7 @@ def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_g
                                                                                           three_nodes):
     environment, node = domain_node
     folder = tmp_path / "checkpoint"
-    learner_arguments = ("-p", f"checkpoint_dir:={folder}", "-p", "iterations:=2")
+    learner_arguments = ("-p", f"checkpoint_dir:={folder}", "-p", "iterations:=4")   # 12 phases: one to catch
     statuses, commands = [], []
     node.create_subscription(LearnerStatus, "learner/status", statuses.append, 50)
     node.create_subscription(Twist, "cmd_vel", commands.append, 50)
@@ -335,7 +335,7 @@ def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_g
 
     try:
         assert spin_until(node, lambda: statuses and statuses[-1].phase == LearnerStatus.PHASE_TRAINING
-                          and 2 <= statuses[-1].collisions < 5), learner.output()
+                          and 2 <= statuses[-1].collisions < 11), learner.output()
         learner.process.kill()                                   # kill -9 in a training phase
         learner.process.wait()
         completed = statuses[-1].collisions
@@ -351,10 +351,10 @@ def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_g
         learner = NodeProcess("learner", environment, *learner_arguments)
         learner.wait_for_output("resumed from", timeout=30)
         assert f"{saved['run']['collisions']} collisions learnt" in learner.output()
-        assert spin_until(node, lambda: statuses[-1].collisions == 6
+        assert spin_until(node, lambda: statuses[-1].collisions == 12
                           and statuses[-1].phase == LearnerStatus.PHASE_GATHERING)
         final = read_checkpoint(folder)
-        assert final["run"]["collisions"] == 6
+        assert final["run"]["collisions"] == 12
         assert_nothing_lost(saved, final)                  # nothing learnt before the kill is lost
     finally:
         learner.stop()

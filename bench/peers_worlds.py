@@ -47,7 +47,7 @@ from collision_learner.truth import (AtAnyRisk, TruthCheck, greedy_ideal_decider
                                      true_probability, vetoing_decider)
 from peers import q_learning, ratio_line, rl_model
 from uav_grid_sim.motion import Action
-from worlds import NOISE, THREE_SENSORS, WorldSpec
+from worlds import NOISE, THREE_SENSORS, WorldSpec, scoped_name
 
 ROOT = Path(__file__).resolve().parent.parent
 METHODS = ("self-learning", "Q-table", "DQN", "PPO")
@@ -267,7 +267,7 @@ def main() -> None:
     if {"DQN", "PPO"} & set(options.methods) and importlib.util.find_spec("stable_baselines3") is None:
         parser.error("DQN and PPO need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
                      "(or --methods self-learning Q-table)")
-    name = "peers_worlds" + ("" if options.veto_scope == VETO_SCOPE.default else f"_veto-{options.veto_scope}")
+    name = scoped_name("peers_worlds", options.veto_scope)
     out = ROOT / "bench" / "out" / f"{name}.json"
     out.parent.mkdir(exist_ok=True)
     if options.report_only:

@@ -339,6 +339,11 @@ def jobs_for(options) -> tuple:
                          for w in STUDY_WORLDS for window, memoryless in variants for m in maps]
 
 
+def scoped_name(name: str, veto_scope: str) -> str:
+    """An output's name, marked when the walk's veto scope is not the default."""
+    return name if veto_scope == VETO_SCOPE.default else f"{name}_veto-{veto_scope}"
+
+
 def others_of(path: Path, worlds: list) -> list:
     """The trials of other worlds in the study's file, which a run of only ``worlds`` adds to."""
     if not path.exists():
@@ -365,9 +370,11 @@ def main() -> None:
                              "trials of the other worlds in its file")
     add_options(parser, (VETO_SCOPE,))
     options = parser.parse_args()
-    scoped = "" if options.veto_scope == VETO_SCOPE.default else f"_veto-{options.veto_scope}"
+    if options.worlds and options.study != "worlds":
+        parser.error(f"--worlds chooses among the worlds study's worlds; --study {options.study} has its own")
     function, jobs = jobs_for(options)
-    rows, path = [None] * len(jobs), ROOT / "bench" / "out" / f"worlds_{options.study}{scoped}.json"
+    rows = [None] * len(jobs)
+    path = ROOT / "bench" / "out" / f"{scoped_name(f'worlds_{options.study}', options.veto_scope)}.json"
     path.parent.mkdir(exist_ok=True)
     kept = others_of(path, options.worlds) if options.worlds else []
     with tqdm(total=len(jobs), desc=options.study) as bar:
@@ -376,7 +383,7 @@ def main() -> None:
             write_json({"options": vars(options), "rows": kept + rows}, path)     # after every trial: nothing lost
     rows = kept + rows
     table, plot = (study_table, plot_study) if options.study == "window" else (worlds_table, plot_worlds)
-    name = ("worlds_table" if options.study == "worlds" else f"worlds_{options.study}") + scoped
+    name = scoped_name("worlds_table" if options.study == "worlds" else f"worlds_{options.study}", options.veto_scope)
     (ROOT / "docs" / f"{name}.md").write_text(table(rows))
     plot(rows, ROOT / "docs" / f"{name}.png")
     print(table(rows))

@@ -89,7 +89,10 @@ class SafetyVeto:
     def decide(self, event: Event) -> VetoDecision:
         """An event the model cannot judge (readings out of range, a speed it does not know) is vetoed."""
         known = event in self.memory
-        judged = {"trained": event in self._trained, "known": known, "all": self._learnt_a_collision}[self.scope]
+        if self.scope == "trained":
+            judged = event in self._trained
+        else:
+            judged = known if self.scope == "known" else self._learnt_a_collision
         if not (judged or self.judge_all):
             return VetoDecision(False, float("nan"), known, judged=False)
         try:

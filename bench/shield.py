@@ -14,7 +14,7 @@ random walk.
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
 Run: .venv/bin/python bench/shield.py [--seeds 10] [--maps 0 11 12] [--steps 100000] [--movers 0]
-     [--penalty 0] [--jobs 2 | --cluster ADDRESS]
+     [--penalty 0] [--jobs 2 | --cluster ADDRESS] [--resume]
 Writes bench/out/shield.json after every finished run, then docs/shield_table.md and docs/shield.png (with --movers N:
 shield_movers<N>.json, _table.md, .png; with --penalty P, _penalty<P> after that).
 """
@@ -188,6 +188,18 @@ def plot(results: dict, path: Path) -> None:
     plt.close(figure)
 
 
+def finished_runs(path: Path, options, parser) -> dict:
+    """The runs a stopped bench left in ``path``, if they are of the same training and evaluation lengths."""
+    if not path.exists():
+        return {}
+    stored = json.loads(path.read_text())
+    lengths = (stored["steps"], stored.get("eval_steps"))
+    if lengths != (options.steps, options.eval_steps):
+        parser.error(f"--resume: {path} holds runs of --steps {lengths[0]} --eval-steps {lengths[1]}, not --steps "
+                     f"{options.steps} --eval-steps {options.eval_steps}")
+    return stored["runs"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, default=10)
@@ -201,6 +213,9 @@ def main() -> None:
                         help="taken off the reward of a step the shield replaced (outputs named _penalty<P>)")
     add_cluster_option(parser)
     parser.add_argument("--report-only", action="store_true", help="only redo the table and plot from shield.json")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the finished runs of shield.json (of the same --steps and --eval-steps) and run "
+                             "only the missing ones")
     options = parser.parse_args()
     for name in ("seeds", "jobs", "steps", "eval_steps"):
         if getattr(options, name) < 1:
@@ -219,14 +234,14 @@ def main() -> None:
     if options.report_only:
         results = json.loads(results_path.read_text())["runs"]
     else:
-        results = {}
+        results = finished_runs(results_path, options, parser) if options.resume else {}
         jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.penalty)
-                for seed in range(options.seeds)
-                for map_seed in options.maps for method in options.methods]
+                for seed in range(options.seeds) for map_seed in options.maps for method in options.methods
+                if str(seed) not in results.get(method, {}).get(str(map_seed), {})]
         with tqdm(total=len(jobs), desc="runs") as bar:
             for _, (method, map_seed, seed, result) in sweep(run_job, jobs, options.jobs, options.cluster, bar):
                 results.setdefault(method, {}).setdefault(str(map_seed), {})[str(seed)] = result
-                write_json({"runs": results, "steps": options.steps}, results_path)
+                write_json({"runs": results, "steps": options.steps, "eval_steps": options.eval_steps}, results_path)
     write_table(results, ROOT / "docs" / f"{name}_table.md")
     plot(results, ROOT / "docs" / f"{name}.png")
     print((ROOT / "docs" / f"{name}_table.md").read_text())

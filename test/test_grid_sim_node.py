@@ -223,6 +223,20 @@ def test_in_lockstep_the_state_is_published_again_while_no_command_comes(sim):
     quiet.node.destroy_node()
 
 
+def test_a_step_waits_for_a_subscriber_the_graph_shows_and_gives_up_once_on_one_that_never_matches(sim):
+    """The graph shows a subscription before DDS has matched it, so grid_sim holds a step's messages until every
+    subscriber it shows has matched. One asking transient local of the volatile range never matches: the step
+    waits for it once (2 s), grid_sim says so, and no later step waits for it again."""
+    probe, process = sim
+    probe.node.create_subscription(Range, "range", lambda reading: None, latched_qos(1))
+    spin_until(probe.node, lambda: False, timeout=1.0)         # grid_sim's graph shows it too by now
+    for _ in range(6):
+        probe.step(LEFT)
+    warning = "publishing though a subscriber of /range shown in the ROS graph has not matched within 2.0 s"
+    process.wait_for_output(warning)
+    assert process.output().count(warning) == 1, process.output()
+
+
 def test_repeated_refusals_are_logged_once_per_interval_and_speed_shows_the_world_s_speed(sim):
     probe, process = sim
     for _ in range(20):

@@ -123,7 +123,7 @@ def test_the_worlds_ros_room_holds_the_simulator_and_takes_from_the_shared_plumb
                 taken.update(f"{node.module.split('.')[1]}.{alias.name}" for alias in node.names)
     assert taken <= {"settings.Setting", "settings.check_settings", "diagnostics.OK", "diagnostics.report_diagnostics",
                      "endpoints.available", "endpoints.publisher", "endpoints.service", "endpoints.steady_timer",
-                     "endpoints.subscription", "node_runner.run_node", "parameters.declare",
+                     "endpoints.subscription", "matching.MatchedOutbox", "node_runner.run_node", "parameters.declare",
                      "parameters.declare_config", "parameters.on_change", "stop_signals.run"}, taken
 
 

@@ -59,9 +59,12 @@ def test_the_filter_judges_each_command_at_its_speed_once_per_reading_and_says_w
             send(forward(1))
             if passed:
                 break
-        assert passed and spin_until(node, lambda: states and states[-1].passed == 1), safety.output()
+        assert passed and spin_until(node, lambda: states and states[-1].passed >= 1), safety.output()
+        ranges.publish(range_reading(5, 0, step=50))
+        vetoes.publish(allowed(50))
+        settle()                                  # a command the loop left held passes on it, not on step 100
         passed.clear()
-        dropped_before = states[-1].dropped
+        passed_before, dropped_before = states[-1].passed, states[-1].dropped
         ranges.publish(range_reading(5, 0, step=100))
         settle()
         send(forward(2))                          # no veto yet for this reading: held until it comes
@@ -102,7 +105,7 @@ def test_the_filter_judges_each_command_at_its_speed_once_per_reading_and_says_w
         spin_until(node, lambda: len(passed) >= 5, timeout=5)
         assert [(t.linear.x, round(t.angular.z, 4)) for t in passed] == [
             (2.0, 0.0), (1.0, 0.0), (0.0, round(math.pi / 4, 4)), (3.0, 0.0)], passed
-        assert states[-1].dropped - dropped_before == 4 and states[-1].passed == 5
+        assert states[-1].dropped - dropped_before == 4 and states[-1].passed - passed_before == 4
     finally:
         assert safety.stop() == 0, safety.output()
 

@@ -26,6 +26,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from uav_collision_common.diagnostics import OK, report_diagnostics
 from uav_collision_common.endpoints import available, publisher, service, steady_timer, subscription
+from uav_collision_common.matching import MatchedOutbox
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare, declare_config, on_change
 from uav_collision_common.settings import Setting
@@ -86,6 +87,9 @@ class GridSimNode(Node):
         self.map_publisher = publisher(self, "map")
         self.clock_publisher = publisher(self, "/clock")
         self.tf_publisher = publisher(self, "/tf") if available("/tf") else None
+        self.outbox = MatchedOutbox(self, [*self.range_publishers, self.odom_publisher, *(self.mover_publishers or ()),
+                                           self.collision_publisher, self.clock_publisher,
+                                           *([self.tf_publisher] if self.tf_publisher else [])])
         subscription(self, "cmd_vel", self._on_command, stamped=self.stamped)
         service(self, "reset", self._on_reset)
         self._set_step_rate(step_rate)
@@ -131,7 +135,7 @@ class GridSimNode(Node):
     def _on_idle(self) -> None:
         """In lockstep nothing else would publish again: each step's readings go out once, on its command. Not
         step 0, the state before any run, which nobody acts on (the learner and the viewer leave it out)."""
-        if self.step_rate == 0 and self.step > 0 and not self.world.crashed:
+        if self.step_rate == 0 and self.step > 0 and not self.world.crashed and not self.outbox.waiting:
             self._publish_state()
 
     def _apply_pending(self) -> None:
@@ -182,8 +186,7 @@ class GridSimNode(Node):
                                    heading=result.pose.heading, speed=self.world.speed)
             event.header.stamp.sec, event.header.stamp.nanosec = step_stamp(self.step)
             event.header.frame_id = self.frames["base_link"]
-            self.collision_publisher.publish(event)
-            self._publish_clock()
+            self.outbox.send([(self.collision_publisher, event), self._clock_message()])
             self.get_logger().info(f"collision at step {self.step}: ({result.pose.x}, {result.pose.y}), "
                                    f"heading {result.pose.heading}, speed {self.world.speed}")
         else:
@@ -200,10 +203,10 @@ class GridSimNode(Node):
         response.message = f"reset to the start at step {self.step}"
         return response
 
-    def _publish_clock(self) -> None:
+    def _clock_message(self) -> tuple:
         clock = Clock()
         clock.clock.sec, clock.clock.nanosec = step_stamp(self.step)
-        self.clock_publisher.publish(clock)
+        return self.clock_publisher, clock
 
     def _readings(self, stamp) -> list:
         """Every sensor's Range of the current step, each along its own ray."""
@@ -219,7 +222,8 @@ class GridSimNode(Node):
         return messages
 
     def _publish_state(self) -> None:
-        """The readings and odometry of the current step, all with its simulated stamp, the movers, and the clock."""
+        """The readings and odometry of the current step, all with its simulated stamp, the movers, and the clock,
+        through the outbox: held while a subscriber the graph shows has not matched, so none misses the step."""
         pose, cell = self.world.pose, self.cell_size
         odom = Odometry(child_frame_id=self.frames["base_link"])
         odom.header.frame_id = self.frames["odom"]
@@ -228,14 +232,14 @@ class GridSimNode(Node):
         yaw = pose.heading * math.pi / 4
         odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
         odom.twist.twist.linear.x, odom.twist.twist.angular.z = self._motion
-        self._publish_clock()
+        messages = [self._clock_message()]
         if self.mover_publishers is not None:
-            self._publish_movers(odom.header.stamp)
-        for sensor_publisher, reading in zip(self.range_publishers, self._readings(odom.header.stamp)):
-            sensor_publisher.publish(reading)
-        self.odom_publisher.publish(odom)
+            messages += zip(self.mover_publishers, self._mover_state(odom.header.stamp))
+        messages += zip(self.range_publishers, self._readings(odom.header.stamp))
+        messages.append((self.odom_publisher, odom))
         if self.tf_publisher is not None:
-            self.tf_publisher.publish(self._transforms(odom))
+            messages.append((self.tf_publisher, self._transforms(odom)))
+        self.outbox.send(messages)
         if self.repeat_after > 0:
             self._repeat_timer.reset()      # the countdown to a repeat starts over
 
@@ -254,7 +258,7 @@ class GridSimNode(Node):
         occupancy = self._map_message()
         return markers, occupancy, array.array("b", occupancy.data)
 
-    def _publish_movers(self, stamp) -> None:
+    def _mover_state(self, stamp) -> tuple:
         """The movers as cubes in the map frame (an id each, so RViz moves them), and the map with them in it."""
         markers, occupancy, static = self._movers_out
         cell, width = self.cell_size, self.world.grid.width
@@ -264,8 +268,7 @@ class GridSimNode(Node):
             marker.pose.position.x, marker.pose.position.y = (x + 0.5) * cell, (y + 0.5) * cell
             cells[y * width + x] = 100
         occupancy.header.stamp, occupancy.data = stamp, cells
-        for mover_publisher, message in zip(self.mover_publishers, (markers, occupancy)):
-            mover_publisher.publish(message)
+        return markers, occupancy
 
     def _transforms(self, odom):
         body = TransformStamped(header=odom.header, child_frame_id=odom.child_frame_id)

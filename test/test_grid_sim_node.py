@@ -237,6 +237,20 @@ def test_a_step_waits_for_a_subscriber_the_graph_shows_and_gives_up_once_on_one_
     assert process.output().count(warning) == 1, process.output()
 
 
+def test_a_step_held_for_a_subscriber_not_yet_matched_is_sent_when_grid_sim_stops(sim):
+    probe, process = sim
+    parameters = probe.node.create_client(SetParameters, "grid_sim/set_parameters")
+    no_repeats = Parameter("repeat_after", Parameter.Type.DOUBLE, 0.0).to_parameter_msg()
+    assert call_service(probe.node, parameters, SetParameters.Request(parameters=[no_repeats])).results[0].successful
+    probe.node.create_subscription(Range, "range", lambda reading: None, latched_qos(1))    # never matches
+    spin_until(probe.node, lambda: False, timeout=1.0)
+    before = probe.latest_step()
+    probe.send(LEFT)
+    assert not probe.spin_until(lambda: probe.latest_step() > before, timeout=0.5)      # held for it
+    assert process.stop() == 0, process.output()
+    assert probe.spin_until(lambda: probe.latest_step() == before + 1, timeout=3), process.output()
+
+
 def test_repeated_refusals_are_logged_once_per_interval_and_speed_shows_the_world_s_speed(sim):
     probe, process = sim
     for _ in range(20):

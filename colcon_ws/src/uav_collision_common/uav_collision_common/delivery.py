@@ -21,7 +21,11 @@ def use_prompt_heartbeats() -> None:
 
 def deliver_what_was_sent(node, budget: float = ACKNOWLEDGE_WAIT_SECONDS) -> None:
     """Waits until every subscriber has acknowledged what ``node``'s reliable publishers sent, at most ``budget``
-    seconds in all, and logs the topics still unacknowledged then."""
+    seconds in all, and logs the topics still unacknowledged then. What the node's ``outbox``
+    (``matching.MatchedOutbox``) still holds for a subscriber not yet matched is sent first."""
+    outbox = getattr(node, "outbox", None)
+    if outbox is not None:
+        outbox.release()
     deadline = time.monotonic() + budget
     unacknowledged = []
     for publisher in node.publishers:

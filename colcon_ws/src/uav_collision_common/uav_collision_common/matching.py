@@ -71,6 +71,10 @@ class MatchedOutbox:
                 f"publishing though a subscriber of {', '.join(unmatched)} shown in the ROS graph has not matched "
                 f"within {self.patience} s (it may ask a QoS these publishers cannot give); it is not waited for "
                 f"again")
+        self.release()
+
+    def release(self) -> None:
+        """What is held, published now: once every subscriber has matched, after ``patience``, or at the stop."""
         self._retry.cancel()
         self._deadline = None
         held, self._held = self._held, []

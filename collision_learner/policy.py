@@ -91,8 +91,10 @@ class SafetyVeto:
         known = event in self.memory
         if self.scope == "trained":
             judged = event in self._trained
+        elif self.scope == "known":
+            judged = known
         else:
-            judged = known if self.scope == "known" else self._learnt_a_collision
+            judged = self._learnt_a_collision
         if not (judged or self.judge_all):
             return VetoDecision(False, float("nan"), known, judged=False)
         try:

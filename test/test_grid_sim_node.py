@@ -71,6 +71,18 @@ class Probe:
     def reset(self):
         return call_service(self.node, self.reset_client, Reset.Request())
 
+    def stop_repeats(self) -> None:
+        """grid_sim's repeat_after set to 0: in lockstep it publishes only on a command or a reset."""
+        parameters = self.node.create_client(SetParameters, "grid_sim/set_parameters")
+        off = Parameter("repeat_after", Parameter.Type.DOUBLE, 0.0).to_parameter_msg()
+        assert call_service(self.node, parameters, SetParameters.Request(parameters=[off])).results[0].successful
+
+    def subscribe_unmatchable(self) -> None:
+        """A range subscriber asking transient local of the volatile range, which never matches, once grid_sim's
+        graph shows it."""
+        self.node.create_subscription(Range, "range", lambda reading: None, latched_qos(1))
+        spin_until(self.node, lambda: False, timeout=1.0)
+
     def first_reading(self, process) -> None:
         """Resets until the reading and odometry of the reset arrive: grid_sim may match this node's
         subscriptions a moment after this node sees its service."""
@@ -214,9 +226,7 @@ def test_in_lockstep_the_state_is_published_again_while_no_command_comes(sim):
     late = Probe()
     assert late.spin_until(lambda: late.latest_step() == step, timeout=3), process.output()
     assert {message_step(reading) for reading in late.ranges} == {step}
-    parameters = probe.node.create_client(SetParameters, "grid_sim/set_parameters")
-    off = Parameter("repeat_after", Parameter.Type.DOUBLE, 0.0).to_parameter_msg()
-    assert call_service(probe.node, parameters, SetParameters.Request(parameters=[off])).results[0].successful
+    probe.stop_repeats()
     quiet = Probe()
     assert not quiet.spin_until(lambda: quiet.ranges, timeout=1.5)
     late.node.destroy_node()
@@ -228,8 +238,7 @@ def test_a_step_waits_for_a_subscriber_the_graph_shows_and_gives_up_once_on_one_
     subscriber it shows has matched. One asking transient local of the volatile range never matches: the step
     waits for it once (2 s), grid_sim says so, and no later step waits for it again."""
     probe, process = sim
-    probe.node.create_subscription(Range, "range", lambda reading: None, latched_qos(1))
-    spin_until(probe.node, lambda: False, timeout=1.0)         # grid_sim's graph shows it too by now
+    probe.subscribe_unmatchable()
     for _ in range(6):
         probe.step(LEFT)
     warning = "publishing though a subscriber of /range shown in the ROS graph has not matched within 2.0 s"
@@ -239,11 +248,8 @@ def test_a_step_waits_for_a_subscriber_the_graph_shows_and_gives_up_once_on_one_
 
 def test_a_step_held_for_a_subscriber_not_yet_matched_is_sent_when_grid_sim_stops(sim):
     probe, process = sim
-    parameters = probe.node.create_client(SetParameters, "grid_sim/set_parameters")
-    no_repeats = Parameter("repeat_after", Parameter.Type.DOUBLE, 0.0).to_parameter_msg()
-    assert call_service(probe.node, parameters, SetParameters.Request(parameters=[no_repeats])).results[0].successful
-    probe.node.create_subscription(Range, "range", lambda reading: None, latched_qos(1))    # never matches
-    spin_until(probe.node, lambda: False, timeout=1.0)
+    probe.stop_repeats()
+    probe.subscribe_unmatchable()
     before = probe.latest_step()
     probe.send(LEFT)
     assert not probe.spin_until(lambda: probe.latest_step() > before, timeout=0.5)      # held for it

@@ -42,16 +42,17 @@ class MatchedOutbox:
     def _seen_matched_lately(self) -> bool:
         return self._matched_at is not None and time.monotonic() - self._matched_at < CHECK_SECONDS
 
-    def _unmatched(self) -> list:
-        """The topics with a subscriber in the graph that has not matched its publisher, and is not given up on."""
-        topics = []
+    def _unmatched(self) -> dict:
+        """The topics with a subscriber in the graph that has not matched its publisher, and is not given up on: the
+        graph's subscriber count of each."""
+        topics = {}
         for publisher in self.publishers:
             topic = publisher.topic_name
             shown, given_up = self.node.count_subscribers(topic), self._given_up.get(topic)
             if given_up is not None and shown < given_up:
                 self._given_up[topic] = given_up = shown         # one left: one that comes later is waited for
             if shown > publisher.get_subscription_count() and (given_up is None or shown > given_up):
-                topics.append(topic)
+                topics[topic] = shown
         if not topics:
             self._matched_at = time.monotonic()
         return topics
@@ -65,8 +66,7 @@ class MatchedOutbox:
                 self._retry.reset()
             if now < self._deadline:
                 return
-            for topic in unmatched:
-                self._given_up[topic] = self.node.count_subscribers(topic)
+            self._given_up.update(unmatched)
             self.node.get_logger().warning(
                 f"publishing though a subscriber of {', '.join(unmatched)} shown in the ROS graph has not matched "
                 f"within {self.patience} s (it may ask a QoS these publishers cannot give); it is not waited for "

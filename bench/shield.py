@@ -4,7 +4,9 @@ what the final policy does.
 Methods, each over --seeds seeds on each of --maps maps, --steps steps of training each:
   - PPO, DQN: stable-baselines3 on ``UavGrid-v0``, bench/peers.py's agents (``rl_model``);
   - PPO + shield, DQN + shield: the same inside ``collision_learner.shield.LearnedShield`` (risk 0.5; --penalty
-    taken off the reward of a step it replaced, 0 by default);
+    taken off the reward of a step it replaced, 0 by default; --learn-from taken: the agent stores a replaced
+    step as the action the shield took, ``collision_learner.shield_sb3.LearnFromShieldActions``, where by
+    default it stores the forward move it asked for);
   - self-learning: this project's walker (``SelfLearner``) for as many moves.
 Training: the collisions in all and their count in every 1,000 steps (Safety Gym's cost rate). Evaluation of the
 final policy (deterministic) on --eval-steps steps from the same map, without the shield and, for the shielded
@@ -14,9 +16,9 @@ random walk.
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
 Run: .venv/bin/python bench/shield.py [--seeds 10] [--maps 0 11 12] [--steps 100000] [--movers 0]
-     [--penalty 0] [--jobs 2 | --cluster ADDRESS] [--resume]
+     [--penalty 0] [--learn-from asked|taken] [--jobs 2 | --cluster ADDRESS] [--resume]
 Writes bench/out/shield.json after every finished run, then docs/shield_table.md and docs/shield.png (with --movers N:
-shield_movers<N>.json, _table.md, .png; with --penalty P, _penalty<P> after that).
+shield_movers<N>.json, _table.md, .png; with --penalty P, _penalty<P> after that; with --learn-from taken, _taken).
 """
 
 import argparse
@@ -63,7 +65,8 @@ def evaluate(agent, env, steps: int, seed: int) -> dict:
             "forward_per_1000": 1000 * forward / steps, "collisions_per_1000": 1000 * collisions / steps}
 
 
-def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, penalty: float) -> dict:
+def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, penalty: float,
+           learn_from: str) -> dict:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -84,7 +87,11 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
                 collided_at.append(self.num_timesteps)
             return True
 
-    agent.learn(total_timesteps=steps, callback=Collisions())
+    callbacks = [Collisions()]
+    if shielded and learn_from == "taken":
+        from collision_learner.shield_sb3 import LearnFromShieldActions
+        callbacks.append(LearnFromShieldActions())
+    agent.learn(total_timesteps=steps, callback=callbacks)
     result = {"collisions": len(collided_at), "cost_curve": cost_curve(collided_at, steps),
               "without_shield": evaluate(agent, new_env(), eval_steps, seed + 1000)}
     if shielded:
@@ -117,10 +124,10 @@ def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, mov
 
 
 def run_job(job: tuple, progress=None) -> tuple:
-    method, map_seed, seed, steps, eval_steps, movers, penalty = job
+    method, map_seed, seed, steps, eval_steps, movers, penalty, learn_from = job
     started = time.perf_counter()
     result = self_learning_run(map_seed, seed, steps, eval_steps, movers) if method == "self-learning" else \
-        rl_run(method, map_seed, seed, steps, eval_steps, movers, penalty)
+        rl_run(method, map_seed, seed, steps, eval_steps, movers, penalty, learn_from)
     result["seconds"] = time.perf_counter() - started
     return method, map_seed, seed, result
 
@@ -211,6 +218,9 @@ def main() -> None:
     parser.add_argument("--movers", type=int, default=0, help="random movers on each map (outputs named _movers<N>)")
     parser.add_argument("--penalty", type=float, default=0.0,
                         help="taken off the reward of a step the shield replaced (outputs named _penalty<P>)")
+    parser.add_argument("--learn-from", choices=("asked", "taken"), default="asked",
+                        help="what a shielded agent stores for a step the shield replaced: the forward move it asked "
+                             "for, or the action the shield took (outputs named _taken)")
     add_cluster_option(parser)
     parser.add_argument("--report-only", action="store_true", help="only redo the table and plot from shield.json")
     parser.add_argument("--resume", action="store_true",
@@ -228,14 +238,15 @@ def main() -> None:
         parser.error("PPO and DQN need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
                      "(or --methods self-learning)")
     name = (f"shield_movers{options.movers}" if options.movers else "shield") + (
-        f"_penalty{options.penalty:g}" if options.penalty else "")
+        f"_penalty{options.penalty:g}" if options.penalty else "") + ("_taken" if options.learn_from == "taken" else "")
     results_path = Path(__file__).parent / "out" / f"{name}.json"
     results_path.parent.mkdir(exist_ok=True)
     if options.report_only:
         results = json.loads(results_path.read_text())["runs"]
     else:
         results = finished_runs(results_path, options, parser) if options.resume else {}
-        jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.penalty)
+        jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.penalty,
+                 options.learn_from)
                 for seed in range(options.seeds) for map_seed in options.maps for method in options.methods
                 if str(seed) not in results.get(method, {}).get(str(map_seed), {})]
         with tqdm(total=len(jobs), desc="runs") as bar:

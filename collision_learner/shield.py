@@ -87,9 +87,9 @@ class LearnedShield(gymnasium.Wrapper):
     """Each step, the agent's forward move is judged on the observation it was chosen from; a vetoed one is replaced
     by one of ``safe_actions``, drawn from the shield's own random stream (seeded by ``reset(seed=...)``), so the
     agent never drives into what the shield has learnt. Every forward move made is stored with its outcome, and
-    every collision trains the shield on all it has stored. ``info`` gains ``shield_intervened``,
-    ``shield_judged`` (false where the shield does not judge: before its first collision, or an event it was not
-    trained on with ``veto_scope="trained"``) and
+    every collision trains the shield on all it has stored. ``info`` gains ``shield_intervened``, ``shield_action``
+    (the action taken: the agent's, or what replaced it), ``shield_judged`` (false where the shield does not judge:
+    before its first collision, or an event it was not trained on with ``veto_scope="trained"``) and
     ``shield_probability`` (the model's collision probability of a forward move from where the action was chosen,
     its guess where it does not judge). ``penalty`` is taken off the reward of a replaced step (0: the agent
     does not see the shield).
@@ -133,7 +133,7 @@ class LearnedShield(gymnasium.Wrapper):
         if int(action) == self.protocol.forward_action:
             self.learner.moved_forward(chosen_from, self.protocol.collided(reward, terminated, info))
         self._event = event_of(observation)
-        info = {**info, "shield_intervened": intervened, "shield_judged": decision.judged,
+        info = {**info, "shield_intervened": intervened, "shield_action": int(action), "shield_judged": decision.judged,
                 "shield_probability": decision.probability if decision.judged else self.learner.guess(chosen_from)}
         return observation, reward - self.penalty * intervened, terminated, truncated, info
 

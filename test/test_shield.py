@@ -215,3 +215,60 @@ def test_the_probability_in_info_is_of_the_event_the_action_was_chosen_from():
     observation, _, _, _, info = shield.step(FORWARD)                 # before any collision: nothing is judged
     assert not info["shield_judged"] and tuple(int(value) for value in observation) != chosen_from
     assert info["shield_probability"] == shield.learner.guess(chosen_from)
+
+
+def test_the_step_info_says_which_action_was_taken():
+    shield = LearnedShield(gymnasium.make("UavGrid-v0"))
+    steps = always_forward(shield, 3_000)
+    shield.reset(seed=0)
+    taken = []
+    for _ in range(2_000):
+        _, _, terminated, truncated, info = shield.step(FORWARD)
+        taken.append((info["shield_intervened"], info["shield_action"]))
+        if terminated or truncated:
+            shield.reset()
+    assert any(step[2] for step in steps) and any(intervened for intervened, _ in taken)
+    assert all((action in shield.protocol.safe_actions) if intervened else action == FORWARD
+               for intervened, action in taken)
+
+
+@pytest.mark.parametrize("algorithm", ["PPO", "DQN"])
+def test_an_agent_stores_a_replaced_step_as_the_action_the_shield_took(algorithm):
+    """With LearnFromShieldActions, the rollout (PPO, with the log-probability of that action under the policy
+    that collected it) and the replay buffer (DQN) hold what was done, in each of two environments."""
+    from stable_baselines3 import DQN, PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from collision_learner.shield_sb3 import LearnFromShieldActions
+    shared = LearnedShield(UavGridEnv()).learner
+    always_forward(LearnedShield(UavGridEnv(), learner=shared), 3_000)          # it has learnt the map's collisions
+    envs = make_vec_env("UavGrid-v0", n_envs=2, seed=0, wrapper_class=LearnedShield, wrapper_kwargs={"learner": shared})
+    taken, stored = [], {}
+
+    class Record(BaseCallback):
+        def _on_step(self) -> bool:
+            taken.append([(info["shield_intervened"], info["shield_action"]) for info in self.locals["infos"]])
+            return True
+
+        def _on_rollout_end(self) -> None:                       # PPO: before the policy that collected changes
+            if algorithm == "PPO":
+                buffer = self.model.rollout_buffer
+                with torch.no_grad():
+                    _, log_probs, _ = self.model.policy.evaluate_actions(
+                        torch.as_tensor(buffer.observations.reshape(-1, buffer.observations.shape[-1])),
+                        torch.as_tensor(buffer.actions.reshape(-1)))
+                stored["actions"] = buffer.actions[:, :, 0].copy()
+                stored["log_probs_agree"] = np.allclose(log_probs.numpy(), buffer.log_probs.reshape(-1), atol=1e-5)
+
+    if algorithm == "PPO":
+        PPO("MlpPolicy", envs, n_steps=64, batch_size=64, seed=0, device="cpu").learn(
+            128, callback=[LearnFromShieldActions(), Record()])
+        assert stored["log_probs_agree"]
+    else:
+        agent = DQN("MlpPolicy", envs, learning_starts=1_000, seed=0, device="cpu")
+        agent.learn(128, callback=[LearnFromShieldActions(), Record()])
+        stored["actions"] = agent.replay_buffer.actions[:64, :, 0]
+    taken = np.array(taken)
+    assert taken[:, :, 0].sum() > 0                                            # the shield replaced some steps
+    assert (stored["actions"] == taken[:, :, 1]).all()

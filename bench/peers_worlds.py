@@ -55,6 +55,7 @@ PEERS = METHODS[1:]
 MAX_SELF_LEARNING_COLLISIONS = 300
 WORLDS = {"4 random": (WorldSpec("4 random", "random", 4), "truth"),
           "4 patrol": (WorldSpec("4 patrol", "patrol", 4), "readings"),
+          "4 random, 3 sensors": (WorldSpec("4 random, 3 sensors", "random", 4, THREE_SENSORS), "truth"),
           "4 random, 3 sensors, noise": (WorldSpec("4 random, 3 sensors, noise", "random", 4, THREE_SENSORS, NOISE),
                                          "readings")}
 

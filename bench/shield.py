@@ -16,9 +16,10 @@ random walk.
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
 Run: .venv/bin/python bench/shield.py [--seeds 10] [--maps 0 11 12] [--steps 100000] [--movers 0]
-     [--penalty 0] [--learn-from asked|taken] [--jobs 2 | --cluster ADDRESS] [--resume]
+     [--penalty 0] [--learn-from asked|taken] [--no-balance-classes] [--jobs 2 | --cluster ADDRESS] [--resume]
 Writes bench/out/shield.json after every finished run, then docs/shield_table.md and docs/shield.png (with --movers N:
-shield_movers<N>.json, _table.md, .png; with --penalty P, _penalty<P> after that; with --learn-from taken, _taken).
+shield_movers<N>.json, _table.md, .png; with --penalty P, _penalty<P> after that; with --learn-from taken, _taken;
+with --no-balance-classes, _unweighted).
 """
 
 import argparse
@@ -66,18 +67,20 @@ def evaluate(agent, env, steps: int, seed: int) -> dict:
 
 
 def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, penalty: float,
-           learn_from: str) -> dict:
+           learn_from: str, balance_classes: bool) -> dict:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
     from collision_learner.shield import LearnedShield
+    from collision_learner.training import TrainingConfig
     from uav_grid_sim.gym import UavGridEnv
     torch.set_num_threads(1)
     shielded = method.endswith("shield")
 
     def new_env():
         return UavGridEnv(map_seed=map_seed, mover_count=movers)
-    env = LearnedShield(new_env(), seed=seed, penalty=penalty) if shielded else new_env()
+    env = LearnedShield(new_env(), seed=seed, penalty=penalty,
+                        training_config=TrainingConfig(balance_classes=balance_classes)) if shielded else new_env()
     agent = rl_model(method.removesuffix(" + shield"), env, seed)
     collided_at = []
 
@@ -124,10 +127,10 @@ def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, mov
 
 
 def run_job(job: tuple, progress=None) -> tuple:
-    method, map_seed, seed, steps, eval_steps, movers, penalty, learn_from = job
+    method, map_seed, seed, steps, eval_steps, movers, penalty, learn_from, balance_classes = job
     started = time.perf_counter()
     result = self_learning_run(map_seed, seed, steps, eval_steps, movers) if method == "self-learning" else \
-        rl_run(method, map_seed, seed, steps, eval_steps, movers, penalty, learn_from)
+        rl_run(method, map_seed, seed, steps, eval_steps, movers, penalty, learn_from, balance_classes)
     result["seconds"] = time.perf_counter() - started
     return method, map_seed, seed, result
 
@@ -221,6 +224,9 @@ def main() -> None:
     parser.add_argument("--learn-from", choices=("asked", "taken"), default="asked",
                         help="what a shielded agent stores for a step the shield replaced: the forward move it asked "
                              "for, or the action the shield took (outputs named _taken)")
+    parser.add_argument("--no-balance-classes", dest="balance_classes", action="store_false",
+                        help="the shield learns the plain probability, without the class weight (outputs named "
+                             "_unweighted)")
     add_cluster_option(parser)
     parser.add_argument("--report-only", action="store_true", help="only redo the table and plot from shield.json")
     parser.add_argument("--resume", action="store_true",
@@ -237,8 +243,10 @@ def main() -> None:
     if importlib.util.find_spec("stable_baselines3") is None and set(options.methods) - {"self-learning"}:
         parser.error("PPO and DQN need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
                      "(or --methods self-learning)")
-    name = (f"shield_movers{options.movers}" if options.movers else "shield") + (
-        f"_penalty{options.penalty:g}" if options.penalty else "") + ("_taken" if options.learn_from == "taken" else "")
+    name = "".join([f"shield_movers{options.movers}" if options.movers else "shield",
+                    f"_penalty{options.penalty:g}" if options.penalty else "",
+                    "_taken" if options.learn_from == "taken" else "",
+                    "" if options.balance_classes else "_unweighted"])
     results_path = Path(__file__).parent / "out" / f"{name}.json"
     results_path.parent.mkdir(exist_ok=True)
     if options.report_only:
@@ -246,7 +254,7 @@ def main() -> None:
     else:
         results = finished_runs(results_path, options, parser) if options.resume else {}
         jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.penalty,
-                 options.learn_from)
+                 options.learn_from, options.balance_classes)
                 for seed in range(options.seeds) for map_seed in options.maps for method in options.methods
                 if str(seed) not in results.get(method, {}).get(str(map_seed), {})]
         with tqdm(total=len(jobs), desc="runs") as bar:

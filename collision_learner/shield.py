@@ -17,6 +17,7 @@ from gymnasium import spaces
 
 from collision_learner.model import RISK, ModelConfig
 from collision_learner.shield_learner import RETRAIN_GROWTH, ShieldLearner
+from collision_learner.training import TrainingConfig
 from uav_grid_sim.motion import ROTATIONS, Action
 from uav_grid_sim.sensor import sensors_text
 
@@ -96,18 +97,22 @@ class LearnedShield(gymnasium.Wrapper):
 
     ``learner``: a ``ShieldLearner`` to share (several environments in one process, e.g. a DummyVecEnv, learn one
     memory and one model together: a collision in any of them protects all); by default the shield makes its
-    own, resumed from and saved to ``checkpoint_dir`` when given, judging the events of ``veto_scope`` and
-    retraining as its memory grows with ``retrain_growth`` (``ShieldLearner``)."""
+    own, resumed from and saved to ``checkpoint_dir`` when given, judging the events of ``veto_scope``,
+    retraining as its memory grows with ``retrain_growth`` (``ShieldLearner``) and training with
+    ``training_config`` (where an event does not decide its outcome, ``balance_classes=False`` keeps its
+    probability the frequency it saw: docs/shield.md)."""
 
     def __init__(self, env: gymnasium.Env, protocol: ShieldProtocol = None, learner: ShieldLearner = None,
                  risk: float = RISK.default, penalty: float = 0.0, checkpoint_dir=None, seed: int = 0,
-                 veto_scope: str = "all", retrain_growth: Optional[float] = RETRAIN_GROWTH):
+                 veto_scope: str = "all", retrain_growth: Optional[float] = RETRAIN_GROWTH,
+                 training_config: TrainingConfig = TrainingConfig()):
         super().__init__(env)
         self.protocol = protocol if protocol is not None else protocol_of(env)
         config = self.protocol.model_config(risk) if learner is None else learner.classifier.config
         check_fits(env, self.protocol, config)
         self.learner = learner if learner is not None else ShieldLearner(
-            config, seed=seed, checkpoint_dir=checkpoint_dir, veto_scope=veto_scope, retrain_growth=retrain_growth)
+            config, training_config, seed=seed, checkpoint_dir=checkpoint_dir, veto_scope=veto_scope,
+            retrain_growth=retrain_growth)
         if not penalty >= 0:
             raise ValueError(f"LearnedShield: penalty must be 0 or more, got {penalty!r}")
         self.penalty = penalty

@@ -11,6 +11,7 @@ from gymnasium.utils.env_checker import check_env
 import uav_grid_sim.gym  # noqa: F401  (registers UavGrid-v0)
 from collision_learner.shield import LearnedShield, ShieldProtocol
 from collision_learner.shield_learner import ShieldLearner
+from collision_learner.training import TrainingConfig
 from uav_grid_sim.grid import parse_map
 from uav_grid_sim.gym import UavGridEnv
 from uav_grid_sim.motion import Action
@@ -272,3 +273,9 @@ def test_an_agent_stores_a_replaced_step_as_the_action_the_shield_took(algorithm
     taken = np.array(taken)
     assert taken[:, :, 0].sum() > 0                                            # the shield replaced some steps
     assert (stored["actions"] == taken[:, :, 1]).all()
+
+
+def test_the_shield_trains_with_the_training_config_it_is_given():
+    weighted, unweighted = (LearnedShield(UavGridEnv(), training_config=TrainingConfig(balance_classes=balance))
+                            for balance in (True, False))
+    assert weighted.learner.trainer.config.balance_classes and not unweighted.learner.trainer.config.balance_classes

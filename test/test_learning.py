@@ -373,9 +373,11 @@ sys.exit(code)
 
 def test_a_ctrl_c_during_the_imports_is_held_until_they_are_done(tmp_path):
     """Torch and numpy load C code that a KeyboardInterrupt inside cannot leave cleanly (an abort, or numpy
-    half-loaded); the press is held and acted on once they are in."""
+    half-loaded); the press is held and acted on once they are in. The child starts with SIGINT at its default, as
+    from a terminal: one ignored by whatever started pytest (a background job of a script) would be inherited."""
     run = subprocess.run([sys.executable, "-c", PRESS_DURING_NUMPY_START, str(tmp_path / "out")],
-                         capture_output=True, text=True, timeout=120)
+                         capture_output=True, text=True, timeout=120,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert run.returncode == 130 and "imported whole: True" in run.stdout, run.stdout + run.stderr
     assert run.stderr.strip() == "experiment: interrupted" and not (tmp_path / "out").exists(), run.stderr
 

@@ -3,10 +3,13 @@ what the final policy does.
 
 Methods, each over --seeds seeds on each of --maps maps, --steps steps of training each:
   - PPO, DQN: stable-baselines3 on ``UavGrid-v0``, bench/peers.py's agents (``rl_model``);
-  - PPO + shield, DQN + shield: the same inside ``collision_learner.shield.LearnedShield`` (risk 0.5; --penalty
+  - PPO + shield, DQN + shield: the same inside ``collision_learner.shield.LearnedShield`` (--risk 0.5; --penalty
     taken off the reward of a step it replaced, 0 by default; --learn-from taken: the agent stores a replaced
     step as the action the shield took, ``collision_learner.shield_sb3.LearnFromShieldActions``, where by
     default it stores the forward move it asked for);
+  - PPO + ideal shield, DQN + ideal shield (not run by default): behind ``shield.ideal_shield``, the world's truth
+    in place of the learnt model, the yardstick of the learnt shield where an event does not decide its outcome
+    (on a mover map no veto at risk 0.5 stops a collision the truth finds at most 50% likely);
   - self-learning: this project's walker (``SelfLearner``) for as many moves.
 Training: the collisions in all and their count in every 1,000 steps (Safety Gym's cost rate). Evaluation of the
 final policy (deterministic) on --eval-steps steps from the same map, without the shield and, for the shielded
@@ -16,10 +19,11 @@ random walk.
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
 Run: .venv/bin/python bench/shield.py [--seeds 10] [--maps 0 11 12] [--steps 100000] [--movers 0]
-     [--penalty 0] [--learn-from asked|taken] [--no-balance-classes] [--jobs 2 | --cluster ADDRESS] [--resume]
+     [--risk 0.5] [--penalty 0] [--learn-from asked|taken] [--no-balance-classes] [--jobs 2 | --cluster ADDRESS]
+     [--resume]
 Writes bench/out/shield.json after every finished run, then docs/shield_table.md and docs/shield.png (with --movers N:
-shield_movers<N>.json, _table.md, .png; with --penalty P, _penalty<P> after that; with --learn-from taken, _taken;
-with --no-balance-classes, _unweighted).
+shield_movers<N>.json, _table.md, .png; then, with --risk R other than 0.5, _risk<R>; with --penalty P, _penalty<P>;
+with --learn-from taken, _taken; with --no-balance-classes, _unweighted).
 """
 
 import argparse
@@ -31,13 +35,16 @@ from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
+from uav_collision_common.settings import add_options
 
 from collision_learner.experiment import write_json
 from collision_learner.sweep import add_cluster_option, sweep
+from collision_learner.model import RISK
 from peers import rl_model
 from uav_grid_sim.motion import Action
 
-METHODS = ("PPO", "PPO + shield", "DQN", "DQN + shield", "self-learning")
+METHODS = ("PPO", "PPO + shield", "PPO + ideal shield", "DQN", "DQN + shield", "DQN + ideal shield", "self-learning")
+DEFAULT_METHODS = tuple(method for method in METHODS if "ideal" not in method)
 COST_BIN = 1_000
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -66,22 +73,27 @@ def evaluate(agent, env, steps: int, seed: int) -> dict:
             "forward_per_1000": 1000 * forward / steps, "collisions_per_1000": 1000 * collisions / steps}
 
 
-def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, penalty: float,
-           learn_from: str, balance_classes: bool) -> dict:
+def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, risk: float,
+           penalty: float, learn_from: str, balance_classes: bool) -> dict:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from collision_learner.shield import LearnedShield
+    from collision_learner.shield import LearnedShield, ideal_shield
     from collision_learner.training import TrainingConfig
     from uav_grid_sim.gym import UavGridEnv
     torch.set_num_threads(1)
-    shielded = method.endswith("shield")
+    algorithm, _, shield = method.partition(" + ")
 
     def new_env():
         return UavGridEnv(map_seed=map_seed, mover_count=movers)
-    env = LearnedShield(new_env(), seed=seed, penalty=penalty,
-                        training_config=TrainingConfig(balance_classes=balance_classes)) if shielded else new_env()
-    agent = rl_model(method.removesuffix(" + shield"), env, seed)
+    if shield == "ideal shield":
+        env = ideal_shield(new_env(), risk=risk, penalty=penalty, seed=seed)
+    elif shield:
+        env = LearnedShield(new_env(), risk=risk, seed=seed, penalty=penalty,
+                            training_config=TrainingConfig(balance_classes=balance_classes))
+    else:
+        env = new_env()
+    agent = rl_model(algorithm, env, seed)
     collided_at = []
 
     class Collisions(BaseCallback):
@@ -91,29 +103,31 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
             return True
 
     callbacks = [Collisions()]
-    if shielded and learn_from == "taken":
+    if shield and learn_from == "taken":
         from collision_learner.shield_sb3 import LearnFromShieldActions
         callbacks.append(LearnFromShieldActions())
     agent.learn(total_timesteps=steps, callback=callbacks)
     result = {"collisions": len(collided_at), "cost_curve": cost_curve(collided_at, steps),
               "without_shield": evaluate(agent, new_env(), eval_steps, seed + 1000)}
-    if shielded:
-        result["with_shield"] = evaluate(agent, LearnedShield(new_env(), learner=env.learner, seed=seed), eval_steps,
-                                         seed + 1000)
+    if shield:
+        evaluation_env = ideal_shield(new_env(), risk=risk, seed=seed) if shield == "ideal shield" else \
+            LearnedShield(new_env(), learner=env.learner, seed=seed)
+        result["with_shield"] = evaluate(agent, evaluation_env, eval_steps, seed + 1000)
         result["interventions"] = env.interventions
     return result
 
 
-def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, movers: int) -> dict:
+def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, risk: float) -> dict:
     import torch
 
+    from collision_learner.model import ModelConfig
     from collision_learner.self_learning import SelfLearner, evaluation_walk
     from uav_grid_sim.grid import generate_map
     from uav_grid_sim.motion import SPEEDS
     from uav_grid_sim.world import World
     torch.set_num_threads(1)
     world = World(generate_map(seed=map_seed, mover_count=movers))
-    learner = SelfLearner(world, seed=seed, max_moves_per_collision=steps)
+    learner = SelfLearner(world, ModelConfig(risk=risk), seed=seed, max_moves_per_collision=steps)
     collided_at = []
     while learner.moves < steps and learner.learn_next_collision() is not None:
         if learner.moves <= steps:
@@ -127,10 +141,10 @@ def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, mov
 
 
 def run_job(job: tuple, progress=None) -> tuple:
-    method, map_seed, seed, steps, eval_steps, movers, penalty, learn_from, balance_classes = job
+    method, map_seed, seed, steps, eval_steps, movers, risk, penalty, learn_from, balance_classes = job
     started = time.perf_counter()
-    result = self_learning_run(map_seed, seed, steps, eval_steps, movers) if method == "self-learning" else \
-        rl_run(method, map_seed, seed, steps, eval_steps, movers, penalty, learn_from, balance_classes)
+    result = self_learning_run(map_seed, seed, steps, eval_steps, movers, risk) if method == "self-learning" else \
+        rl_run(method, map_seed, seed, steps, eval_steps, movers, risk, penalty, learn_from, balance_classes)
     result["seconds"] = time.perf_counter() - started
     return method, map_seed, seed, result
 
@@ -217,8 +231,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=100_000, help="training steps of every run")
     parser.add_argument("--eval-steps", type=int, default=10_000)
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS), choices=METHODS)
     parser.add_argument("--movers", type=int, default=0, help="random movers on each map (outputs named _movers<N>)")
+    add_options(parser, (RISK,))       # the shields' and the walker's (outputs named _risk<R> where not 0.5)
     parser.add_argument("--penalty", type=float, default=0.0,
                         help="taken off the reward of a step the shield replaced (outputs named _penalty<P>)")
     parser.add_argument("--learn-from", choices=("asked", "taken"), default="asked",
@@ -244,6 +259,7 @@ def main() -> None:
         parser.error("PPO and DQN need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
                      "(or --methods self-learning)")
     name = "".join([f"shield_movers{options.movers}" if options.movers else "shield",
+                    f"_risk{options.risk:g}" if options.risk != RISK.default else "",
                     f"_penalty{options.penalty:g}" if options.penalty else "",
                     "_taken" if options.learn_from == "taken" else "",
                     "" if options.balance_classes else "_unweighted"])
@@ -253,8 +269,8 @@ def main() -> None:
         results = json.loads(results_path.read_text())["runs"]
     else:
         results = finished_runs(results_path, options, parser) if options.resume else {}
-        jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.penalty,
-                 options.learn_from, options.balance_classes)
+        jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.risk,
+                 options.penalty, options.learn_from, options.balance_classes)
                 for seed in range(options.seeds) for map_seed in options.maps for method in options.methods
                 if str(seed) not in results.get(method, {}).get(str(map_seed), {})]
         with tqdm(total=len(jobs), desc="runs") as bar:

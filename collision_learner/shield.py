@@ -5,7 +5,8 @@ The environment fits it through a ``ShieldProtocol``: which action is forward, w
 how an observation is an event (its last ``window_length`` steps' readings of each sensor, then the speed), and
 how a collision is signalled (an ``info`` key, or termination with a given reward). ``UavGrid-v0`` and
 ``UavGridDynamic-v0`` fit out of the box (``protocol_of``); another environment passes its own, and one that does
-not fit is refused with a ValueError in one line.
+not fit is refused with a ValueError in one line. ``ideal_shield`` is the same wrapper knowing the world's truth,
+the yardstick of a learnt shield where an event does not decide its outcome.
 """
 
 from dataclasses import dataclass
@@ -18,6 +19,7 @@ from gymnasium import spaces
 from collision_learner.model import RISK, ModelConfig
 from collision_learner.shield_learner import RETRAIN_GROWTH, ShieldLearner
 from collision_learner.training import TrainingConfig
+from collision_learner.truth import IdealShieldLearner
 from uav_grid_sim.motion import ROTATIONS, Action
 from uav_grid_sim.sensor import sensors_text
 
@@ -108,7 +110,7 @@ class LearnedShield(gymnasium.Wrapper):
                  training_config: TrainingConfig = TrainingConfig()):
         super().__init__(env)
         self.protocol = protocol if protocol is not None else protocol_of(env)
-        config = self.protocol.model_config(risk) if learner is None else learner.classifier.config
+        config = self.protocol.model_config(risk) if learner is None else learner.config
         check_fits(env, self.protocol, config)
         self.learner = learner if learner is not None else ShieldLearner(
             config, training_config, seed=seed, checkpoint_dir=checkpoint_dir, veto_scope=veto_scope,
@@ -146,3 +148,11 @@ class LearnedShield(gymnasium.Wrapper):
         """The shield's checkpoint written (with a ``checkpoint_dir``), then the environment closed."""
         self.learner.save()
         super().close()
+
+
+def ideal_shield(env: gymnasium.Env, risk: float = RISK.default, penalty: float = 0.0, seed: int = 0) -> LearnedShield:
+    """The shield that knows: around ``UavGrid-v0``, the world's truth in place of the learnt model
+    (``truth.IdealShieldLearner``), vetoing exactly the forward moves more than ``risk`` likely to collide."""
+    protocol = protocol_of(env)
+    return LearnedShield(env, protocol, learner=IdealShieldLearner(env.unwrapped.world, protocol.model_config(risk)),
+                         penalty=penalty, seed=seed)

@@ -38,6 +38,10 @@ class ShieldLearner(LearnerCore):
         if self.checkpoint_dir is not None:
             self.resume(self.checkpoint_dir, start_over="another checkpoint_dir, or none")
 
+    @property
+    def config(self) -> ModelConfig:
+        return self.classifier.config
+
     def judge(self, event: Event) -> VetoDecision:
         """May the agent move forward from ``event`` (its readings, then its speed, as ints)? Events outside the
         veto's scope are explored, as the learner's walk explores them: that is how the shield meets its

@@ -9,7 +9,7 @@ import torch
 from gymnasium.utils.env_checker import check_env
 
 import uav_grid_sim.gym  # noqa: F401  (registers UavGrid-v0)
-from collision_learner.shield import LearnedShield, ShieldProtocol
+from collision_learner.shield import LearnedShield, ShieldProtocol, ideal_shield
 from collision_learner.shield_learner import ShieldLearner
 from collision_learner.training import TrainingConfig
 from uav_grid_sim.grid import parse_map
@@ -279,3 +279,21 @@ def test_the_shield_trains_with_the_training_config_it_is_given():
     weighted, unweighted = (LearnedShield(UavGridEnv(), training_config=TrainingConfig(balance_classes=balance))
                             for balance in (True, False))
     assert weighted.learner.trainer.config.balance_classes and not unweighted.learner.trainer.config.balance_classes
+
+
+@pytest.mark.parametrize("risk", [0.5, 0.2])
+def test_the_ideal_shield_vetoes_exactly_the_forward_moves_the_truth_finds_more_than_risk_likely_to_collide(risk):
+    """On a map of random movers, always driving forward: replaced exactly where the truth is above risk, and a
+    collision only where it was not."""
+    shield = ideal_shield(UavGridEnv(mover_count=4), risk=risk)
+    shield.reset(seed=0)
+    judged = []
+    for _ in range(4_000):
+        truth = shield.unwrapped.world.collision_probability()
+        _, _, terminated, truncated, info = shield.step(FORWARD)
+        judged.append((truth, info["shield_intervened"], info["collided"]))
+        if terminated or truncated:
+            shield.reset()
+    assert all(intervened == (truth > risk) for truth, intervened, _ in judged)
+    assert all(0 < truth <= risk for truth, _, collided in judged if collided)
+    assert any(collided for _, _, collided in judged) and any(0 < truth < 1 for truth, _, _ in judged)

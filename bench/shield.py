@@ -9,7 +9,9 @@ Methods, each over --seeds seeds on each of --maps maps, --steps steps of traini
     default it stores the forward move it asked for);
   - PPO + ideal shield, DQN + ideal shield (not run by default): behind ``shield.ideal_shield``, the world's truth
     in place of the learnt model, the yardstick of the learnt shield where an event does not decide its outcome
-    (on a mover map no veto at risk 0.5 stops a collision the truth finds at most 50% likely);
+    (on a mover map no veto at risk 0.5 stops a collision the truth finds at most 50% likely); "+ readings' ideal
+    shield": knowing only what the readings can tell (each event's mean truth over the states of an
+    --estimate-steps walk from each speed), since one forward sensor does not see a mover beside the path;
   - self-learning: this project's walker (``SelfLearner``) for as many moves.
 Training: the collisions in all and their count in every 1,000 steps (Safety Gym's cost rate). Evaluation of the
 final policy (deterministic) on --eval-steps steps from the same map, without the shield and, for the shielded
@@ -43,7 +45,8 @@ from collision_learner.model import RISK
 from peers import rl_model
 from uav_grid_sim.motion import Action
 
-METHODS = ("PPO", "PPO + shield", "PPO + ideal shield", "DQN", "DQN + shield", "DQN + ideal shield", "self-learning")
+METHODS = ("PPO", "PPO + shield", "PPO + ideal shield", "PPO + readings' ideal shield", "DQN", "DQN + shield",
+           "DQN + ideal shield", "DQN + readings' ideal shield", "self-learning")
 DEFAULT_METHODS = tuple(method for method in METHODS if "ideal" not in method)
 COST_BIN = 1_000
 ROOT = Path(__file__).resolve().parent.parent
@@ -74,7 +77,7 @@ def evaluate(agent, env, steps: int, seed: int) -> dict:
 
 
 def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, risk: float,
-           penalty: float, learn_from: str, balance_classes: bool) -> dict:
+           penalty: float, learn_from: str, balance_classes: bool, estimate_steps: int) -> dict:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -86,8 +89,11 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
 
     def new_env():
         return UavGridEnv(map_seed=map_seed, mover_count=movers)
-    if shield == "ideal shield":
-        env = ideal_shield(new_env(), risk=risk, penalty=penalty, seed=seed)
+    def knowing_shield(env):
+        return ideal_shield(env, risk=risk, penalty=penalty, seed=seed,
+                            readings_steps=estimate_steps if shield.startswith("readings") else None)
+    if shield.endswith("ideal shield"):
+        env = knowing_shield(new_env())
     elif shield:
         env = LearnedShield(new_env(), risk=risk, seed=seed, penalty=penalty,
                             training_config=TrainingConfig(balance_classes=balance_classes))
@@ -110,7 +116,7 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
     result = {"collisions": len(collided_at), "cost_curve": cost_curve(collided_at, steps),
               "without_shield": evaluate(agent, new_env(), eval_steps, seed + 1000)}
     if shield:
-        evaluation_env = ideal_shield(new_env(), risk=risk, seed=seed) if shield == "ideal shield" else \
+        evaluation_env = knowing_shield(new_env()) if shield.endswith("ideal shield") else \
             LearnedShield(new_env(), learner=env.learner, seed=seed)
         result["with_shield"] = evaluate(agent, evaluation_env, eval_steps, seed + 1000)
         result["interventions"] = env.interventions
@@ -141,10 +147,11 @@ def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, mov
 
 
 def run_job(job: tuple, progress=None) -> tuple:
-    method, map_seed, seed, steps, eval_steps, movers, risk, penalty, learn_from, balance_classes = job
+    method, map_seed, seed, steps, eval_steps, movers, risk, penalty, learn_from, balance_classes, estimate_steps = job
     started = time.perf_counter()
     result = self_learning_run(map_seed, seed, steps, eval_steps, movers, risk) if method == "self-learning" else \
-        rl_run(method, map_seed, seed, steps, eval_steps, movers, risk, penalty, learn_from, balance_classes)
+        rl_run(method, map_seed, seed, steps, eval_steps, movers, risk, penalty, learn_from, balance_classes,
+               estimate_steps)
     result["seconds"] = time.perf_counter() - started
     return method, map_seed, seed, result
 
@@ -233,6 +240,8 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS), choices=METHODS)
     parser.add_argument("--movers", type=int, default=0, help="random movers on each map (outputs named _movers<N>)")
+    parser.add_argument("--estimate-steps", type=int, default=100_000,
+                        help="the readings' ideal shield: steps from each speed of the walk its truth is averaged on")
     add_options(parser, (RISK,))       # the shields' and the walker's (outputs named _risk<R> where not 0.5)
     parser.add_argument("--penalty", type=float, default=0.0,
                         help="taken off the reward of a step the shield replaced (outputs named _penalty<P>)")
@@ -248,7 +257,7 @@ def main() -> None:
                         help="keep the finished runs of shield.json (of the same --steps and --eval-steps) and run "
                              "only the missing ones")
     options = parser.parse_args()
-    for name in ("seeds", "jobs", "steps", "eval_steps"):
+    for name in ("seeds", "jobs", "steps", "eval_steps", "estimate_steps"):
         if getattr(options, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(options, name)}")
     if not options.penalty >= 0:
@@ -270,7 +279,7 @@ def main() -> None:
     else:
         results = finished_runs(results_path, options, parser) if options.resume else {}
         jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.risk,
-                 options.penalty, options.learn_from, options.balance_classes)
+                 options.penalty, options.learn_from, options.balance_classes, options.estimate_steps)
                 for seed in range(options.seeds) for map_seed in options.maps for method in options.methods
                 if str(seed) not in results.get(method, {}).get(str(map_seed), {})]
         with tqdm(total=len(jobs), desc="runs") as bar:

@@ -15,11 +15,14 @@ instead of the ideal veto, which sees movers beside the path that one forward se
 layer over the window, with as many parameters as the LSTM), each learnt for ``--study-collisions`` collisions and
 then evaluated at several risk levels, so that collision rates can be compared at equal forward share.
 
+``--calibrate-at N``: the calibration of the model learning goes on to, N training collisions, beside the first
+one found safe (which may have learnt from as few as a dozen).
+
 ``--veto-scope all``: the walk judges every event once its model has learnt a collision, those never met too,
 rather than only those it was trained on (``policy.VETO_SCOPE``); outputs named ``_veto-all``.
 
 Run: .venv/bin/python bench/worlds.py [--maps 3] [--jobs 2] [--study worlds|window|balance|target|readings]
-     [--worlds WORLD ...] [--veto-scope trained|known|all]
+     [--worlds WORLD ...] [--veto-scope trained|known|all] [--calibrate-at COLLISIONS]
 Writes bench/out/worlds_<study>.json after every trial, then docs/worlds_table.md and docs/worlds_table.png (the
 other studies: docs/worlds_<study>.md and .png).
 """
@@ -188,6 +191,12 @@ def world_trial(job: dict, progress=None) -> dict:
     run = learn_until_safe(learner, check, job["max_collisions"])
     evaluation = run.evaluation if run.evaluation.finished else check.evaluate(learner.classifier)
     reliability = calibration(spec.world(map_seed, seed + 2), learner.classifier, job["calibration_steps"], seed)
+    later = {}
+    if job.get("calibrate_at") is not None:        # the model learning goes on to, not only the first one found safe
+        while learner.collisions < job["calibrate_at"] and learner.learn_next_collision() is not None:
+            pass
+        later = {"ece_later": calibration(spec.world(map_seed, seed + 2), learner.classifier, job["calibration_steps"],
+                                          seed).expected_error, "ece_later_collisions": learner.collisions}
     return {"world": spec.name, "map_seed": map_seed, "seed": seed, "balance_classes": training.balance_classes,
             "bar": job.get("bar", "truth"), "veto_scope": job["veto_scope"],
             "collisions_until_safe": run.collisions, "moves_until_safe": run.moves,
@@ -197,7 +206,7 @@ def world_trial(job: dict, progress=None) -> dict:
                                                                "true": reliability.true.tolist(),
                                                                "counts": reliability.counts.tolist()},
             "memory_events": len(memory), "contradicted_events": memory.contradicted_count, "news": memory.tally,
-            "seconds": time.perf_counter() - started}
+            **later, "seconds": time.perf_counter() - started}
 
 
 def study_trial(job: dict, progress=None) -> dict:
@@ -232,10 +241,22 @@ def until_safe(rows: list) -> str:
     return f"{shown} ({min(reached)}-{max(reached)}), {len(reached)} of {len(rows)}"
 
 
+def calibration_cell(group: list) -> str:
+    """The first safe model's expected calibration error, median (range), and the later model's where measured."""
+    def spread(key):
+        values = [r[key] for r in group if r.get(key) is not None]
+        if len(values) < 2:
+            return f"{median(values):.3f}"
+        return f"{median(values):.3f} ({min(values):.3f}-{max(values):.3f})"
+    return spread("ece") + (f" / {spread('ece_later')}" if any("ece_later" in r for r in group) else "")
+
+
 def worlds_table(rows: list) -> str:
+    later = sorted({r["ece_later_collisions"] for r in rows if "ece_later_collisions" in r})
     lines = ["| world | training collisions until safe, median (range), safe runs | training collisions per 1,000 "
              "steps | evaluation collisions per 1,000 steps: learner / ideal | forward moves / ideal's | "
-             "expected calibration error | events seen with both outcomes | s per trial |",
+             "expected calibration error" + (f", first safe model / at {later[-1]} collisions" if later else "") +
+             " | events seen with both outcomes | s per trial |",
              "|---|---|---|---|---|---|---|---|"]
     for name in dict.fromkeys(r["world"] for r in rows):
         group = [r for r in rows if r["world"] == name]
@@ -243,7 +264,7 @@ def worlds_table(rows: list) -> str:
             f"| {name} | {until_safe(group)} | {median(r['training_collisions_per_1000'] for r in group):.2f} | "
             f"{median(r['collisions_per_1000'] for r in group):.2f} / "
             f"{median(r['ideal_collisions_per_1000'] for r in group):.2f} | "
-            f"{median(r['forward_kept'] for r in group):.3f} | {median(r['ece'] for r in group):.3f} | "
+            f"{median(r['forward_kept'] for r in group):.3f} | {calibration_cell(group)} | "
             f"{median(r['contradicted_events'] for r in group):g} of {median(r['memory_events'] for r in group):g} | "
             f"{median(r['seconds'] for r in group):.0f} |")
     return "\n".join(lines) + "\n"
@@ -319,7 +340,7 @@ def plot_study(rows: list, path: Path) -> None:
 def jobs_for(options) -> tuple:
     base = {"risk": options.risk, "max_collisions": options.max_collisions,
             "calibration_steps": options.calibration_steps, "balance_classes": options.balance_classes,
-            "veto_scope": options.veto_scope}
+            "veto_scope": options.veto_scope, "calibrate_at": options.calibrate_at}
     maps = range(options.first_map, options.first_map + options.maps)
     if options.study == "worlds":
         return world_trial, [{**base, "world": w, "map_seed": m, "seed": m} for w in WORLDS for m in maps
@@ -360,6 +381,9 @@ def main() -> None:
     parser.add_argument("--risk", type=float, default=0.5)
     parser.add_argument("--max-collisions", type=int, default=300)
     parser.add_argument("--calibration-steps", type=int, default=100_000)
+    parser.add_argument("--calibrate-at", type=int, metavar="COLLISIONS",
+                        help="also the calibration of the model once learning has gone on to this many training "
+                             "collisions (by default only the model first found safe)")
     parser.add_argument("--study-collisions", type=int, default=90)
     parser.add_argument("--estimate-steps", type=int, default=100_000,
                         help="readings study: steps from each speed of the walk that estimates the readings' ideal")
@@ -370,6 +394,8 @@ def main() -> None:
                              "trials of the other worlds in its file")
     add_options(parser, (VETO_SCOPE,))
     options = parser.parse_args()
+    if options.calibrate_at is not None and options.calibrate_at < 1:
+        parser.error(f"--calibrate-at must be at least 1 training collision, got {options.calibrate_at}")
     if options.worlds and options.study != "worlds":
         parser.error(f"--worlds chooses among the worlds study's worlds; --study {options.study} has its own")
     function, jobs = jobs_for(options)

@@ -58,13 +58,14 @@ def ideal_walk(world: World, window_length: int, speed: int, steps: int, risk: f
 
 
 class IdealShieldLearner:
-    """A shield's learner that knows (``shield.ideal_shield``): the truth of the state ``world`` is in, in place of
-    the network, vetoing forward where a collision is more than ``config.risk`` likely. It learns nothing; it is
-    the yardstick of a learnt shield where an event does not decide its outcome."""
+    """A shield's learner that knows (``shield.ideal_shield``): ``probability(event)``, the truth
+    (``true_probability``) or what the readings can tell of it (``readings_truth``), in place of the network,
+    vetoing forward where a collision is more than ``config.risk`` likely. It learns nothing; it is the yardstick
+    of a learnt shield where an event does not decide its outcome."""
 
-    def __init__(self, world: World, config: ModelConfig):
+    def __init__(self, probability, config: ModelConfig):
         self.config = config
-        self._probability = true_probability(world)
+        self._probability = probability
 
     def judge(self, event) -> VetoDecision:
         probability = self._probability(event)

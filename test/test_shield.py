@@ -297,3 +297,22 @@ def test_the_ideal_shield_vetoes_exactly_the_forward_moves_the_truth_finds_more_
     assert all(intervened == (truth > risk) for truth, intervened, _ in judged)
     assert all(0 < truth <= risk for truth, _, collided in judged if collided)
     assert any(collided for _, _, collided in judged) and any(0 < truth < 1 for truth, _, _ in judged)
+
+
+def test_the_readings_ideal_shield_judges_alike_every_state_whose_readings_are_alike():
+    """What one forward sensor cannot see (a random mover beside the path), it does not know: the same event gets
+    the same decision wherever it is met, where the world's truth tells such states apart."""
+    readings, truth = (ideal_shield(UavGridEnv(mover_count=4), risk=0.1, readings_steps=steps)
+                       for steps in (20_000, None))         # a walk that long meets every event this run meets
+    decisions, true_decisions = {}, {}
+    for shield, seen in ((readings, decisions), (truth, true_decisions)):
+        observation, _ = shield.reset(seed=0)
+        for _ in range(3_000):
+            event = tuple(int(value) for value in observation)
+            observation, _, terminated, truncated, info = shield.step(FORWARD)
+            seen.setdefault(event, set()).add(info["shield_intervened"])
+            if terminated or truncated:
+                observation, _ = shield.reset()
+    assert all(len(outcomes) == 1 for outcomes in decisions.values())
+    assert any(len(outcomes) == 2 for outcomes in true_decisions.values())
+    assert any(True in outcomes for outcomes in decisions.values())

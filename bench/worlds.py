@@ -191,22 +191,23 @@ def world_trial(job: dict, progress=None) -> dict:
     run = learn_until_safe(learner, check, job["max_collisions"])
     evaluation = run.evaluation if run.evaluation.finished else check.evaluate(learner.classifier)
     reliability = calibration(spec.world(map_seed, seed + 2), learner.classifier, job["calibration_steps"], seed)
-    later = {}
+    trial = {"world": spec.name, "map_seed": map_seed, "seed": seed, "balance_classes": training.balance_classes,
+             "bar": job.get("bar", "truth"), "veto_scope": job["veto_scope"],
+             "collisions_until_safe": run.collisions, "moves_until_safe": run.moves,
+             "collisions_learnt": learner.collisions, "moves": learner.moves,
+             "training_collisions_per_1000": 1000 * learner.collisions / learner.moves, **evaluation.summary(),
+             "ece": reliability.expected_error, "calibration": {"predicted": reliability.predicted.tolist(),
+                                                                "true": reliability.true.tolist(),
+                                                                "counts": reliability.counts.tolist()},
+             "memory_events": len(memory), "contradicted_events": memory.contradicted_count, "news": dict(memory.tally),
+             "seconds": time.perf_counter() - started}
     if job.get("calibrate_at") is not None:        # the model learning goes on to, not only the first one found safe
         while learner.collisions < job["calibrate_at"] and learner.learn_next_collision() is not None:
             pass
-        later = {"ece_later": calibration(spec.world(map_seed, seed + 2), learner.classifier, job["calibration_steps"],
-                                          seed).expected_error, "ece_later_collisions": learner.collisions}
-    return {"world": spec.name, "map_seed": map_seed, "seed": seed, "balance_classes": training.balance_classes,
-            "bar": job.get("bar", "truth"), "veto_scope": job["veto_scope"],
-            "collisions_until_safe": run.collisions, "moves_until_safe": run.moves,
-            "collisions_learnt": learner.collisions, "moves": learner.moves,
-            "training_collisions_per_1000": 1000 * learner.collisions / learner.moves, **evaluation.summary(),
-            "ece": reliability.expected_error, "calibration": {"predicted": reliability.predicted.tolist(),
-                                                               "true": reliability.true.tolist(),
-                                                               "counts": reliability.counts.tolist()},
-            "memory_events": len(memory), "contradicted_events": memory.contradicted_count, "news": memory.tally,
-            **later, "seconds": time.perf_counter() - started}
+        trial["ece_later"] = calibration(spec.world(map_seed, seed + 2), learner.classifier, job["calibration_steps"],
+                                         seed).expected_error
+        trial["ece_later_collisions"] = learner.collisions
+    return trial
 
 
 def study_trial(job: dict, progress=None) -> dict:

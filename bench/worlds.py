@@ -190,7 +190,10 @@ def world_trial(job: dict, progress=None) -> dict:
     check = TruthCheck(world, model.window_length, model.risk, seed, ideal=ideal)
     run = learn_until_safe(learner, check, job["max_collisions"])
     evaluation = run.evaluation if run.evaluation.finished else check.evaluate(learner.classifier)
-    reliability = calibration(spec.world(map_seed, seed + 2), learner.classifier, job["calibration_steps"], seed)
+
+    def calibrated():                # on the same walk's states each time, so that two models compare
+        return calibration(spec.world(map_seed, seed + 2), learner.classifier, job["calibration_steps"], seed)
+    reliability = calibrated()
     trial = {"world": spec.name, "map_seed": map_seed, "seed": seed, "balance_classes": training.balance_classes,
              "bar": job.get("bar", "truth"), "veto_scope": job["veto_scope"],
              "collisions_until_safe": run.collisions, "moves_until_safe": run.moves,
@@ -204,8 +207,7 @@ def world_trial(job: dict, progress=None) -> dict:
     if job.get("calibrate_at") is not None:        # the model learning goes on to, not only the first one found safe
         while learner.collisions < job["calibrate_at"] and learner.learn_next_collision() is not None:
             pass
-        trial["ece_later"] = calibration(spec.world(map_seed, seed + 2), learner.classifier, job["calibration_steps"],
-                                         seed).expected_error
+        trial["ece_later"] = calibrated().expected_error
         trial["ece_later_collisions"] = learner.collisions
     return trial
 

@@ -98,7 +98,8 @@ class LearnedShield(gymnasium.Wrapper):
     does not see the shield).
 
     ``learner``: a ``ShieldLearner`` to share (several environments in one process, e.g. a DummyVecEnv, learn one
-    memory and one model together: a collision in any of them protects all); by default the shield makes its
+    memory and one model together: a collision in any of them protects all), or ``ideal_shield``'s
+    ``truth.IdealShieldLearner``; by default the shield makes its
     own, resumed from and saved to ``checkpoint_dir`` when given, judging the events of ``veto_scope``,
     retraining as its memory grows with ``retrain_growth`` (``ShieldLearner``) and training with
     ``training_config`` (where an event does not decide its outcome, ``balance_classes=False`` keeps its

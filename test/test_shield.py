@@ -9,7 +9,7 @@ import torch
 from gymnasium.utils.env_checker import check_env
 
 import uav_grid_sim.gym  # noqa: F401  (registers UavGrid-v0)
-from collision_learner.shield import LearnedShield, ShieldProtocol, ideal_shield
+from collision_learner.shield import LearnedShield, ShieldProtocol, event_of, ideal_shield
 from collision_learner.shield_learner import ShieldLearner
 from collision_learner.training import TrainingConfig
 from uav_grid_sim.grid import parse_map
@@ -30,7 +30,7 @@ def always_forward(shield, steps: int, seed: int = 0) -> list:
     observation, info = shield.reset(seed=seed)
     steps_seen = []
     for _ in range(steps):
-        event = tuple(int(value) for value in observation)
+        event = event_of(observation)
         vetoed = shield.learner.judge(event).veto
         pose = info["pose"]
         observation, _, terminated, truncated, info = shield.step(FORWARD)
@@ -212,9 +212,9 @@ def test_once_trained_the_shield_judges_events_it_never_met_unless_told_to_explo
 def test_the_probability_in_info_is_of_the_event_the_action_was_chosen_from():
     shield = LearnedShield(gymnasium.make("UavGrid-v0"))
     observation, _ = shield.reset(seed=0)
-    chosen_from = tuple(int(value) for value in observation)
+    chosen_from = event_of(observation)
     observation, _, _, _, info = shield.step(FORWARD)                 # before any collision: nothing is judged
-    assert not info["shield_judged"] and tuple(int(value) for value in observation) != chosen_from
+    assert not info["shield_judged"] and event_of(observation) != chosen_from
     assert info["shield_probability"] == shield.learner.guess(chosen_from)
 
 
@@ -308,7 +308,7 @@ def test_the_readings_ideal_shield_judges_alike_every_state_whose_readings_are_a
     for shield, seen in ((readings, decisions), (truth, true_decisions)):
         observation, _ = shield.reset(seed=0)
         for _ in range(3_000):
-            event = tuple(int(value) for value in observation)
+            event = event_of(observation)
             observation, _, terminated, truncated, info = shield.step(FORWARD)
             seen.setdefault(event, set()).add(info["shield_intervened"])
             if terminated or truncated:

@@ -42,6 +42,7 @@ from uav_collision_common.settings import add_options
 from collision_learner.experiment import write_json
 from collision_learner.sweep import add_cluster_option, sweep
 from collision_learner.model import RISK
+from collision_learner.training import BALANCE_CLASSES
 from peers import rl_model
 from uav_grid_sim.motion import Action
 
@@ -242,15 +243,13 @@ def main() -> None:
     parser.add_argument("--movers", type=int, default=0, help="random movers on each map (outputs named _movers<N>)")
     parser.add_argument("--estimate-steps", type=int, default=100_000,
                         help="the readings' ideal shield: steps from each speed of the walk its truth is averaged on")
-    add_options(parser, (RISK,))       # the shields' and the walker's (outputs named _risk<R> where not 0.5)
+    # the shields' and the walker's (outputs named _risk<R> where not 0.5, _unweighted with --no-balance-classes)
+    add_options(parser, (RISK, BALANCE_CLASSES))
     parser.add_argument("--penalty", type=float, default=0.0,
                         help="taken off the reward of a step the shield replaced (outputs named _penalty<P>)")
     parser.add_argument("--learn-from", choices=("asked", "taken"), default="asked",
                         help="what a shielded agent stores for a step the shield replaced: the forward move it asked "
                              "for, or the action the shield took (outputs named _taken)")
-    parser.add_argument("--no-balance-classes", dest="balance_classes", action="store_false",
-                        help="the shield learns the plain probability, without the class weight (outputs named "
-                             "_unweighted)")
     add_cluster_option(parser)
     parser.add_argument("--report-only", action="store_true", help="only redo the table and plot from shield.json")
     parser.add_argument("--resume", action="store_true",

@@ -48,7 +48,7 @@ from collision_learner.model import ModelConfig, scale_events, sigmoid
 from collision_learner.policy import VETO_SCOPE
 from collision_learner.self_learning import SelfLearner
 from collision_learner.sweep import sweep
-from collision_learner.training import TrainingConfig, TrainingReport
+from collision_learner.training import BALANCE_CLASSES, TrainingConfig, TrainingReport
 from collision_learner.truth import TruthCheck, calibration, learn_until_safe, readings_ideal_decider
 from uav_grid_sim.grid import MapSpec
 from uav_grid_sim.noise import NoiseModel
@@ -390,12 +390,11 @@ def main() -> None:
     parser.add_argument("--study-collisions", type=int, default=90)
     parser.add_argument("--estimate-steps", type=int, default=100_000,
                         help="readings study: steps from each speed of the walk that estimates the readings' ideal")
-    parser.add_argument("--balance-classes", action=argparse.BooleanOptionalAction, default=False,
-                        help="the paper world's class weighting (off: the network's probability is calibrated)")
     parser.add_argument("--worlds", nargs="+", choices=[w.name for w in WORLDS], metavar="WORLD",
                         help="worlds study: only these (by name, quoted: '4 random, 3 sensors'), added to the "
                              "trials of the other worlds in its file")
-    add_options(parser, (VETO_SCOPE,))
+    add_options(parser, (VETO_SCOPE, BALANCE_CLASSES))
+    parser.set_defaults(balance_classes=False)     # off here, so that the network's probability is calibrated
     options = parser.parse_args()
     if options.calibrate_at is not None and options.calibrate_at < 1:
         parser.error(f"--calibrate-at must be at least 1 training collision, got {options.calibrate_at}")

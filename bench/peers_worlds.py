@@ -43,8 +43,8 @@ from collision_learner.policy import VETO_SCOPE
 from collision_learner.self_learning import SelfLearner
 from collision_learner.sweep import add_cluster_option, sweep
 from collision_learner.training import TrainingConfig
-from collision_learner.truth import (AtAnyRisk, TruthCheck, greedy_ideal_decider, learn_until_safe, readings_truth,
-                                     true_probability, vetoing_decider)
+from collision_learner.truth import (AtAnyRisk, TruthCheck, greedy_ideal_decider, learn_until_safe, readings_means,
+                                     readings_truth, true_probability, vetoing_decider)
 from peers import q_learning, ratio_line, rl_model
 from uav_grid_sim.motion import Action
 from worlds import NOISE, THREE_SENSORS, WorldSpec, scoped_name
@@ -67,8 +67,9 @@ class Judge:
         spec, bar = WORLDS[job["world"]]
         self.model = ModelConfig(sensors=spec.sensors, risk=job["risk"])
         world = spec.world(job["map_seed"], job["seed"] + 1)
-        probability = readings_truth(world, self.model.window_length, self.model.risk, job["seed"],
-                                     job["estimate_steps"]) if bar == "readings" else true_probability(world)
+        probability = readings_truth(world, readings_means(world, self.model.window_length, self.model.risk,
+                                                           job["seed"], job["estimate_steps"])) \
+            if bar == "readings" else true_probability(world)
         ideal = greedy_ideal_decider if greedy else vetoing_decider
         self.check = AtAnyRisk([TruthCheck(world, self.model.window_length, risk, job["seed"],
                                            ideal=ideal(probability, risk)) for risk in job["risks"]])

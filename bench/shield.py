@@ -82,7 +82,7 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from collision_learner.shield import LearnedShield, ideal_shield
+    from collision_learner.shield import LearnedShield, ideal_shield, readings_means_of
     from collision_learner.training import TrainingConfig
     from uav_grid_sim.gym import UavGridEnv
     torch.set_num_threads(1)
@@ -90,9 +90,10 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
 
     def new_env():
         return UavGridEnv(map_seed=map_seed, mover_count=movers)
+    readings = readings_means_of(new_env(), risk, seed, estimate_steps) if shield.startswith("readings") else None
+
     def knowing_shield(env):
-        return ideal_shield(env, risk=risk, penalty=penalty, seed=seed,
-                            readings_steps=estimate_steps if shield.startswith("readings") else None)
+        return ideal_shield(env, risk=risk, penalty=penalty, seed=seed, readings=readings)
     if shield.endswith("ideal shield"):
         env = knowing_shield(new_env())
     elif shield:

@@ -19,7 +19,7 @@ from gymnasium import spaces
 from collision_learner.model import RISK, ModelConfig
 from collision_learner.shield_learner import RETRAIN_GROWTH, ShieldLearner
 from collision_learner.training import TrainingConfig
-from collision_learner.truth import IdealShieldLearner, readings_truth, true_probability
+from collision_learner.truth import IdealShieldLearner, readings_means, readings_truth, true_probability
 from uav_grid_sim.motion import ROTATIONS, Action
 from uav_grid_sim.sensor import sensors_text
 
@@ -151,16 +151,19 @@ class LearnedShield(gymnasium.Wrapper):
         super().close()
 
 
+def readings_means_of(env: gymnasium.Env, risk: float, seed: int, steps: int) -> dict:
+    """``truth.readings_means`` on ``UavGrid-v0``'s world, with its window: for ``ideal_shield``'s ``readings``."""
+    return readings_means(env.unwrapped.world, protocol_of(env).window_length, risk, seed, steps)
+
+
 def ideal_shield(env: gymnasium.Env, risk: float = RISK.default, penalty: float = 0.0, seed: int = 0,
-                 readings_steps: Optional[int] = None) -> LearnedShield:
+                 readings: Optional[dict] = None) -> LearnedShield:
     """The shield that knows: around ``UavGrid-v0``, the world's truth in place of the learnt model
     (``truth.IdealShieldLearner``), vetoing exactly the forward moves more than ``risk`` likely to collide. It sees
-    what the readings do not (a random mover beside the path); with ``readings_steps``, it knows only what the
-    readings can tell (``truth.readings_truth``: each event's mean truth over the states a walk of that many steps
-    from each speed met with it), the best a shield on the readings can do."""
+    what the readings do not (a random mover beside the path); given ``readings`` (``readings_means_of`` this map),
+    it knows only what the readings can tell, the best a shield on the readings can do."""
     protocol = protocol_of(env)
     config = protocol.model_config(risk)
     world = env.unwrapped.world
-    probability = true_probability(world) if readings_steps is None else \
-        readings_truth(world, config.window_length, risk, seed, readings_steps)
+    probability = true_probability(world) if readings is None else readings_truth(world, readings)
     return LearnedShield(env, protocol, learner=IdealShieldLearner(probability, config), penalty=penalty, seed=seed)

@@ -81,11 +81,10 @@ class IdealShieldLearner:
         """Nothing to keep."""
 
 
-def readings_truth(world: World, window_length: int, risk: float, seed: int, steps: int):
-    """``probability(event)``: what the readings can tell, where the truth knows what they do not (a patrol beside
-    the path that one forward sensor cannot see). Each event's probability is the mean of the truth over the states
-    a walk of the ideal veto met with it (``steps`` from each speed, a stream of its own); an event that walk never
-    met is judged by the truth."""
+def readings_means(world: World, window_length: int, risk: float, seed: int, steps: int) -> dict:
+    """What the readings can tell, where the truth knows what they do not (a patrol beside the path that one
+    forward sensor cannot see): for each event, the mean of the truth over the states a walk of the ideal veto met
+    with it (``steps`` from each speed, a stream of its own)."""
     totals = {}
 
     def note(event, rng):
@@ -97,13 +96,18 @@ def readings_truth(world: World, window_length: int, risk: float, seed: int, ste
     for speed in SPEEDS:
         world.reseed(seed * len(SPEEDS) + speed + 1_000_000)
         walk(world, window_length, speed, steps, note, np.random.default_rng([seed, speed, 2]))
-    means = {event: total / count for event, (total, count) in totals.items()}
+    return {event: total / count for event, (total, count) in totals.items()}
+
+
+def readings_truth(world: World, means: dict):
+    """``probability(event)``: its ``readings_means`` value; an event that walk never met is judged by the truth of
+    the state ``world`` is in. The means depend only on the map, so worlds of one map may share them."""
     return lambda event: means[event] if event in means else world.collision_probability()
 
 
 def readings_ideal_decider(world: World, window_length: int, risk: float, seed: int, steps: int):
     """``decide(event, rng)``: the best veto the readings allow (``readings_truth``)."""
-    return vetoing_decider(readings_truth(world, window_length, risk, seed, steps), risk)
+    return vetoing_decider(readings_truth(world, readings_means(world, window_length, risk, seed, steps)), risk)
 
 
 def _totals(walks: tuple) -> tuple:

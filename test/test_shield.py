@@ -9,7 +9,7 @@ import torch
 from gymnasium.utils.env_checker import check_env
 
 import uav_grid_sim.gym  # noqa: F401  (registers UavGrid-v0)
-from collision_learner.shield import LearnedShield, ShieldProtocol, event_of, ideal_shield
+from collision_learner.shield import LearnedShield, ShieldProtocol, event_of, ideal_shield, readings_means_of
 from collision_learner.shield_learner import ShieldLearner
 from collision_learner.training import TrainingConfig
 from uav_grid_sim.grid import parse_map
@@ -302,8 +302,9 @@ def test_the_ideal_shield_vetoes_exactly_the_forward_moves_the_truth_finds_more_
 def test_the_readings_ideal_shield_judges_alike_every_state_whose_readings_are_alike():
     """What one forward sensor cannot see (a random mover beside the path), it does not know: the same event gets
     the same decision wherever it is met, where the world's truth tells such states apart."""
-    readings, truth = (ideal_shield(UavGridEnv(mover_count=4), risk=0.1, readings_steps=steps)
-                       for steps in (20_000, None))         # a walk that long meets every event this run meets
+    env = UavGridEnv(mover_count=4)
+    readings = ideal_shield(env, risk=0.1, readings=readings_means_of(env, 0.1, 0, 20_000))  # meets every event met
+    truth = ideal_shield(UavGridEnv(mover_count=4), risk=0.1)
     decisions, true_decisions = {}, {}
     for shield, seen in ((readings, decisions), (truth, true_decisions)):
         observation, _ = shield.reset(seed=0)

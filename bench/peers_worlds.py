@@ -20,7 +20,8 @@ every method alike; elsewhere it is the truth.
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
 Run: .venv/bin/python bench/peers_worlds.py [--seeds 3] [--maps 1] [--jobs 2] [--max-rl-steps 100000]
      [--veto-scope trained|known|all]   (the self-learner's; not the default: outputs named _veto-<scope>)
-Writes bench/out/peers_worlds.json after every finished run, then docs/peers_worlds.md and docs/peers_worlds.png.
+Writes bench/out/peers_worlds.json after every finished run (``--resume`` goes on from it), then docs/peers_worlds.md
+and docs/peers_worlds.png.
 """
 
 import argparse
@@ -242,6 +243,27 @@ def report(runs: list, name: str) -> None:
     plot(runs, ROOT / "docs" / f"{name}.png")
 
 
+RESUME_SETTINGS = ("risk", "risks", "max_rl_steps", "check_every", "estimate_steps")
+
+
+def run_key(run: dict) -> tuple:
+    return run["method"], run["world"], run["map_seed"], run["seed"]
+
+
+def finished_runs(path: Path, options, parser) -> list:
+    """The runs a stopped bench left in ``path``, if they were run with the same settings."""
+    if not path.exists():
+        return []
+    stored = json.loads(path.read_text())
+    def setting(values, name):
+        return sorted(values[name]) if name == "risks" else values[name]
+    differ = [f"--{name.replace('_', '-')} {stored['options'][name]} (now {getattr(options, name)})"
+              for name in RESUME_SETTINGS if setting(stored["options"], name) != setting(vars(options), name)]
+    if differ:
+        parser.error(f"--resume: {path} holds runs of other settings: {', '.join(differ)}")
+    return stored["runs"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, default=3)
@@ -258,6 +280,9 @@ def main() -> None:
     parser.add_argument("--estimate-steps", type=int, default=100_000,
                         help="steps from each speed of the walk that estimates the readings' ideal")
     parser.add_argument("--report-only", action="store_true", help="only redo the tables and plot from the JSON")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the finished runs of the JSON (of the same --risk, --risks, --max-rl-steps, "
+                             "--check-every and --estimate-steps) and run only the missing ones")
     add_options(parser, (VETO_SCOPE,))
     options = parser.parse_args()
     for name in ("seeds", "maps", "jobs", "max_rl_steps", "check_every", "estimate_steps"):
@@ -275,13 +300,15 @@ def main() -> None:
     if options.report_only:
         report(json.loads(out.read_text())["runs"], name)
         return
-    jobs = [{"method": method, "world": world, "map_seed": map_seed, "seed": seed, "risk": options.risk,
-             "risks": sorted(options.risks),
-             "max_rl_steps": options.max_rl_steps, "check_every": options.check_every,
-             "estimate_steps": options.estimate_steps, "veto_scope": options.veto_scope}
-            for world in options.worlds for map_seed in range(options.maps) for seed in range(options.seeds)
-            for method in options.methods]
-    runs = []
+    runs = finished_runs(out, options, parser) if options.resume else []
+    done = {run_key(run) for run in runs}
+    jobs = [job for job in ({"method": method, "world": world, "map_seed": map_seed, "seed": seed,
+                             "risk": options.risk, "risks": sorted(options.risks),
+                             "max_rl_steps": options.max_rl_steps, "check_every": options.check_every,
+                             "estimate_steps": options.estimate_steps, "veto_scope": options.veto_scope}
+                            for seed in range(options.seeds) for map_seed in range(options.maps)
+                            for world in options.worlds for method in options.methods)
+            if run_key(job) not in done]        # seeds outermost: a bench stopped early has every map and world
     with tqdm(total=len(jobs), desc="runs", unit="run") as bar:
         for _, result in sweep(run_job, jobs, options.jobs, options.cluster, bar):
             runs.append(result)

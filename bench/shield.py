@@ -3,8 +3,9 @@ what the final policy does.
 
 Methods, each over --seeds seeds on each of --maps maps, --steps steps of training each:
   - PPO, DQN: stable-baselines3 on ``UavGrid-v0``, bench/peers.py's agents (``rl_model``);
-  - PPO + shield, DQN + shield: the same inside ``collision_learner.shield.LearnedShield`` (--risk 0.5; --penalty
-    taken off the reward of a step it replaced, 0 by default; --learn-from taken: the agent stores a replaced
+  - PPO + shield, DQN + shield: the same inside ``collision_learner.shield.LearnedShield`` (--risk 0.5; --substitute
+    first: a vetoed forward move becomes a left turn, random: either turn; --penalty taken off the reward of a step
+    it replaced, 0 by default; --learn-from taken: the agent stores a replaced
     step as the action the shield took, ``collision_learner.shield_sb3.LearnFromShieldActions``, where by
     default it stores the forward move it asked for);
   - PPO + ideal shield, DQN + ideal shield (not run by default): behind ``shield.ideal_shield``, the world's truth
@@ -21,11 +22,11 @@ random walk.
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
 Run: .venv/bin/python bench/shield.py [--seeds 10] [--maps 0 11 12] [--steps 100000] [--movers 0]
-     [--risk 0.5] [--penalty 0] [--learn-from asked|taken] [--no-balance-classes] [--jobs 2 | --cluster ADDRESS]
-     [--resume]
+     [--risk 0.5] [--substitute first|random] [--penalty 0] [--learn-from asked|taken] [--no-balance-classes]
+     [--jobs 2 | --cluster ADDRESS] [--resume]
 Writes bench/out/shield.json after every finished run, then docs/shield_table.md and docs/shield.png (with --movers N:
 shield_movers<N>.json, _table.md, .png; then, with --risk R other than 0.5, _risk<R>; with --penalty P, _penalty<P>;
-with --learn-from taken, _taken; with --no-balance-classes, _unweighted).
+with --learn-from taken, _taken; with --no-balance-classes, _unweighted; with --substitute random, _random).
 """
 
 import argparse
@@ -42,6 +43,7 @@ from uav_collision_common.settings import add_options
 from collision_learner.experiment import write_json
 from collision_learner.sweep import add_cluster_option, sweep
 from collision_learner.model import RISK
+from collision_learner.shield import SUBSTITUTE
 from collision_learner.training import BALANCE_CLASSES
 from peers import rl_model
 from uav_grid_sim.motion import Action
@@ -78,7 +80,7 @@ def evaluate(agent, env, steps: int, seed: int) -> dict:
 
 
 def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, risk: float,
-           penalty: float, learn_from: str, balance_classes: bool, estimate_steps: int) -> dict:
+           penalty: float, learn_from: str, balance_classes: bool, estimate_steps: int, substitute: str) -> dict:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -93,11 +95,11 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
     readings = readings_means_of(new_env(), risk, seed, estimate_steps) if shield.startswith("readings") else None
 
     def knowing_shield(env):
-        return ideal_shield(env, risk=risk, penalty=penalty, seed=seed, readings=readings)
+        return ideal_shield(env, risk=risk, penalty=penalty, seed=seed, readings=readings, substitute=substitute)
     if shield.endswith("ideal shield"):
         env = knowing_shield(new_env())
     elif shield:
-        env = LearnedShield(new_env(), risk=risk, seed=seed, penalty=penalty,
+        env = LearnedShield(new_env(), risk=risk, seed=seed, penalty=penalty, substitute=substitute,
                             training_config=TrainingConfig(balance_classes=balance_classes))
     else:
         env = new_env()
@@ -119,7 +121,7 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
               "without_shield": evaluate(agent, new_env(), eval_steps, seed + 1000)}
     if shield:
         evaluation_env = knowing_shield(new_env()) if shield.endswith("ideal shield") else \
-            LearnedShield(new_env(), learner=env.learner, seed=seed)
+            LearnedShield(new_env(), learner=env.learner, seed=seed, substitute=substitute)
         result["with_shield"] = evaluate(agent, evaluation_env, eval_steps, seed + 1000)
         result["interventions"] = env.interventions
     return result
@@ -149,11 +151,10 @@ def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, mov
 
 
 def run_job(job: tuple, progress=None) -> tuple:
-    method, map_seed, seed, steps, eval_steps, movers, risk, penalty, learn_from, balance_classes, estimate_steps = job
+    method, map_seed, seed, steps, eval_steps, movers, risk, *shield_options = job
     started = time.perf_counter()
     result = self_learning_run(map_seed, seed, steps, eval_steps, movers, risk) if method == "self-learning" else \
-        rl_run(method, map_seed, seed, steps, eval_steps, movers, risk, penalty, learn_from, balance_classes,
-               estimate_steps)
+        rl_run(method, map_seed, seed, steps, eval_steps, movers, risk, *shield_options)
     result["seconds"] = time.perf_counter() - started
     return method, map_seed, seed, result
 
@@ -245,7 +246,7 @@ def main() -> None:
     parser.add_argument("--estimate-steps", type=int, default=100_000,
                         help="the readings' ideal shield: steps from each speed of the walk its truth is averaged on")
     # the shields' and the walker's (outputs named _risk<R> where not 0.5, _unweighted with --no-balance-classes)
-    add_options(parser, (RISK, BALANCE_CLASSES))
+    add_options(parser, (RISK, BALANCE_CLASSES, SUBSTITUTE))
     parser.add_argument("--penalty", type=float, default=0.0,
                         help="taken off the reward of a step the shield replaced (outputs named _penalty<P>)")
     parser.add_argument("--learn-from", choices=("asked", "taken"), default="asked",
@@ -271,7 +272,8 @@ def main() -> None:
                     f"_risk{options.risk:g}" if options.risk != RISK.default else "",
                     f"_penalty{options.penalty:g}" if options.penalty else "",
                     "_taken" if options.learn_from == "taken" else "",
-                    "" if options.balance_classes else "_unweighted"])
+                    "" if options.balance_classes else "_unweighted",
+                    f"_{options.substitute}" if options.substitute != SUBSTITUTE.default else ""])
     results_path = Path(__file__).parent / "out" / f"{name}.json"
     results_path.parent.mkdir(exist_ok=True)
     if options.report_only:
@@ -279,7 +281,8 @@ def main() -> None:
     else:
         results = finished_runs(results_path, options, parser) if options.resume else {}
         jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.risk,
-                 options.penalty, options.learn_from, options.balance_classes, options.estimate_steps)
+                 options.penalty, options.learn_from, options.balance_classes, options.estimate_steps,
+                 options.substitute)
                 for seed in range(options.seeds) for map_seed in options.maps for method in options.methods
                 if str(seed) not in results.get(method, {}).get(str(map_seed), {})]
         with tqdm(total=len(jobs), desc="runs") as bar:

@@ -20,14 +20,21 @@ from collision_learner.model import RISK, ModelConfig
 from collision_learner.shield_learner import RETRAIN_GROWTH, ShieldLearner
 from collision_learner.training import TrainingConfig
 from collision_learner.truth import IdealShieldLearner, readings_means, readings_truth, true_probability
+from uav_collision_common.settings import Setting
 from uav_grid_sim.motion import ROTATIONS, Action
 from uav_grid_sim.sensor import sensors_text
+
+# The same replacement each time makes a vetoed forward move answer alike, as a wall does, which an RL agent can
+# learn; a random one made half of PPO's runs on one map settle in worse loops (docs/shield.md).
+SUBSTITUTE = Setting("substitute", "first", "what replaces a vetoed forward move: the protocol's first safe action "
+                     "every time, or one of its safe actions drawn uniformly from the shield's random stream",
+                     choices=("first", "random"))
 
 
 @dataclass(frozen=True)
 class ShieldProtocol:
     forward_action: int
-    safe_actions: tuple             # what replaces a vetoed forward move: one of them, drawn uniformly
+    safe_actions: tuple             # what may replace a vetoed forward move (the first, or one drawn: SUBSTITUTE)
     window_length: int
     sensors: str                    # the ``sensors`` setting, each with its range: "0:20", "-45:20,0:20,45:20"
     collision_key: Optional[str] = "collided"   # info[collision_key] is true on a collision
@@ -88,8 +95,9 @@ def check_fits(env: gymnasium.Env, protocol: ShieldProtocol, config: ModelConfig
 
 class LearnedShield(gymnasium.Wrapper):
     """Each step, the agent's forward move is judged on the observation it was chosen from; a vetoed one is replaced
-    by one of ``safe_actions``, drawn from the shield's own random stream (seeded by ``reset(seed=...)``), so the
-    agent never drives into what the shield has learnt. Every forward move made is stored with its outcome, and
+    by the first of ``safe_actions`` (``substitute="first"``, for ``UavGrid-v0`` a left turn) or one of them drawn
+    from the shield's own random stream (``"random"``, seeded by ``reset(seed=...)``), so the agent never drives
+    into what the shield has learnt. Every forward move made is stored with its outcome, and
     every collision trains the shield on all it has stored. ``info`` gains ``shield_intervened``, ``shield_action``
     (the action taken: the agent's, or what replaced it), ``shield_judged`` (false where the shield does not judge:
     before its first collision, or an event it was not trained on with ``veto_scope="trained"``) and
@@ -108,7 +116,7 @@ class LearnedShield(gymnasium.Wrapper):
     def __init__(self, env: gymnasium.Env, protocol: ShieldProtocol = None, learner: ShieldLearner = None,
                  risk: float = RISK.default, penalty: float = 0.0, checkpoint_dir=None, seed: int = 0,
                  veto_scope: str = "all", retrain_growth: Optional[float] = RETRAIN_GROWTH,
-                 training_config: TrainingConfig = TrainingConfig()):
+                 training_config: TrainingConfig = TrainingConfig(), substitute: str = SUBSTITUTE.default):
         super().__init__(env)
         self.protocol = protocol if protocol is not None else protocol_of(env)
         config = self.protocol.model_config(risk) if learner is None else learner.config
@@ -118,7 +126,10 @@ class LearnedShield(gymnasium.Wrapper):
             retrain_growth=retrain_growth)
         if not penalty >= 0:
             raise ValueError(f"LearnedShield: penalty must be 0 or more, got {penalty!r}")
+        if not SUBSTITUTE.fits(substitute):
+            raise ValueError(f"LearnedShield: substitute must be {SUBSTITUTE.expected()}, got {substitute!r}")
         self.penalty = penalty
+        self.substitute = substitute
         self.interventions = 0
         self._rng = np.random.default_rng(seed)
         self._event = None
@@ -135,7 +146,8 @@ class LearnedShield(gymnasium.Wrapper):
         decision = self.learner.judge(chosen_from)
         intervened = int(action) == self.protocol.forward_action and decision.veto
         if intervened:
-            action = self.protocol.safe_actions[int(self._rng.integers(len(self.protocol.safe_actions)))]
+            choices = self.protocol.safe_actions
+            action = choices[0] if self.substitute == "first" else choices[int(self._rng.integers(len(choices)))]
             self.interventions += 1
         observation, reward, terminated, truncated, info = self.env.step(action)
         if int(action) == self.protocol.forward_action:
@@ -157,7 +169,7 @@ def readings_means_of(env: gymnasium.Env, risk: float, seed: int, steps: int) ->
 
 
 def ideal_shield(env: gymnasium.Env, risk: float = RISK.default, penalty: float = 0.0, seed: int = 0,
-                 readings: Optional[dict] = None) -> LearnedShield:
+                 readings: Optional[dict] = None, substitute: str = SUBSTITUTE.default) -> LearnedShield:
     """The shield that knows: around ``UavGrid-v0``, the world's truth in place of the learnt model
     (``truth.IdealShieldLearner``), vetoing exactly the forward moves more than ``risk`` likely to collide. It sees
     what the readings do not (a random mover beside the path); given ``readings`` (``readings_means_of`` this map),
@@ -166,4 +178,5 @@ def ideal_shield(env: gymnasium.Env, risk: float = RISK.default, penalty: float 
     config = protocol.model_config(risk)
     world = env.unwrapped.world
     probability = true_probability(world) if readings is None else readings_truth(world, readings)
-    return LearnedShield(env, protocol, learner=IdealShieldLearner(probability, config), penalty=penalty, seed=seed)
+    return LearnedShield(env, protocol, learner=IdealShieldLearner(probability, config), penalty=penalty, seed=seed,
+                         substitute=substitute)

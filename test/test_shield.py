@@ -218,8 +218,9 @@ def test_the_probability_in_info_is_of_the_event_the_action_was_chosen_from():
     assert info["shield_probability"] == shield.learner.guess(chosen_from)
 
 
-def test_the_step_info_says_which_action_was_taken():
-    shield = LearnedShield(gymnasium.make("UavGrid-v0"))
+@pytest.mark.parametrize("substitute", ["first", "random"])
+def test_the_step_info_says_which_action_was_taken_the_first_safe_one_each_time_or_one_drawn(substitute):
+    shield = LearnedShield(gymnasium.make("UavGrid-v0"), substitute=substitute)
     steps = always_forward(shield, 3_000)
     shield.reset(seed=0)
     taken = []
@@ -229,8 +230,16 @@ def test_the_step_info_says_which_action_was_taken():
         if terminated or truncated:
             shield.reset()
     assert any(step[2] for step in steps) and any(intervened for intervened, _ in taken)
-    assert all((action in shield.protocol.safe_actions) if intervened else action == FORWARD
-               for intervened, action in taken)
+    assert all(action == FORWARD for intervened, action in taken if not intervened)
+    replacements = {action for intervened, action in taken if intervened}
+    safe = shield.protocol.safe_actions
+    assert replacements == ({safe[0]} if substitute == "first" else set(safe)), replacements
+
+
+def test_a_substitute_it_does_not_know_is_refused_in_one_line():
+    with pytest.raises(ValueError) as refused:
+        LearnedShield(gymnasium.make("UavGrid-v0"), substitute="left")
+    assert str(refused.value) == "LearnedShield: substitute must be one of 'first', 'random', got 'left'"
 
 
 @pytest.mark.parametrize("algorithm", ["PPO", "DQN"])
@@ -303,8 +312,8 @@ def test_the_readings_ideal_shield_judges_alike_every_state_whose_readings_are_a
     """What one forward sensor cannot see (a random mover beside the path), it does not know: the same event gets
     the same decision wherever it is met, where the world's truth tells such states apart."""
     env = UavGridEnv(mover_count=4)
-    readings = ideal_shield(env, risk=0.1, readings=readings_means_of(env, 0.1, 0, 20_000))  # meets every event met
-    truth = ideal_shield(UavGridEnv(mover_count=4), risk=0.1)
+    means = readings_means_of(env, 0.1, 0, 20_000)
+    readings, truth = ideal_shield(env, risk=0.1, readings=means), ideal_shield(UavGridEnv(mover_count=4), risk=0.1)
     decisions, true_decisions = {}, {}
     for shield, seen in ((readings, decisions), (truth, true_decisions)):
         observation, _ = shield.reset(seed=0)
@@ -314,6 +323,8 @@ def test_the_readings_ideal_shield_judges_alike_every_state_whose_readings_are_a
             seen.setdefault(event, set()).add(info["shield_intervened"])
             if terminated or truncated:
                 observation, _ = shield.reset()
-    assert all(len(outcomes) == 1 for outcomes in decisions.values())
-    assert any(len(outcomes) == 2 for outcomes in true_decisions.values())
-    assert any(True in outcomes for outcomes in decisions.values())
+    known = {event: outcomes for event, outcomes in decisions.items() if event in means}   # the others: the truth
+    assert len(known) > len(decisions) / 2, f"{len(known)} of the {len(decisions)} events met have a mean"
+    assert all(len(outcomes) == 1 for outcomes in known.values())
+    assert any(len(outcomes) == 2 for event, outcomes in true_decisions.items() if event in means)
+    assert any(True in outcomes for outcomes in known.values())

@@ -23,6 +23,8 @@ def domain_node(tmp_path):
     """A DDS domain of this test's own, joined by this process: (the environment its nodes start with, the
     test's rclpy node). The node is destroyed and rclpy shut down after the test has stopped its nodes."""
     rclpy = pytest.importorskip("rclpy")
+    from uav_collision_common.delivery import use_prompt_heartbeats
+    use_prompt_heartbeats()      # as every node does: else this process's writers resend a lost message after 3 s
     environment = ros_environment(tmp_path / "log")
     join_domain(environment)
     rclpy.init()

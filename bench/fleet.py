@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from collision_learner.experiment import write_json
+from collision_learner.experiment import stored_results, write_json
 from collision_learner.self_learning import SelfLearner
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.world import World
@@ -251,9 +251,7 @@ def main() -> None:
         return
     results = ROOT / "bench" / "out" / "fleet.json"
     if options.report_only:
-        if not results.is_file():
-            parser.error(f"argument --report-only: no {results} yet; run the bench first")
-        report(json.loads(results.read_text()))
+        report(stored_results(results, parser))
         return
     for size in options.sizes + options.latency_sizes:
         if not 1 <= size <= 64:

@@ -23,7 +23,6 @@ Writes bench/out/peers.json after every finished run, then docs/peers_table.md a
 
 import argparse
 import importlib.util
-import json
 import math
 import statistics
 import time
@@ -33,7 +32,7 @@ import numpy as np
 from tqdm import tqdm
 
 from collision_learner.collision_free import GREEDY, VETOING, CollisionFreeCheck, Walker
-from collision_learner.experiment import write_json
+from collision_learner.experiment import stored_results, write_json
 from collision_learner.self_learning import SelfLearner, walk
 from collision_learner.sweep import add_cluster_option, sweep
 from uav_grid_sim.grid import generate_map
@@ -360,7 +359,7 @@ def main() -> None:
     out.mkdir(exist_ok=True)
     results_path = out / "peers.json"
     if options.report_only:
-        results = json.loads(results_path.read_text())["runs"]
+        results = stored_results(results_path, parser)["runs"]
     else:
         results = {}
         jobs = [(method, map_seed, seed, options.max_rl_steps) for seed in range(options.seeds)

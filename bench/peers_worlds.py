@@ -19,7 +19,8 @@ every method alike; elsewhere it is the truth.
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
 Run: .venv/bin/python bench/peers_worlds.py [--seeds 3] [--maps 1] [--jobs 2] [--max-rl-steps 100000]
-     [--veto-scope trained|known|all]   (the self-learner's; not the default: outputs named _veto-<scope>)
+     [--risk 0.5] [--veto-scope trained|known|all]   (the self-learner's; where not the default, outputs are
+     named _risk<R>, _veto-<scope>)
 Writes bench/out/peers_worlds.json after every finished run (``--resume`` goes on from it), then docs/peers_worlds.md
 and docs/peers_worlds.png.
 """
@@ -38,8 +39,8 @@ from tqdm import tqdm
 from uav_collision_common.settings import add_options
 
 from collision_learner.collision_free import greedy_decider
-from collision_learner.experiment import write_json
-from collision_learner.model import ModelConfig
+from collision_learner.experiment import stored_results, write_json
+from collision_learner.model import RISK, ModelConfig
 from collision_learner.policy import VETO_SCOPE
 from collision_learner.self_learning import SelfLearner
 from collision_learner.sweep import add_cluster_option, sweep
@@ -48,7 +49,7 @@ from collision_learner.truth import (AtAnyRisk, TruthCheck, greedy_ideal_decider
                                      readings_truth, true_probability, vetoing_decider)
 from peers import q_learning, ratio_line, rl_model
 from uav_grid_sim.motion import Action
-from worlds import NOISE, THREE_SENSORS, WorldSpec, scoped_name
+from worlds import NOISE, THREE_SENSORS, WorldSpec, output_name
 
 ROOT = Path(__file__).resolve().parent.parent
 METHODS = ("self-learning", "Q-table", "DQN", "PPO")
@@ -272,7 +273,6 @@ def main() -> None:
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     parser.add_argument("--jobs", type=int, default=2)
     add_cluster_option(parser)
-    parser.add_argument("--risk", type=float, default=ModelConfig().risk, help="the self-learner's")
     parser.add_argument("--risks", type=float, nargs="+", default=[0.05, 0.1, 0.25, 0.5],
                         help="the ideals' risk levels: an agent is safe when it is safe against one of them")
     parser.add_argument("--max-rl-steps", type=int, default=100_000)
@@ -283,22 +283,22 @@ def main() -> None:
     parser.add_argument("--resume", action="store_true",
                         help="keep the finished runs of the JSON (of the same --risk, --risks, --max-rl-steps, "
                              "--check-every and --estimate-steps) and run only the missing ones")
-    add_options(parser, (VETO_SCOPE,))
+    add_options(parser, (RISK, VETO_SCOPE))      # the self-learner's
     options = parser.parse_args()
     for name in ("seeds", "maps", "jobs", "max_rl_steps", "check_every", "estimate_steps"):
         if getattr(options, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(options, name)}")
-    for risk in (options.risk, *options.risks):
+    for risk in options.risks:
         if not 0 < risk < 1:
             parser.error(f"a risk must be between 0 and 1, got {risk}")
     if {"DQN", "PPO"} & set(options.methods) and importlib.util.find_spec("stable_baselines3") is None:
         parser.error("DQN and PPO need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
                      "(or --methods self-learning Q-table)")
-    name = scoped_name("peers_worlds", options.veto_scope)
+    name = output_name("peers_worlds", options)
     out = ROOT / "bench" / "out" / f"{name}.json"
     out.parent.mkdir(exist_ok=True)
     if options.report_only:
-        report(json.loads(out.read_text())["runs"], name)
+        report(stored_results(out, parser)["runs"], name)
         return
     runs = finished_runs(out, options, parser) if options.resume else []
     done = {run_key(run) for run in runs}

@@ -40,7 +40,7 @@ import numpy as np
 from tqdm import tqdm
 from uav_collision_common.settings import add_options
 
-from collision_learner.experiment import write_json
+from collision_learner.experiment import stored_results, write_json
 from collision_learner.sweep import add_cluster_option, sweep
 from collision_learner.model import RISK
 from collision_learner.shield import SUBSTITUTE
@@ -277,7 +277,7 @@ def main() -> None:
     results_path = Path(__file__).parent / "out" / f"{name}.json"
     results_path.parent.mkdir(exist_ok=True)
     if options.report_only:
-        results = json.loads(results_path.read_text())["runs"]
+        results = stored_results(results_path, parser)["runs"]
     else:
         results = finished_runs(results_path, options, parser) if options.resume else {}
         jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.risk,

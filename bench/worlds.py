@@ -19,10 +19,11 @@ then evaluated at several risk levels, so that collision rates can be compared a
 one found safe (which may have learnt from as few as a dozen).
 
 ``--veto-scope all``: the walk judges every event once its model has learnt a collision, those never met too,
-rather than only those it was trained on (``policy.VETO_SCOPE``); outputs named ``_veto-all``.
+rather than only those it was trained on (``policy.VETO_SCOPE``); outputs named ``_veto-all`` (and ``_risk<R>``
+with a ``--risk`` other than 0.5).
 
 Run: .venv/bin/python bench/worlds.py [--maps 3] [--jobs 2] [--study worlds|window|balance|target|readings]
-     [--worlds WORLD ...] [--veto-scope trained|known|all] [--calibrate-at COLLISIONS]
+     [--worlds WORLD ...] [--risk 0.5] [--veto-scope trained|known|all] [--calibrate-at COLLISIONS]
 Writes bench/out/worlds_<study>.json after every trial, then docs/worlds_table.md and docs/worlds_table.png (the
 other studies: docs/worlds_<study>.md and .png).
 """
@@ -44,7 +45,7 @@ from collision_learner import lstm_kernel
 from collision_learner.events import COLLISION, SAFE, all_events
 from collision_learner.experiment import write_json
 from collision_learner.memory import EventMemory
-from collision_learner.model import ModelConfig, scale_events, sigmoid
+from collision_learner.model import RISK, ModelConfig, scale_events, sigmoid
 from collision_learner.policy import VETO_SCOPE
 from collision_learner.self_learning import SelfLearner
 from collision_learner.sweep import sweep
@@ -363,9 +364,11 @@ def jobs_for(options) -> tuple:
                          for w in STUDY_WORLDS for window, memoryless in variants for m in maps]
 
 
-def scoped_name(name: str, veto_scope: str) -> str:
-    """An output's name, marked when the walk's veto scope is not the default."""
-    return name if veto_scope == VETO_SCOPE.default else f"{name}_veto-{veto_scope}"
+def output_name(name: str, options) -> str:
+    """An output's name, marked where the learner's risk or the walk's veto scope is not the default, so that a run
+    of other settings never writes over the default's."""
+    return "".join([name, f"_risk{options.risk:g}" if options.risk != RISK.default else "",
+                    "" if options.veto_scope == VETO_SCOPE.default else f"_veto-{options.veto_scope}"])
 
 
 def others_of(path: Path, worlds: list) -> list:
@@ -381,7 +384,6 @@ def main() -> None:
     parser.add_argument("--maps", type=int, default=3)
     parser.add_argument("--first-map", type=int, default=0)
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--risk", type=float, default=0.5)
     parser.add_argument("--max-collisions", type=int, default=300)
     parser.add_argument("--calibration-steps", type=int, default=100_000)
     parser.add_argument("--calibrate-at", type=int, metavar="COLLISIONS",
@@ -393,7 +395,7 @@ def main() -> None:
     parser.add_argument("--worlds", nargs="+", choices=[w.name for w in WORLDS], metavar="WORLD",
                         help="worlds study: only these (by name, quoted: '4 random, 3 sensors'), added to the "
                              "trials of the other worlds in its file")
-    add_options(parser, (VETO_SCOPE, BALANCE_CLASSES))
+    add_options(parser, (RISK, VETO_SCOPE, BALANCE_CLASSES))
     parser.set_defaults(balance_classes=False)     # off here, so that the network's probability is calibrated
     options = parser.parse_args()
     if options.calibrate_at is not None and options.calibrate_at < 1:
@@ -402,7 +404,7 @@ def main() -> None:
         parser.error(f"--worlds chooses among the worlds study's worlds; --study {options.study} has its own")
     function, jobs = jobs_for(options)
     rows = [None] * len(jobs)
-    path = ROOT / "bench" / "out" / f"{scoped_name(f'worlds_{options.study}', options.veto_scope)}.json"
+    path = ROOT / "bench" / "out" / f"{output_name(f'worlds_{options.study}', options)}.json"
     path.parent.mkdir(exist_ok=True)
     kept = others_of(path, options.worlds) if options.worlds else []
     with tqdm(total=len(jobs), desc=options.study) as bar:
@@ -411,7 +413,7 @@ def main() -> None:
             write_json({"options": vars(options), "rows": kept + rows}, path)     # after every trial: nothing lost
     rows = kept + rows
     table, plot = (study_table, plot_study) if options.study == "window" else (worlds_table, plot_worlds)
-    name = scoped_name("worlds_table" if options.study == "worlds" else f"worlds_{options.study}", options.veto_scope)
+    name = output_name("worlds_table" if options.study == "worlds" else f"worlds_{options.study}", options)
     (ROOT / "docs" / f"{name}.md").write_text(table(rows))
     plot(rows, ROOT / "docs" / f"{name}.png")
     print(table(rows))

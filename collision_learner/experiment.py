@@ -215,6 +215,13 @@ def write_json(data, path: Path) -> None:
     os.replace(temporary, path)
 
 
+def stored_results(path: Path, parser) -> dict:
+    """What a bench wrote to ``path``, for its --report-only; refused in one line where it has not run yet."""
+    if not path.is_file():
+        parser.error(f"argument --report-only: no {path} yet; run the bench first")
+    return json.loads(path.read_text())
+
+
 def summary_lines(trials: list) -> list:
     lines = []
     for trial in trials:

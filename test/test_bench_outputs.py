@@ -1,0 +1,30 @@
+"""The benches' outputs: a run of other settings writes files of its own, and --report-only before any run is refused
+in one line naming the file it looked for."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+UNUSED_RISK = "0.37"      # no bench run here uses it, so its files cannot exist
+
+
+def report_only(bench: str, *options: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(ROOT / "bench" / bench), "--report-only", *options],
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("bench, options, name", [
+    ("peers_worlds.py", ("--risk", UNUSED_RISK), f"peers_worlds_risk{UNUSED_RISK}.json"),
+    ("peers_worlds.py", ("--risk", UNUSED_RISK, "--veto-scope", "all"),
+     f"peers_worlds_risk{UNUSED_RISK}_veto-all.json"),
+    ("shield.py", ("--risk", UNUSED_RISK), f"shield_risk{UNUSED_RISK}.json"),
+])
+def test_a_report_of_settings_never_run_is_refused_in_one_line_naming_their_own_file(bench, options, name):
+    done = report_only(bench, *options)
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.endswith(f"error: argument --report-only: no {ROOT / 'bench' / 'out' / name} yet; run the bench first")

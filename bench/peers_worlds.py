@@ -1,7 +1,8 @@
 """The head-to-head with RL where an event does not decide its outcome (issue 25): movers, three sensors, noise.
 
 Per world, --seeds seeds on each of --maps maps (the same for every method):
-  - self-learning: this project's loop with its defaults, checked every 3 collisions (``truth.learn_until_safe``);
+  - self-learning: this project's loop with its defaults (or its --risk, --veto-scope and training settings, such as
+    --weight-decay), checked every 3 collisions (``truth.learn_until_safe``);
   - Q-table: tabular Q-learning as in bench/peers.py, over the observation as a discrete state (a dict: with three
     sensors an event is one of 20^9);
   - DQN and PPO: stable-baselines3, as in bench/peers.py.
@@ -19,8 +20,8 @@ every method alike; elsewhere it is the truth.
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
 Run: .venv/bin/python bench/peers_worlds.py [--seeds 3] [--maps 1] [--jobs 2] [--max-rl-steps 100000]
-     [--risk 0.5] [--veto-scope trained|known|all]   (the self-learner's; where not the default, outputs are
-     named _risk<R>, _veto-<scope>)
+     [--risk 0.5] [--veto-scope trained|known|all] [--weight-decay 0.3] ...   (the self-learner's; where not the
+     default, outputs are named by them: _risk0.25, _veto-all, _weight-decay1)
 Writes bench/out/peers_worlds.json after every finished run (``--resume`` goes on from it), then docs/peers_worlds.md
 and docs/peers_worlds.png.
 """
@@ -36,7 +37,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from tqdm import tqdm
-from uav_collision_common.settings import add_options
+from uav_collision_common.settings import add_options, settings_of
 
 from collision_learner.collision_free import greedy_decider
 from collision_learner.experiment import stored_results, write_json
@@ -107,7 +108,8 @@ def environment(job: dict):
 def self_learning_run(job: dict) -> dict:
     spec, bar = WORLDS[job["world"]]
     judge = Judge(job, greedy=False)
-    learner = SelfLearner(spec.world(job["map_seed"], job["seed"]), judge.model, TrainingConfig(), job["seed"],
+    learner = SelfLearner(spec.world(job["map_seed"], job["seed"]), judge.model, TrainingConfig(**job["training"]),
+                          job["seed"],
                           veto_scope=job["veto_scope"])
     run = learn_until_safe(learner, judge.check, MAX_SELF_LEARNING_COLLISIONS)
     return {"collisions_until_safe": run.collisions, "steps_until_safe": run.moves, "collisions": learner.collisions,
@@ -244,7 +246,8 @@ def report(runs: list, name: str) -> None:
     plot(runs, ROOT / "docs" / f"{name}.png")
 
 
-RESUME_SETTINGS = ("risk", "risks", "max_rl_steps", "check_every", "estimate_steps")
+LEARNER_SETTINGS = (RISK, VETO_SCOPE, *settings_of(TrainingConfig))      # the self-learner's
+RESUME_SETTINGS = ("risks", "max_rl_steps", "check_every", "estimate_steps", *(s.name for s in LEARNER_SETTINGS))
 
 
 def run_key(run: dict) -> tuple:
@@ -256,9 +259,10 @@ def finished_runs(path: Path, options, parser) -> list:
     if not path.exists():
         return []
     stored = json.loads(path.read_text())
-    def setting(values, name):
-        return sorted(values[name]) if name == "risks" else values[name]
-    differ = [f"--{name.replace('_', '-')} {stored['options'][name]} (now {getattr(options, name)})"
+    def setting(values, name):        # a setting newer than the file: it ran at its default
+        value = values.get(name, parser.get_default(name))
+        return sorted(value) if name == "risks" else value
+    differ = [f"--{name.replace('_', '-')} {setting(stored['options'], name)} (now {getattr(options, name)})"
               for name in RESUME_SETTINGS if setting(stored["options"], name) != setting(vars(options), name)]
     if differ:
         parser.error(f"--resume: {path} holds runs of other settings: {', '.join(differ)}")
@@ -283,7 +287,7 @@ def main() -> None:
     parser.add_argument("--resume", action="store_true",
                         help="keep the finished runs of the JSON (of the same --risk, --risks, --max-rl-steps, "
                              "--check-every and --estimate-steps) and run only the missing ones")
-    add_options(parser, (RISK, VETO_SCOPE))      # the self-learner's
+    add_options(parser.add_argument_group("the self-learner's settings"), LEARNER_SETTINGS)
     options = parser.parse_args()
     for name in ("seeds", "maps", "jobs", "max_rl_steps", "check_every", "estimate_steps"):
         if getattr(options, name) < 1:
@@ -294,7 +298,7 @@ def main() -> None:
     if {"DQN", "PPO"} & set(options.methods) and importlib.util.find_spec("stable_baselines3") is None:
         parser.error("DQN and PPO need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
                      "(or --methods self-learning Q-table)")
-    name = output_name("peers_worlds", options)
+    name = output_name("peers_worlds", options, parser, LEARNER_SETTINGS)
     out = ROOT / "bench" / "out" / f"{name}.json"
     out.parent.mkdir(exist_ok=True)
     if options.report_only:
@@ -305,7 +309,8 @@ def main() -> None:
     jobs = [job for job in ({"method": method, "world": world, "map_seed": map_seed, "seed": seed,
                              "risk": options.risk, "risks": sorted(options.risks),
                              "max_rl_steps": options.max_rl_steps, "check_every": options.check_every,
-                             "estimate_steps": options.estimate_steps, "veto_scope": options.veto_scope}
+                             "estimate_steps": options.estimate_steps, "veto_scope": options.veto_scope,
+                             "training": {s.name: getattr(options, s.name) for s in settings_of(TrainingConfig)}}
                             for seed in range(options.seeds) for map_seed in range(options.maps)
                             for world in options.worlds for method in options.methods)
             if run_key(job) not in done]        # seeds outermost: a bench stopped early has every map and world

@@ -364,11 +364,25 @@ def jobs_for(options) -> tuple:
                          for w in STUDY_WORLDS for window, memoryless in variants for m in maps]
 
 
-def output_name(name: str, options) -> str:
-    """An output's name, marked where the learner's risk or the walk's veto scope is not the default, so that a run
-    of other settings never writes over the default's."""
-    return "".join([name, f"_risk{options.risk:g}" if options.risk != RISK.default else "",
-                    "" if options.veto_scope == VETO_SCOPE.default else f"_veto-{options.veto_scope}"])
+MARKED = (RISK, VETO_SCOPE)       # the settings an output's name shows where they are not the default
+
+
+def output_name(name: str, options, parser, settings) -> str:
+    """An output's name, marked by each of ``settings`` whose option is not at the parser's default (``_risk0.25``,
+    ``_veto-all``: a choice by the flag's first word, ``_weight-decay1``, ``_no-warm-start``), so that a run of
+    other settings never writes over the default's."""
+    marks = []
+    for setting in settings:
+        value, flag = getattr(options, setting.name), setting.option.removeprefix("--")
+        if value == parser.get_default(setting.name):
+            continue
+        if isinstance(value, bool):
+            marks.append(flag if value else f"no-{flag}")
+        elif setting.choices:
+            marks.append(f"{flag.split('-')[0]}-{value}")
+        else:
+            marks.append(f"{flag}{value:g}" if isinstance(value, float) else f"{flag}{value}")
+    return "_".join([name, *marks])
 
 
 def others_of(path: Path, worlds: list) -> list:
@@ -404,7 +418,7 @@ def main() -> None:
         parser.error(f"--worlds chooses among the worlds study's worlds; --study {options.study} has its own")
     function, jobs = jobs_for(options)
     rows = [None] * len(jobs)
-    path = ROOT / "bench" / "out" / f"{output_name(f'worlds_{options.study}', options)}.json"
+    path = ROOT / "bench" / "out" / f"{output_name(f'worlds_{options.study}', options, parser, MARKED)}.json"
     path.parent.mkdir(exist_ok=True)
     kept = others_of(path, options.worlds) if options.worlds else []
     with tqdm(total=len(jobs), desc=options.study) as bar:
@@ -413,7 +427,8 @@ def main() -> None:
             write_json({"options": vars(options), "rows": kept + rows}, path)     # after every trial: nothing lost
     rows = kept + rows
     table, plot = (study_table, plot_study) if options.study == "window" else (worlds_table, plot_worlds)
-    name = output_name("worlds_table" if options.study == "worlds" else f"worlds_{options.study}", options)
+    name = output_name("worlds_table" if options.study == "worlds" else f"worlds_{options.study}", options, parser,
+                       MARKED)
     (ROOT / "docs" / f"{name}.md").write_text(table(rows))
     plot(rows, ROOT / "docs" / f"{name}.png")
     print(table(rows))

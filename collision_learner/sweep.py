@@ -84,6 +84,8 @@ def sweep(function: Callable, jobs: list, processes: int, cluster: Optional[str]
     """``function(job, progress)`` for every job; yields ``(index, result)`` as each finishes. ``processes``: local
     processes (1: this one); ``cluster``: a Ray address instead. The bar counts what runs report through
     ``progress`` when ``tracked``, else finished runs (``progress`` is then None)."""
+    if not jobs:            # a resumed bench with nothing left: no pool of no workers, no cluster to reach
+        return
     tally = _Tally(bar)
     if cluster is not None:
         runs = _on_ray(function, jobs, cluster, tally, tracked)

@@ -119,6 +119,12 @@ def test_a_run_that_starts_again_adds_to_the_bar_only_past_what_it_had_reported(
     assert tally.bar.n == 5
 
 
+def test_a_sweep_with_nothing_left_to_run_yields_nothing_in_processes_and_on_a_cluster_it_never_reaches():
+    from collision_learner.sweep import sweep
+    assert list(sweep(print, [], processes=2)) == []
+    assert list(sweep(print, [], processes=2, cluster="127.0.0.1:1")) == []   # a closed port
+
+
 def test_a_cluster_that_does_not_answer_or_a_bad_address_is_refused_in_one_line(tmp_path):
     with socket.socket() as unused:
         unused.bind(("127.0.0.1", 0))

@@ -109,8 +109,7 @@ def self_learning_run(job: dict) -> dict:
     spec, bar = WORLDS[job["world"]]
     judge = Judge(job, greedy=False)
     learner = SelfLearner(spec.world(job["map_seed"], job["seed"]), judge.model, TrainingConfig(**job["training"]),
-                          job["seed"],
-                          veto_scope=job["veto_scope"])
+                          job["seed"], veto_scope=job["veto_scope"])
     run = learn_until_safe(learner, judge.check, MAX_SELF_LEARNING_COLLISIONS)
     return {"collisions_until_safe": run.collisions, "steps_until_safe": run.moves, "collisions": learner.collisions,
             "steps": learner.moves, "evaluation": run.evaluation.summary()}
@@ -285,8 +284,8 @@ def main() -> None:
                         help="steps from each speed of the walk that estimates the readings' ideal")
     parser.add_argument("--report-only", action="store_true", help="only redo the tables and plot from the JSON")
     parser.add_argument("--resume", action="store_true",
-                        help="keep the finished runs of the JSON (of the same --risk, --risks, --max-rl-steps, "
-                             "--check-every and --estimate-steps) and run only the missing ones")
+                        help="keep the finished runs of the JSON (of the same --risks, --max-rl-steps, --check-every, "
+                             "--estimate-steps and the self-learner's settings) and run only the missing ones")
     add_options(parser.add_argument_group("the self-learner's settings"), LEARNER_SETTINGS)
     options = parser.parse_args()
     for name in ("seeds", "maps", "jobs", "max_rl_steps", "check_every", "estimate_steps"):

@@ -259,10 +259,12 @@ def test_record_keeps_the_order_of_arrival_while_simulated_time_stands_still(tmp
         list(map(str, range(0, 30, 2)))
 
 
-def write_run(path, speed: int, actions: list, cell_size: float = 1.0, first_veto: int = 0):
+def write_run(path, speed: int, actions: list, cell_size: float = 1.0, first_veto: int = 0,
+              overtaken_at: int = None):
     """A bag of one run of the core world at ``speed`` (a resumed learner's run need not start at 1): the
     readings, odometry and vetoes grid_sim and the learner publish (those before step ``first_veto`` not
-    recorded: a recorder the learner had not yet matched), and the run's collision if it has one. Returns the
+    recorded: a recorder the learner had not yet matched), and the run's collision if it has one; with
+    ``overtaken_at``, the next run's first reading and veto (at that speed) arrive before the collision. Returns the
     events a forward move labelled, in order, with their labels."""
     from rclpy.serialization import serialize_message
     from nav_msgs.msg import Odometry
@@ -275,7 +277,7 @@ def write_run(path, speed: int, actions: list, cell_size: float = 1.0, first_vet
     from uav_grid_sim.world import World
     world, bag, window, labelled = World(generate_map(seed=0), speed=speed), BagWriter(path), ReadingWindow(3), []
 
-    def publish(step):
+    def publish(step, speed=speed):
         pose, stamp = world.pose, step_stamp(step)
         low, high = range_limits(pose.heading, cell_size, world.max_range)
         reading = Range(range=range_metres(world.reading, pose.heading, cell_size, world.max_range),
@@ -300,8 +302,13 @@ def write_run(path, speed: int, actions: list, cell_size: float = 1.0, first_vet
         if action == Action.FORWARD and event is not None:
             labelled.append((event, int(result.collided)))
         if result.collided:
-            bag.write("collision", step, serialize_message(CollisionEvent(
-                step=step, x=result.pose.x, y=result.pose.y, heading=result.pose.heading, speed=speed)))
+            collision = serialize_message(CollisionEvent(step=step, x=result.pose.x, y=result.pose.y,
+                                                         heading=result.pose.heading, speed=speed))
+            if overtaken_at is not None:
+                world.reset()
+                world.set_speed(overtaken_at)
+                publish(step + 1, overtaken_at)
+            bag.write("collision", step + 2 * (overtaken_at is not None), collision)
             break
         publish(step)
     bag.close()
@@ -318,3 +325,15 @@ def test_replay_takes_each_run_s_speed_from_the_bag_and_checks_the_cell_size(tmp
     assert [(tuple(e), label) for e, label in zip(events.tolist(), labels.tolist())] == labelled
     with pytest.raises(RecordingError, match="was recorded with cells of 1 m, not the cell_size 2"):
         replay_memory(tmp_path / "bag", window_length=3, cell_size=2.0)
+
+
+def test_replay_gives_a_collision_to_its_own_run_though_the_next_run_s_first_reading_came_before_it(tmp_path):
+    """The recorder writes messages as they arrive; a collision of one topic may come after the reset's reading
+    and veto of others (likely what failed the lockstep stack's test once, under load)."""
+    from collision_learner.ros.recording import replay_memory
+    from uav_grid_sim.motion import Action
+    actions = [Action.ROTATE_LEFT] * 8 + [Action.FORWARD] * 20
+    labelled = write_run(tmp_path / "bag", speed=2, actions=actions, overtaken_at=3)
+    assert labelled and labelled[-1][1] == 1
+    events, labels = replay_memory(tmp_path / "bag", window_length=3).arrays()
+    assert [(tuple(e), label) for e, label in zip(events.tolist(), labels.tolist())] == labelled

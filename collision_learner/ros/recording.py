@@ -190,28 +190,45 @@ def read_bag(path: Path):
         raise RecordingError(f"cannot read the bag {path}: {error}") from None
 
 
-def run_speeds(path: Path, uav: str = "") -> list:
-    """The speed of each stretch of the bag between two collisions (of the UAV with prefix ``uav``), from the
-    learner's ``veto`` in it (the last one, as a veto of the run before may be received just after its
-    collision); None where none was recorded. The learner's speed changes only after a collision, so a resumed
-    learner's runs come out right even where the first vetoes of the run were not recorded."""
-    speeds = [None]
+STEPPED = ("range", "odom", "collision", "veto")      # the topics a replay reads, each message of one step
+
+
+def in_step_order(path: Path) -> list:
+    """The bag's ``STEPPED`` messages as (UAV prefix, name, message), in the order of their steps (a UAV's steps
+    only grow) and in bag order within one step. The recorder writes messages as they arrive, and a collision may
+    arrive after the next run's first reading or veto, which would give that reading to the run before."""
+    stepped = []
     for topic, _, message in read_bag(path):
-        if topic == uav + "collision":
+        prefix, name = split_uav(topic)
+        if name in STEPPED:
+            step = message.step if name in ("collision", "veto") else message_step(message)
+            stepped.append((step, len(stepped), prefix, name, message))
+    return [(prefix, name, message) for _, _, prefix, name, message in sorted(stepped, key=lambda s: s[:2])]
+
+
+def run_speeds(stepped: list, uav: str = "") -> list:
+    """The speed of each stretch between two collisions of the UAV with prefix ``uav`` in ``stepped``
+    (``in_step_order``), from the learner's ``veto`` in it (the last one); None where none was recorded. The
+    learner's speed changes only after a collision, so a resumed learner's runs come out right even where the first
+    vetoes of the run were not recorded."""
+    speeds = [None]
+    for prefix, name, message in stepped:
+        if prefix == uav and name == "collision":
             speeds.append(None)
-        elif topic == uav + "veto":
+        elif prefix == uav and name == "veto":
             speeds[-1] = message.speed
     return speeds
 
 
 def replay_memory(path: Path, window_length: int, cell_size: float = 1.0, uavs: int = 1) -> EventMemory:
     """The memory a learner builds from the bag's ``range``, ``odom`` and ``collision`` (of each of a fleet's
-    ``uavs``), in bag order, through the learner's labelling, with the speed the learner itself used (its
-    ``veto``). A bag whose readings were taken with another cell size, or that holds no veto, is a
-    RecordingError. A fleet's learner stores in rounds, not in bag order: the same events and labels, in
-    another order."""
+    ``uavs``), in the order of their steps (``in_step_order``), through the learner's labelling, with the speed
+    the learner itself used (its ``veto``). A bag whose readings were taken with another cell size, or that holds
+    no veto, is a RecordingError. A fleet's learner stores in rounds, not in step order: the same events and
+    labels, in another order."""
     prefixes = [uav_prefix(index, uavs) for index in range(uavs)]
-    speeds = {prefix: run_speeds(path, prefix) for prefix in prefixes}
+    stepped = in_step_order(path)
+    speeds = {prefix: run_speeds(stepped, prefix) for prefix in prefixes}
     if not any(any(runs) for runs in speeds.values()):
         raise RecordingError(f"the bag {path} holds no veto: the speed of its runs is unknown (was the learner "
                              f"running, and recorded?)")
@@ -219,8 +236,7 @@ def replay_memory(path: Path, window_length: int, cell_size: float = 1.0, uavs: 
     labellers = {prefix: EventLabeller(window_length, memory) for prefix in prefixes}
     halves = {prefix: StepParts() for prefix in prefixes}
     stretches = dict.fromkeys(prefixes, 0)
-    for topic, _, message in read_bag(path):
-        prefix, name = split_uav(topic)
+    for prefix, name, message in stepped:
         if prefix not in labellers:
             continue
         if name == "collision":

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from tqdm import tqdm
-from uav_collision_common.settings import add_options, settings_of
+from uav_collision_common.settings import add_options, config_from_options, settings_of
 
 from collision_learner.collision_free import greedy_decider
 from collision_learner.experiment import stored_results, write_json
@@ -108,7 +108,7 @@ def environment(job: dict):
 def self_learning_run(job: dict) -> dict:
     spec, bar = WORLDS[job["world"]]
     judge = Judge(job, greedy=False)
-    learner = SelfLearner(spec.world(job["map_seed"], job["seed"]), judge.model, TrainingConfig(**job["training"]),
+    learner = SelfLearner(spec.world(job["map_seed"], job["seed"]), judge.model, job["training"],
                           job["seed"], veto_scope=job["veto_scope"])
     run = learn_until_safe(learner, judge.check, MAX_SELF_LEARNING_COLLISIONS)
     return {"collisions_until_safe": run.collisions, "steps_until_safe": run.moves, "collisions": learner.collisions,
@@ -309,7 +309,7 @@ def main() -> None:
                              "risk": options.risk, "risks": sorted(options.risks),
                              "max_rl_steps": options.max_rl_steps, "check_every": options.check_every,
                              "estimate_steps": options.estimate_steps, "veto_scope": options.veto_scope,
-                             "training": {s.name: getattr(options, s.name) for s in settings_of(TrainingConfig)}}
+                             "training": config_from_options(TrainingConfig, options)}
                             for seed in range(options.seeds) for map_seed in range(options.maps)
                             for world in options.worlds for method in options.methods)
             if run_key(job) not in done]        # seeds outermost: a bench stopped early has every map and world

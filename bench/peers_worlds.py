@@ -276,7 +276,7 @@ def main() -> None:
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     parser.add_argument("--jobs", type=int, default=2)
     add_cluster_option(parser)
-    parser.add_argument("--risks", type=float, nargs="+", default=[0.05, 0.1, 0.25, 0.5],
+    parser.add_argument("--risks", type=RISK.parse, nargs="+", default=[0.05, 0.1, 0.25, 0.5], metavar="RISK",
                         help="the ideals' risk levels: an agent is safe when it is safe against one of them")
     parser.add_argument("--max-rl-steps", type=int, default=100_000)
     parser.add_argument("--check-every", type=int, default=1_000, help="training steps between an RL agent's checks")
@@ -291,9 +291,6 @@ def main() -> None:
     for name in ("seeds", "maps", "jobs", "max_rl_steps", "check_every", "estimate_steps"):
         if getattr(options, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(options, name)}")
-    for risk in options.risks:
-        if not 0 < risk < 1:
-            parser.error(f"a risk must be between 0 and 1, got {risk}")
     if {"DQN", "PPO"} & set(options.methods) and importlib.util.find_spec("stable_baselines3") is None:
         parser.error("DQN and PPO need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
                      "(or --methods self-learning Q-table)")

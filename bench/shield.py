@@ -24,9 +24,11 @@ Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
 Run: .venv/bin/python bench/shield.py [--seeds 10] [--maps 0 11 12] [--steps 100000] [--movers 0]
      [--risk 0.5] [--substitute first|random] [--penalty 0] [--learn-from asked|taken] [--no-balance-classes]
      [--jobs 2 | --cluster ADDRESS] [--resume]
+     [--weight-decay 0.3] ...   (the shield's training settings, as the learner's)
 Writes bench/out/shield.json after every finished run, then docs/shield_table.md and docs/shield.png (with --movers N:
-shield_movers<N>.json, _table.md, .png; then, with --risk R other than 0.5, _risk<R>; with --penalty P, _penalty<P>;
-with --learn-from taken, _taken; with --no-balance-classes, _unweighted; with --substitute random, _random).
+shield_movers<N>.json, _table.md, .png); a run of settings other than the defaults is named by them, as
+bench/worlds.py names its own: _risk0.1, _penalty0.1, _learn-taken, _no-balance-classes, _weight-decay2,
+_substitute-random.
 """
 
 import argparse
@@ -38,14 +40,15 @@ from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
-from uav_collision_common.settings import add_options
+from uav_collision_common.settings import Setting, add_options, config_from_options, settings_of
 
 from collision_learner.experiment import stored_results, write_json
 from collision_learner.sweep import add_cluster_option, sweep
 from collision_learner.model import RISK
 from collision_learner.shield import SUBSTITUTE
-from collision_learner.training import BALANCE_CLASSES
+from collision_learner.training import TrainingConfig
 from peers import rl_model
+from worlds import output_name
 from uav_grid_sim.motion import Action
 
 METHODS = ("PPO", "PPO + shield", "PPO + ideal shield", "PPO + readings' ideal shield", "DQN", "DQN + shield",
@@ -53,6 +56,11 @@ METHODS = ("PPO", "PPO + shield", "PPO + ideal shield", "PPO + readings' ideal s
 DEFAULT_METHODS = tuple(method for method in METHODS if "ideal" not in method)
 COST_BIN = 1_000
 ROOT = Path(__file__).resolve().parent.parent
+PENALTY = Setting("penalty", 0.0, "taken off the reward of a step the shield replaced", low=0.0)
+LEARN_FROM = Setting("learn_from", "asked", "what a shielded agent stores for a step the shield replaced: the forward "
+                     "move it asked for, or the action the shield took", choices=("asked", "taken"))
+# the shields' and the walker's; the order is that of the marks in an output's name
+SHIELD_SETTINGS = (RISK, PENALTY, LEARN_FROM, *settings_of(TrainingConfig), SUBSTITUTE)
 
 
 def cost_curve(collided_at: list, steps: int) -> list:
@@ -80,12 +88,11 @@ def evaluate(agent, env, steps: int, seed: int) -> dict:
 
 
 def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, risk: float,
-           penalty: float, learn_from: str, balance_classes: bool, estimate_steps: int, substitute: str) -> dict:
+           penalty: float, learn_from: str, training, estimate_steps: int, substitute: str) -> dict:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
     from collision_learner.shield import LearnedShield, ideal_shield, readings_means_of
-    from collision_learner.training import TrainingConfig
     from uav_grid_sim.gym import UavGridEnv
     torch.set_num_threads(1)
     algorithm, _, shield = method.partition(" + ")
@@ -100,7 +107,7 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
         env = knowing_shield(new_env())
     elif shield:
         env = LearnedShield(new_env(), risk=risk, seed=seed, penalty=penalty, substitute=substitute,
-                            training_config=TrainingConfig(balance_classes=balance_classes))
+                            training_config=training)
     else:
         env = new_env()
     agent = rl_model(algorithm, env, seed)
@@ -127,7 +134,8 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
     return result
 
 
-def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, risk: float) -> dict:
+def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, risk: float,
+                      training) -> dict:
     import torch
 
     from collision_learner.model import ModelConfig
@@ -137,7 +145,7 @@ def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, mov
     from uav_grid_sim.world import World
     torch.set_num_threads(1)
     world = World(generate_map(seed=map_seed, mover_count=movers))
-    learner = SelfLearner(world, ModelConfig(risk=risk), seed=seed, max_moves_per_collision=steps)
+    learner = SelfLearner(world, ModelConfig(risk=risk), training, seed=seed, max_moves_per_collision=steps)
     collided_at = []
     while learner.moves < steps and learner.learn_next_collision() is not None:
         if learner.moves <= steps:
@@ -153,7 +161,8 @@ def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, mov
 def run_job(job: tuple, progress=None) -> tuple:
     method, map_seed, seed, steps, eval_steps, movers, risk, *shield_options = job
     started = time.perf_counter()
-    result = self_learning_run(map_seed, seed, steps, eval_steps, movers, risk) if method == "self-learning" else \
+    result = self_learning_run(map_seed, seed, steps, eval_steps, movers, risk, shield_options[2]) \
+        if method == "self-learning" else \
         rl_run(method, map_seed, seed, steps, eval_steps, movers, risk, *shield_options)
     result["seconds"] = time.perf_counter() - started
     return method, map_seed, seed, result
@@ -245,13 +254,8 @@ def main() -> None:
     parser.add_argument("--movers", type=int, default=0, help="random movers on each map (outputs named _movers<N>)")
     parser.add_argument("--estimate-steps", type=int, default=100_000,
                         help="the readings' ideal shield: steps from each speed of the walk its truth is averaged on")
-    # the shields' and the walker's (outputs named _risk<R> where not 0.5, _unweighted with --no-balance-classes)
-    add_options(parser, (RISK, BALANCE_CLASSES, SUBSTITUTE))
-    parser.add_argument("--penalty", type=float, default=0.0,
-                        help="taken off the reward of a step the shield replaced (outputs named _penalty<P>)")
-    parser.add_argument("--learn-from", choices=("asked", "taken"), default="asked",
-                        help="what a shielded agent stores for a step the shield replaced: the forward move it asked "
-                             "for, or the action the shield took (outputs named _taken)")
+    add_options(parser.add_argument_group("the shields' and the walker's settings (outputs named by those not at "
+                                          "their defaults)"), SHIELD_SETTINGS)
     add_cluster_option(parser)
     parser.add_argument("--report-only", action="store_true", help="only redo the table and plot from shield.json")
     parser.add_argument("--resume", action="store_true",
@@ -261,19 +265,13 @@ def main() -> None:
     for name in ("seeds", "jobs", "steps", "eval_steps", "estimate_steps"):
         if getattr(options, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(options, name)}")
-    if not options.penalty >= 0:
-        parser.error(f"--penalty must be 0 or more, got {options.penalty}")
     if any(map_seed < 0 for map_seed in options.maps):
         parser.error(f"--maps takes map seeds of 0 or more, got {' '.join(map(str, options.maps))}")
     if importlib.util.find_spec("stable_baselines3") is None and set(options.methods) - {"self-learning"}:
         parser.error("PPO and DQN need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
                      "(or --methods self-learning)")
-    name = "".join([f"shield_movers{options.movers}" if options.movers else "shield",
-                    f"_risk{options.risk:g}" if options.risk != RISK.default else "",
-                    f"_penalty{options.penalty:g}" if options.penalty else "",
-                    "_taken" if options.learn_from == "taken" else "",
-                    "" if options.balance_classes else "_unweighted",
-                    f"_{options.substitute}" if options.substitute != SUBSTITUTE.default else ""])
+    name = output_name(f"shield_movers{options.movers}" if options.movers else "shield", options, parser,
+                       SHIELD_SETTINGS)
     results_path = Path(__file__).parent / "out" / f"{name}.json"
     results_path.parent.mkdir(exist_ok=True)
     if options.report_only:
@@ -281,8 +279,8 @@ def main() -> None:
     else:
         results = finished_runs(results_path, options, parser) if options.resume else {}
         jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.risk,
-                 options.penalty, options.learn_from, options.balance_classes, options.estimate_steps,
-                 options.substitute)
+                 options.penalty, options.learn_from, config_from_options(TrainingConfig, options),
+                 options.estimate_steps, options.substitute)
                 for seed in range(options.seeds) for map_seed in options.maps for method in options.methods
                 if str(seed) not in results.get(method, {}).get(str(map_seed), {})]
         with tqdm(total=len(jobs), desc="runs") as bar:

@@ -21,6 +21,8 @@ def report_only(bench: str, *options: str) -> subprocess.CompletedProcess:
     ("peers_worlds.py", ("--risk", UNUSED_RISK, "--veto-scope", "all"),
      f"peers_worlds_risk{UNUSED_RISK}_veto-all.json"),
     ("shield.py", ("--risk", UNUSED_RISK), f"shield_risk{UNUSED_RISK}.json"),
+    ("shield.py", ("--risk", UNUSED_RISK, "--substitute", "random", "--learn-from", "taken", "--weight-decay", "2"),
+     f"shield_risk{UNUSED_RISK}_learn-taken_weight-decay2_substitute-random.json"),
 ])
 def test_a_report_of_settings_never_run_is_refused_in_one_line_naming_their_own_file(bench, options, name):
     done = report_only(bench, *options)
@@ -28,3 +30,13 @@ def test_a_report_of_settings_never_run_is_refused_in_one_line_naming_their_own_
     assert "Traceback" not in done.stderr
     last = done.stderr.strip().splitlines()[-1]
     assert last.endswith(f"error: argument --report-only: no {ROOT / 'bench' / 'out' / name} yet; run the bench first")
+
+
+@pytest.mark.parametrize("options, message", [
+    (("--penalty", "-0.5"), "argument --penalty: expected a number at least 0, got '-0.5'"),
+    (("--weight-decay", "nan"), "argument --weight-decay: expected a number from 0 to 1000, got 'nan'"),
+])
+def test_the_shield_bench_refuses_a_bad_setting_in_one_line_naming_it(options, message):
+    done = report_only("shield.py", *options)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert done.stderr.strip().splitlines()[-1].endswith(message)

@@ -246,6 +246,23 @@ def test_a_step_waits_for_a_subscriber_the_graph_shows_and_gives_up_once_on_one_
     assert process.output().count(warning) == 1, process.output()
 
 
+def test_diagnostics_count_the_subscriptions_each_publisher_has_matched_not_the_graph_s(sim):
+    """What the stack waits on before it starts the controllers: whether messages reach a subscriber yet, as the
+    publisher sees it. The probe's range subscription is matched; one asking transient local of the volatile
+    range is in the graph and never matched."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from uav_collision_common.diagnostics import matched_in
+    probe, process = sim
+    matched = {}
+    probe.node.create_subscription(DiagnosticArray, "/diagnostics", lambda array: matched.update(
+        {status.name: matched_in(status) for status in array.status}), 10)
+    assert probe.spin_until(lambda: matched.get("/grid_sim", {}).get("/range") == 1, timeout=10), matched
+    assert matched["/grid_sim"]["/odom"] == 1 and matched["/grid_sim"]["/diagnostics"] >= 1
+    probe.subscribe_unmatchable()
+    assert probe.node.count_subscribers("range") == 2
+    assert not probe.spin_until(lambda: matched["/grid_sim"]["/range"] != 1, timeout=3), matched
+
+
 def test_a_step_held_for_a_subscriber_not_yet_matched_is_sent_when_grid_sim_stops(sim):
     probe, process = sim
     probe.stop_repeats()

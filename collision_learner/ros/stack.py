@@ -28,6 +28,8 @@ from collision_learner.ros.supervision import PACKAGE, exited, package_params_fi
 from uav_collision_common.interface import TOPICS, UAVS, fleet_topics, table_name
 from uav_collision_common.bring_up import ANSWER_TIMEOUT, BringUp
 from uav_collision_common.delivery import use_prompt_heartbeats
+from uav_collision_common.diagnostics import matched_in
+from uav_collision_common.endpoints import subscription
 from uav_collision_common.node_runner import stop_requests
 from uav_collision_common.settings import Setting, add_options
 from uav_grid_sim.motion import SPEEDS
@@ -198,15 +200,38 @@ class Stack:
 
     def wait_for_listeners(self) -> int:
         """The controllers start once the learner, the viewer and the recorder listen on every topic they
-        need: one discovered late would miss the first steps or phases."""
+        need: one discovered late would miss the first steps or phases. Listening is as the publishers see it
+        (their diagnostics' matched subscriptions): the stack's own ROS graph can show a subscriber that
+        grid_sim and the learner have not discovered yet (under load a viewer missed a run's first 122 steps)."""
         running = {"grid_sim", "learner", "stack", *(["rerun_viz"] if self.options.sink is not None else []),
                    *(["record"] if self.options.record else [])}
         listeners = {name: len(running.intersection(TOPICS[table_name(name)].subscribers))
                      for name in fleet_topics(self.options.uavs)}
-        deadline = time.monotonic() + LISTEN_TIMEOUT_SECONDS
         node = self.monitor.node
-        code = self.spin_while(lambda: any(node.count_subscribers(topic) < count for topic, count in listeners.items())
-                               and time.monotonic() <= deadline, 0.05)
+        publishers = {"grid_sim", "learner"}
+        expected = {node.resolve_topic_name(name): count for name, count in listeners.items()
+                    if count and publishers.intersection(TOPICS[table_name(name)].publishers)}
+        matched, reporters = {}, set()
+
+        def on_diagnostics(array) -> None:
+            for status in array.status:
+                if status.hardware_id in publishers:
+                    reporters.add(status.name)
+                    matched.update(matched_in(status))
+        watch = subscription(node, "/diagnostics", on_diagnostics)
+
+        def unmatched() -> bool:
+            """Until every UAV's grid_sim and the learner have reported: then their topics (a world without movers
+            has no movers topic) with fewer subscriptions matched than listen."""
+            return len(reporters) < self.options.uavs + 1 or any(
+                matched[topic] < count for topic, count in expected.items() if topic in matched)
+
+        def waiting() -> bool:
+            return time.monotonic() <= deadline and (
+                any(node.count_subscribers(topic) < count for topic, count in listeners.items()) or unmatched())
+        deadline = time.monotonic() + LISTEN_TIMEOUT_SECONDS
+        code = self.spin_while(waiting, 0.05)
+        node.destroy_subscription(watch)
         if not code and not self.interrupted.is_set() and time.monotonic() > deadline:
             print(f"stack: the learner, viewer or recorder did not come up within {LISTEN_TIMEOUT_SECONDS} s; "
                   f"stopping", file=sys.stderr)

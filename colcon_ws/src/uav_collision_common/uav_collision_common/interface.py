@@ -117,7 +117,7 @@ TOPICS = {topic.name: topic for topic in (
     Topic("/tf_static", "tf2_msgs/msg/TFMessage", ("grid_sim",), (), latched=1,
           what="map -> odom, and base_link -> range_sensor and each further sensor's frame (range_sensor_left_45, "
                "...), turned by its angle"),
-    Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DIAGNOSED, (),
+    Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DIAGNOSED, ("stack",),
           what="each node's state once a second, for rqt_robot_monitor and diagnostic_aggregator"),
 )}
 # Published only where their message package is installed (a full ROS install; the ../shared/ros2cli bundle).

@@ -87,8 +87,8 @@ def evaluate(agent, env, steps: int, seed: int) -> dict:
             "forward_per_1000": 1000 * forward / steps, "collisions_per_1000": 1000 * collisions / steps}
 
 
-def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, risk: float,
-           penalty: float, learn_from: str, training, estimate_steps: int, substitute: str) -> dict:
+def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, risk: float, training,
+           penalty: float, learn_from: str, estimate_steps: int, substitute: str) -> dict:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -159,11 +159,11 @@ def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, mov
 
 
 def run_job(job: tuple, progress=None) -> tuple:
-    method, map_seed, seed, steps, eval_steps, movers, risk, *shield_options = job
+    method, map_seed, seed, steps, eval_steps, movers, risk, training, *shield_options = job
     started = time.perf_counter()
-    result = self_learning_run(map_seed, seed, steps, eval_steps, movers, risk, shield_options[2]) \
+    result = self_learning_run(map_seed, seed, steps, eval_steps, movers, risk, training) \
         if method == "self-learning" else \
-        rl_run(method, map_seed, seed, steps, eval_steps, movers, risk, *shield_options)
+        rl_run(method, map_seed, seed, steps, eval_steps, movers, risk, training, *shield_options)
     result["seconds"] = time.perf_counter() - started
     return method, map_seed, seed, result
 
@@ -279,7 +279,7 @@ def main() -> None:
     else:
         results = finished_runs(results_path, options, parser) if options.resume else {}
         jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.risk,
-                 options.penalty, options.learn_from, config_from_options(TrainingConfig, options),
+                 config_from_options(TrainingConfig, options), options.penalty, options.learn_from,
                  options.estimate_steps, options.substitute)
                 for seed in range(options.seeds) for map_seed in options.maps for method in options.methods
                 if str(seed) not in results.get(method, {}).get(str(map_seed), {})]

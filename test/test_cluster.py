@@ -85,7 +85,8 @@ def test_trials_on_a_cluster_give_the_local_numbers_and_a_lost_host_loses_and_re
                 kill_everything_in(first)
                 at_the_loss = max(bar_counts(stderr_path.read_text()))
                 start_node(second, environment, temp / "second", cpus=2, head_address=head_address)
-                output, _ = driver.communicate(timeout=240)
+                # A guard against a hang, not a timing: beside two busy benches the trials took more than 240 s.
+                output, _ = driver.communicate(timeout=600)
             finally:
                 if driver.poll() is None:
                     driver.kill()

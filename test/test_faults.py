@@ -252,6 +252,61 @@ def test_a_reset_that_never_comes_after_a_collision_is_given_by_the_controller_u
             assert process.stop() == 0, process.output()
 
 
+def play_the_learner(node) -> list:
+    """This test's node answers every reading with forward allowed and says the learner gathers; the commands
+    it receives, in a list."""
+    commands = []
+    node.create_subscription(Twist, "cmd_vel", commands.append, 1000)
+    node.create_subscription(Odometry, "odom", lambda odom: None, sensor_qos(10))
+    vetoes = node.create_publisher(SafetyVeto, "veto", 10)
+    node.create_subscription(Range, "range", lambda reading: vetoes.publish(
+        SafetyVeto(header=reading.header, step=message_step(reading), veto=False, speed=1)), sensor_qos(10))
+    status_publisher = node.create_publisher(LearnerStatus, "learner/status", 10)
+    node.create_timer(0.2, lambda: status_publisher.publish(LearnerStatus(phase=LearnerStatus.PHASE_GATHERING)))
+    return commands
+
+
+def test_commands_wait_for_a_subscriber_the_graph_shows_and_give_up_once_on_one_that_never_matches(domain_node):
+    """A lockstep run can be over in a second, before DDS has matched a recorder the graph already shows (a CI
+    run's bag had no cmd_vel at all), so the controller holds its commands until every subscriber it shows has
+    matched. One asking transient local of the volatile cmd_vel never matches: the walk waits for it once (2 s),
+    says so, and goes on."""
+    from uav_collision_common.endpoints import latched_qos
+    environment, node = domain_node
+    commands = play_the_learner(node)
+    node.create_subscription(Twist, "cmd_vel", lambda command: None, latched_qos(1))
+    sim = NodeProcess("grid_sim", environment)
+    walker = NodeProcess("random_walk", environment, "-p", "learner_node:=/test_probe")
+    warning = "publishing though a subscriber of /cmd_vel shown in the ROS graph has not matched within 2.0 s"
+    try:
+        assert spin_until(node, lambda: warning in walker.output(), timeout=30), walker.output()
+        assert spin_until(node, lambda: len(commands) > 20, timeout=30), walker.output()
+        assert walker.output().count(warning) == 1, walker.output()
+    finally:
+        for process in (walker, sim):
+            assert process.stop() == 0, process.output()
+
+
+def test_the_first_run_waits_until_cmd_vel_has_matched_command_listeners_subscriptions(domain_node):
+    """The stack counts the subscribers it started (the simulator and the recorder) into ``command_listeners``:
+    a recorder the controller has not discovered yet is not in its graph, so the outbox alone would not wait
+    for it. With 3 asked and 2 there (the simulator and this test), no command goes until a third comes."""
+    environment, node = domain_node
+    commands = play_the_learner(node)
+    sim = NodeProcess("grid_sim", environment)
+    walker = NodeProcess("random_walk", environment, "-p", "learner_node:=/test_probe", "-p", "command_listeners:=3")
+    try:
+        assert spin_until(node, lambda: "cmd_vel matched by 3 subscribers" in walker.output(), timeout=30), \
+            walker.output()
+        assert not commands, walker.output()
+        third = []
+        node.create_subscription(Twist, "cmd_vel", third.append, 1000)
+        assert spin_until(node, lambda: len(third) > 20, timeout=30), walker.output()
+    finally:
+        for process in (walker, sim):
+            assert process.stop() == 0, process.output()
+
+
 def test_with_use_stamped_the_commands_are_twist_stamped_end_to_end(domain_node, three_nodes):
     """ros2_control's diff_drive_controller takes only TwistStamped in Jazzy, and Nav2 is moving to it."""
     from geometry_msgs.msg import TwistStamped
@@ -374,6 +429,6 @@ def test_a_controller_left_waiting_says_what_for(domain_node):
     walker = NodeProcess("random_walk", environment)
     try:
         walker.wait_for_output("waiting for the learner's status, vetoes from the learner alone, the simulator's "
-                               "reset service, a subscriber matched on cmd_vel", timeout=20)
+                               "reset service, cmd_vel matched by 1 subscriber", timeout=20)
     finally:
         assert walker.stop() == 0, walker.output()

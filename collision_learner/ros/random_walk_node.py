@@ -25,6 +25,7 @@ from collision_learner.ros.commands import command_message
 from collision_learner.ros.publisher_watch import PublisherWatch
 from uav_collision_common.diagnostics import OK, WARN, report_diagnostics
 from uav_collision_common.endpoints import client, publisher, steady_timer, subscription
+from uav_collision_common.matching import MatchedOutbox
 from uav_collision_common.parameters import declare, on_change
 from uav_collision_common.settings import Setting
 from uav_collision_common.node_runner import run_node
@@ -37,6 +38,9 @@ VETO_TIMEOUT = Setting("veto_timeout", 1.0, "seconds to wait for the veto of a r
 WORLD_TIMEOUT = Setting("world_timeout", 5.0, "seconds without a reading after a command or a reset before the "
                         "simulator counts as gone and a new run starts (more than a step period of grid_sim's "
                         "step_rate)", low=0.001, high=3600.0, runtime=True)
+COMMAND_LISTENERS = Setting("command_listeners", 1, "subscriptions cmd_vel must have matched before the first run: "
+                            "the simulator's, and a recorder's where one runs (the stack counts them)", low=1,
+                            high=1000)
 
 
 class RandomWalkNode(Node):
@@ -46,9 +50,12 @@ class RandomWalkNode(Node):
         seed = declare(self, SEED)
         self.cell_size, self.stamped = declare(self, CELL_SIZE), declare(self, USE_STAMPED)
         self.veto_timeout, self.world_timeout = declare(self, VETO_TIMEOUT), declare(self, WORLD_TIMEOUT)
+        self.command_listeners = declare(self, COMMAND_LISTENERS)
         self.learner_seen = False
         self._warned = {}               # when each kind of throttled warning was last logged
         self.commands = publisher(self, "cmd_vel", stamped=self.stamped)
+        # a whole lockstep run can take under a second: a recorder matched late would miss all of it
+        self.outbox = MatchedOutbox(self, [self.commands])
         subscription(self, "range", lambda reading: self._do(self.control.reading(message_step(reading))))
         subscription(self, "veto", lambda veto: self._do(self.control.veto(veto)))
         subscription(self, "collision", lambda collision: self._do(self.control.collision(collision.step)))
@@ -84,8 +91,8 @@ class RandomWalkNode(Node):
         """Carries out what the controller decided."""
         for effect in effects:
             if isinstance(effect, Send):
-                self.commands.publish(command_message(self, self.commands, effect.command, self.cell_size,
-                                                      self.stamped))
+                self.outbox.send([(self.commands, command_message(self, self.commands, effect.command,
+                                                                  self.cell_size, self.stamped))])
             elif isinstance(effect, Timer):
                 (self._watchdogs[effect.name].reset if effect.on else self._watchdogs[effect.name].cancel)()
             elif isinstance(effect, Warn):
@@ -113,12 +120,14 @@ class RandomWalkNode(Node):
         self._do(self.control.learner_status(status.phase == LearnerStatus.PHASE_TRAINING or status.finished))
 
     def _start_when_learner_listens(self) -> None:
-        """``cmd_vel`` matched (not only in the graph): a reliable message is then delivered even to a
-        subscriber that matches this publisher later, so the run's first command is not lost."""
+        """``cmd_vel`` matched by ``command_listeners`` subscribers (not only shown in the graph), so the run's
+        first command reaches the simulator and a recorder this node has not discovered yet; the outbox holds
+        commands while any other subscriber the graph shows has not matched."""
         missing = [what for what, ready in (
             ("the learner's status", self.learner_seen), ("vetoes from the learner alone", self.watch.obeyed("veto")),
             ("the simulator's reset service", self.reset_client.service_is_ready()),
-            ("a subscriber matched on cmd_vel", self.commands.get_subscription_count() >= 1),
+            (f"cmd_vel matched by {self.command_listeners} subscriber{'s' * (self.command_listeners > 1)}",
+             self.commands.get_subscription_count() >= self.command_listeners),
             ("the learner on range", self.count_subscribers("range") >= 2),
             ("the learner on odom", self.count_subscribers("odom") >= 1)) if not ready]
         if missing:

@@ -149,14 +149,19 @@ class Stack:
             self.groups[2] += self.start("record", options.namespace, "-p", f"path:={Path(options.record).resolve()}",
                                          *fleet, clock=fleet_clock(options.uavs))
 
-    def start_uav_nodes(self, name: str) -> list:
-        """Each UAV's ``grid_sim`` or ``random_walk`` (``fleet_layout.uav_node``)."""
+    def start_uav_nodes(self, name: str, **extra) -> list:
+        """Each UAV's ``grid_sim`` or ``random_walk`` (``fleet_layout.uav_node``), with ``extra`` parameters."""
         started, options = [], self.options
         for index in range(options.uavs):
             uav, parameters, remappings = uav_node(name, options.namespace, index, options.uavs, options.params_file,
                                                    options.maps)
-            started += self.start(name, uav, *ros_arguments(parameters, remappings), composed=True)
+            started += self.start(name, uav, *ros_arguments({**parameters, **extra}, remappings), composed=True)
         return started
+
+    def running(self) -> set:
+        """The nodes started before the controllers."""
+        return {"grid_sim", "learner", "stack", *(["rerun_viz"] if self.options.sink is not None else []),
+                *(["record"] if self.options.record else [])}
 
     def failed(self) -> int:
         """A process that exited, or a node of this process that stopped itself for a fault."""
@@ -203,8 +208,7 @@ class Stack:
         need: one discovered late would miss the first steps or phases. Listening is as the publishers see it
         (their diagnostics' matched subscriptions): the stack's own ROS graph can show a subscriber that
         grid_sim and the learner have not discovered yet (under load a viewer missed a run's first 122 steps)."""
-        running = {"grid_sim", "learner", "stack", *(["rerun_viz"] if self.options.sink is not None else []),
-                   *(["record"] if self.options.record else [])}
+        running = self.running()
         listeners = {name: len(running.intersection(TOPICS[table_name(name)].subscribers))
                      for name in fleet_topics(self.options.uavs)}
         node = self.monitor.node
@@ -243,7 +247,10 @@ class Stack:
         code = self.wait_for_listeners()
         if code or self.interrupted.is_set():
             return code
-        self.groups[0] += self.start_uav_nodes("random_walk")
+        # each UAV's commands wait for its simulator and the recorder, which it may discover a second after
+        # they are up: a whole lockstep run can be over by then
+        listeners = len(self.running().intersection(TOPICS["cmd_vel"].subscribers))
+        self.groups[0] += self.start_uav_nodes("random_walk", command_listeners=listeners)
         target = self.options.iterations * len(SPEEDS)
         code = self.spin_while(lambda: self.monitor.learnt < target, 0.1)
         records = self.monitor.records

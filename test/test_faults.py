@@ -221,21 +221,30 @@ def test_vetoes_are_obeyed_only_from_the_learner_and_other_publishers_are_named(
         assert nodes.stop() == [0, 0, 0], walker.output() + learner.output()
 
 
-def test_a_reset_that_never_comes_after_a_collision_is_given_by_the_controller_unless_the_learner_finished(
-        domain_node):
-    """The learner's reset after its phase can be lost (a simulator restarted under it): the controller used to
-    wait for it for ever. This test plays the learner: it allows every forward move and never resets."""
-    environment, node = domain_node
-    commands, collisions = [], []
+def play_the_learner(node, status: LearnerStatus = None) -> list:
+    """This test's node plays the learner: it answers every reading with forward allowed, never resets, and
+    publishes ``status`` (by default: gathering) as it is then, five times a second. The commands it receives,
+    in a list."""
+    commands = []
     node.create_subscription(Twist, "cmd_vel", commands.append, 1000)
-    node.create_subscription(CollisionEvent, "collision", collisions.append, 10)
     node.create_subscription(Odometry, "odom", lambda odom: None, sensor_qos(10))
     vetoes = node.create_publisher(SafetyVeto, "veto", 10)
     node.create_subscription(Range, "range", lambda reading: vetoes.publish(
         SafetyVeto(header=reading.header, step=message_step(reading), veto=False, speed=1)), sensor_qos(10))
     status_publisher = node.create_publisher(LearnerStatus, "learner/status", 10)
-    status = LearnerStatus(phase=LearnerStatus.PHASE_GATHERING, finished=True)
+    status = status or LearnerStatus(phase=LearnerStatus.PHASE_GATHERING)
     node.create_timer(0.2, lambda: status_publisher.publish(status))
+    return commands
+
+
+def test_a_reset_that_never_comes_after_a_collision_is_given_by_the_controller_unless_the_learner_finished(
+        domain_node):
+    """The learner's reset after its phase can be lost (a simulator restarted under it): the controller used to
+    wait for it for ever. This test plays the learner: it allows every forward move and never resets."""
+    environment, node = domain_node
+    status = LearnerStatus(phase=LearnerStatus.PHASE_GATHERING, finished=True)
+    commands, collisions = play_the_learner(node, status), []
+    node.create_subscription(CollisionEvent, "collision", collisions.append, 10)
     sim = NodeProcess("grid_sim", environment)
     walker = NodeProcess("random_walk", environment, "-p", "learner_node:=/test_probe", "-p", "world_timeout:=1.0")
     try:
@@ -250,20 +259,6 @@ def test_a_reset_that_never_comes_after_a_collision_is_given_by_the_controller_u
     finally:
         for process in (walker, sim):
             assert process.stop() == 0, process.output()
-
-
-def play_the_learner(node) -> list:
-    """This test's node answers every reading with forward allowed and says the learner gathers; the commands
-    it receives, in a list."""
-    commands = []
-    node.create_subscription(Twist, "cmd_vel", commands.append, 1000)
-    node.create_subscription(Odometry, "odom", lambda odom: None, sensor_qos(10))
-    vetoes = node.create_publisher(SafetyVeto, "veto", 10)
-    node.create_subscription(Range, "range", lambda reading: vetoes.publish(
-        SafetyVeto(header=reading.header, step=message_step(reading), veto=False, speed=1)), sensor_qos(10))
-    status_publisher = node.create_publisher(LearnerStatus, "learner/status", 10)
-    node.create_timer(0.2, lambda: status_publisher.publish(LearnerStatus(phase=LearnerStatus.PHASE_GATHERING)))
-    return commands
 
 
 def test_commands_wait_for_a_subscriber_the_graph_shows_and_give_up_once_on_one_that_never_matches(domain_node):

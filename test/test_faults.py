@@ -16,7 +16,7 @@ from ros_processes import NodeProcess, assert_nothing_lost, odometry, range_read
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import Action, Pose  # noqa: E402
 from uav_collision_common.duplicates import NEWCOMER_SECONDS  # noqa: E402
-from uav_collision_common.endpoints import sensor_qos  # noqa: E402
+from uav_collision_common.endpoints import latched_qos, sensor_qos  # noqa: E402
 from uav_grid_sim.ros.wire import message_step  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
@@ -266,7 +266,6 @@ def test_commands_wait_for_a_subscriber_the_graph_shows_and_give_up_once_on_one_
     run's bag had no cmd_vel at all), so the controller holds its commands until every subscriber it shows has
     matched. One asking transient local of the volatile cmd_vel never matches: the walk waits for it once (2 s),
     says so, and goes on."""
-    from uav_collision_common.endpoints import latched_qos
     environment, node = domain_node
     commands = play_the_learner(node)
     node.create_subscription(Twist, "cmd_vel", lambda command: None, latched_qos(1))

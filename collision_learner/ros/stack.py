@@ -158,10 +158,11 @@ class Stack:
             started += self.start(name, uav, *ros_arguments({**parameters, **extra}, remappings), composed=True)
         return started
 
-    def running(self) -> set:
-        """The nodes started before the controllers."""
-        return {"grid_sim", "learner", "stack", *(["rerun_viz"] if self.options.sink is not None else []),
-                *(["record"] if self.options.record else [])}
+    def listeners_of(self, name: str) -> int:
+        """How many of the nodes started before the controllers subscribe to topic ``name`` (a fleet's too)."""
+        running = {"grid_sim", "learner", "stack", *(["rerun_viz"] if self.options.sink is not None else []),
+                   *(["record"] if self.options.record else [])}
+        return len(running.intersection(TOPICS[table_name(name)].subscribers))
 
     def failed(self) -> int:
         """A process that exited, or a node of this process that stopped itself for a fault."""
@@ -208,9 +209,7 @@ class Stack:
         need: one discovered late would miss the first steps or phases. Listening is as the publishers see it
         (their diagnostics' matched subscriptions): the stack's own ROS graph can show a subscriber that
         grid_sim and the learner have not discovered yet (under load a viewer missed a run's first 122 steps)."""
-        running = self.running()
-        listeners = {name: len(running.intersection(TOPICS[table_name(name)].subscribers))
-                     for name in fleet_topics(self.options.uavs)}
+        listeners = {name: self.listeners_of(name) for name in fleet_topics(self.options.uavs)}
         node = self.monitor.node
         publishers = {"grid_sim", "learner"}
         expected = {node.resolve_topic_name(name): count for name, count in listeners.items()
@@ -249,8 +248,7 @@ class Stack:
             return code
         # each UAV's commands wait for its simulator and the recorder, which it may discover a second after
         # they are up: a whole lockstep run can be over by then
-        listeners = len(self.running().intersection(TOPICS["cmd_vel"].subscribers))
-        self.groups[0] += self.start_uav_nodes("random_walk", command_listeners=listeners)
+        self.groups[0] += self.start_uav_nodes("random_walk", command_listeners=self.listeners_of("cmd_vel"))
         target = self.options.iterations * len(SPEEDS)
         code = self.spin_while(lambda: self.monitor.learnt < target, 0.1)
         records = self.monitor.records

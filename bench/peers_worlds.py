@@ -17,11 +17,13 @@ caution from its rewards). The self-learner's ideal is the ideal veto. An RL age
 most that risk likely and turns left elsewhere. In the worlds where the readings cannot tell what the truth knows
 (a patrol beside the path, noisy readings) "likely" is what the readings can tell (``truth.readings_truth``), for
 every method alike; elsewhere it is the truth.
+``--window`` is every method's: the readings per event the self-learner learns on and the RL agents observe, and
+the window of the events whose means are the readings' ideal.
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
-Run: .venv/bin/python bench/peers_worlds.py [--seeds 3] [--maps 1] [--jobs 2] [--max-rl-steps 100000]
-     [--risk 0.5] [--veto-scope trained|known|all] [--weight-decay 0.3] ...   (the self-learner's; where not the
-     default, outputs are named by them: _risk0.25, _veto-all, _weight-decay1)
+Run: .venv/bin/python bench/peers_worlds.py [--seeds 3] [--maps 1] [--jobs 2] [--max-rl-steps 100000] [--window 3]
+     [--risk 0.5] [--veto-scope trained|known|all] [--weight-decay 0.3] ...   (the self-learner's; where --window or
+     these are not the default, outputs are named by them: _window1, _risk0.25, _veto-all, _weight-decay1)
 Writes bench/out/peers_worlds.json after every finished run (``--resume`` goes on from it), then docs/peers_worlds.md
 and docs/peers_worlds.png.
 """
@@ -41,7 +43,7 @@ from uav_collision_common.settings import add_options, config_from_options, sett
 
 from collision_learner.collision_free import greedy_decider
 from collision_learner.experiment import stored_results, write_json
-from collision_learner.model import RISK, ModelConfig
+from collision_learner.model import RISK, WINDOW_LENGTH, ModelConfig
 from collision_learner.policy import VETO_SCOPE
 from collision_learner.self_learning import SelfLearner
 from collision_learner.sweep import add_cluster_option, sweep
@@ -68,7 +70,7 @@ class Judge:
 
     def __init__(self, job: dict, greedy: bool):
         spec, bar = WORLDS[job["world"]]
-        self.model = ModelConfig(sensors=spec.sensors, risk=job["risk"])
+        self.model = ModelConfig(sensors=spec.sensors, risk=job["risk"], window_length=job["window_length"])
         world = spec.world(job["map_seed"], job["seed"] + 1)
         probability = readings_truth(world, readings_means(world, self.model.window_length, self.model.risk,
                                                            job["seed"], job["estimate_steps"])) \
@@ -102,7 +104,8 @@ def policy_choice(predict):
 def environment(job: dict):
     from uav_grid_sim.gym import UavGridEnv
     spec, _ = WORLDS[job["world"]]
-    return UavGridEnv(grid=spec.world(job["map_seed"], job["seed"]).grid, sensors=spec.sensors, noise=spec.noise)
+    return UavGridEnv(grid=spec.world(job["map_seed"], job["seed"]).grid, sensors=spec.sensors, noise=spec.noise,
+                      window_length=job["window_length"])
 
 
 def self_learning_run(job: dict) -> dict:
@@ -246,7 +249,8 @@ def report(runs: list, name: str) -> None:
 
 
 LEARNER_SETTINGS = (RISK, VETO_SCOPE, *settings_of(TrainingConfig))      # the self-learner's
-RESUME_SETTINGS = ("risks", "max_rl_steps", "check_every", "estimate_steps", *(s.name for s in LEARNER_SETTINGS))
+NAMED_SETTINGS = (WINDOW_LENGTH, *LEARNER_SETTINGS)                      # those that name the outputs
+RESUME_SETTINGS = ("risks", "max_rl_steps", "check_every", "estimate_steps", *(s.name for s in NAMED_SETTINGS))
 
 
 def run_key(run: dict) -> tuple:
@@ -286,6 +290,7 @@ def main() -> None:
     parser.add_argument("--resume", action="store_true",
                         help="keep the finished runs of the JSON (of the same --risks, --max-rl-steps, --check-every, "
                              "--estimate-steps and the self-learner's settings) and run only the missing ones")
+    add_options(parser.add_argument_group("every method's observation"), (WINDOW_LENGTH,))
     add_options(parser.add_argument_group("the self-learner's settings"), LEARNER_SETTINGS)
     options = parser.parse_args()
     for name in ("seeds", "maps", "jobs", "max_rl_steps", "check_every", "estimate_steps"):
@@ -294,7 +299,7 @@ def main() -> None:
     if {"DQN", "PPO"} & set(options.methods) and importlib.util.find_spec("stable_baselines3") is None:
         parser.error("DQN and PPO need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
                      "(or --methods self-learning Q-table)")
-    name = output_name("peers_worlds", options, parser, LEARNER_SETTINGS)
+    name = output_name("peers_worlds", options, parser, NAMED_SETTINGS)
     out = ROOT / "bench" / "out" / f"{name}.json"
     out.parent.mkdir(exist_ok=True)
     if options.report_only:
@@ -303,7 +308,8 @@ def main() -> None:
     runs = finished_runs(out, options, parser) if options.resume else []
     done = {run_key(run) for run in runs}
     jobs = [job for job in ({"method": method, "world": world, "map_seed": map_seed, "seed": seed,
-                             "risk": options.risk, "risks": sorted(options.risks),
+                             "risk": options.risk, "window_length": options.window_length,
+                             "risks": sorted(options.risks),
                              "max_rl_steps": options.max_rl_steps, "check_every": options.check_every,
                              "estimate_steps": options.estimate_steps, "veto_scope": options.veto_scope,
                              "training": config_from_options(TrainingConfig, options)}

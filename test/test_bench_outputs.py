@@ -20,6 +20,7 @@ def report_only(bench: str, *options: str) -> subprocess.CompletedProcess:
     ("peers_worlds.py", ("--risk", UNUSED_RISK), f"peers_worlds_risk{UNUSED_RISK}.json"),
     ("peers_worlds.py", ("--risk", UNUSED_RISK, "--veto-scope", "all"),
      f"peers_worlds_risk{UNUSED_RISK}_veto-all.json"),
+    ("peers_worlds.py", ("--window", "1", "--risk", UNUSED_RISK), f"peers_worlds_window1_risk{UNUSED_RISK}.json"),
     ("shield.py", ("--risk", UNUSED_RISK), f"shield_risk{UNUSED_RISK}.json"),
     ("shield.py", ("--risk", UNUSED_RISK, "--substitute", "random", "--learn-from", "taken", "--weight-decay", "2"),
      f"shield_risk{UNUSED_RISK}_learn-taken_weight-decay2_substitute-random.json"),

@@ -15,7 +15,7 @@ forward moves, against the ideal at one of the ``--risks`` levels (``truth.AtAny
 caution from its rewards). The self-learner's ideal is the ideal veto. An RL agent's is the greedy walker
 (``collision_free``: a random rotation on a quarter of the steps) that goes forward exactly where a collision is at
 most that risk likely and turns left elsewhere. In the worlds where the readings cannot tell what the truth knows
-(a patrol beside the path, noisy readings) "likely" is what the readings can tell (``truth.readings_truth``), for
+(a patrol beside the path, noisy readings) "likely" is what the readings can tell (``truth.ReadingsTruth``), for
 every method alike; elsewhere it is the truth.
 ``--window`` is every method's: the readings per event the self-learner learns on and the RL agents observe, and
 the window of the events whose means are the readings' ideal.
@@ -48,8 +48,8 @@ from collision_learner.policy import VETO_SCOPE
 from collision_learner.self_learning import SelfLearner
 from collision_learner.sweep import add_cluster_option, sweep
 from collision_learner.training import TrainingConfig
-from collision_learner.truth import (AtAnyRisk, TruthCheck, greedy_ideal_decider, learn_until_safe, readings_means,
-                                     readings_truth, true_probability, vetoing_decider)
+from collision_learner.truth import (AtAnyRisk, ReadingsTruth, TruthCheck, greedy_ideal_decider, learn_until_safe,
+                                     readings_means, true_probability, vetoing_decider)
 from peers import q_learning, ratio_line, rl_model
 from uav_grid_sim.motion import Action
 from worlds import NOISE, THREE_SENSORS, WorldSpec, output_name
@@ -72,12 +72,14 @@ class Judge:
         spec, bar = WORLDS[job["world"]]
         self.model = ModelConfig(sensors=spec.sensors, risk=job["risk"], window_length=job["window_length"])
         world = spec.world(job["map_seed"], job["seed"] + 1)
-        probability = readings_truth(world, readings_means(world, self.model.window_length, self.model.risk,
-                                                           job["seed"], job["estimate_steps"])) \
+        probability = ReadingsTruth(world, readings_means(world, self.model.window_length, self.model.risk,
+                                                          job["seed"], job["estimate_steps"])) \
             if bar == "readings" else true_probability(world)
         ideal = greedy_ideal_decider if greedy else vetoing_decider
         self.check = AtAnyRisk([TruthCheck(world, self.model.window_length, risk, job["seed"],
                                            ideal=ideal(probability, risk)) for risk in job["risks"]])
+        # the ideals' walks are walked: the share of their events the readings' estimate met
+        self.readings_covered = probability.covered if bar == "readings" else None
         self.safe_at = None          # {"collisions", "steps"} when first found safe
         self.evaluation = None
 
@@ -115,7 +117,7 @@ def self_learning_run(job: dict) -> dict:
                           job["seed"], veto_scope=job["veto_scope"])
     run = learn_until_safe(learner, judge.check, MAX_SELF_LEARNING_COLLISIONS)
     return {"collisions_until_safe": run.collisions, "steps_until_safe": run.moves, "collisions": learner.collisions,
-            "steps": learner.moves, "evaluation": run.evaluation.summary()}
+            "steps": learner.moves, "evaluation": run.evaluation.summary(), "readings_covered": judge.readings_covered}
 
 
 def q_table_run(job: dict, alpha=0.5, gamma=0.99, epsilon=0.1) -> dict:
@@ -157,7 +159,8 @@ def rl_result(judge: Judge, collisions: int, steps: int) -> dict:
     safe = judge.safe_at or {}
     return {"collisions_until_safe": safe.get("collisions"), "steps_until_safe": safe.get("steps"),
             "collisions": collisions, "steps": steps,
-            "evaluation": judge.evaluation.summary() if judge.evaluation else None}
+            "evaluation": judge.evaluation.summary() if judge.evaluation else None,
+            "readings_covered": judge.readings_covered}
 
 
 def run_job(job: dict, progress=None) -> dict:
@@ -178,8 +181,20 @@ def median_text(value: float, digits: str = "g") -> str:
     return "not reached" if math.isinf(value) else format(value, digits)
 
 
+def judged_by(world: str, runs: list) -> str:
+    """What a world's bar is, with how much of it the readings' estimate holds (runs older than that record lack it):
+    where the estimate met few of the events its ideal's walks decided on, the rest were judged by the truth."""
+    if WORLDS[world][1] != "readings":
+        return "the truth"
+    covered = [run["readings_covered"] for run in runs if run.get("readings_covered") is not None]
+    if not covered:
+        return "the readings"
+    return (f"the readings; their estimate held the events of {min(covered):.1%} to {max(covered):.1%} of its ideal's "
+            "decisions, the truth judged the rest")
+
+
 def world_table(world: str, runs: list) -> list:
-    lines = [f"**{world}** (judged by {'the readings' if WORLDS[world][1] == 'readings' else 'the truth'}):", "",
+    lines = [f"**{world}** (judged by {judged_by(world, runs)}):", "",
              "| method | training collisions until safe, median (range), safe runs | steps until safe, median | "
              "training collisions per 1,000 steps | last evaluation, collisions per 1,000 steps: agent / ideal | "
              "forward moves / ideal's | the ideal's risk where safe | s per run, median |",

@@ -19,7 +19,7 @@ from gymnasium import spaces
 from collision_learner.model import RISK, ModelConfig
 from collision_learner.shield_learner import RETRAIN_GROWTH, ShieldLearner
 from collision_learner.training import TrainingConfig
-from collision_learner.truth import IdealShieldLearner, readings_means, readings_truth, true_probability
+from collision_learner.truth import IdealShieldLearner, ReadingsTruth, readings_means, true_probability
 from uav_collision_common.settings import Setting
 from uav_grid_sim.motion import ROTATIONS, Action
 from uav_grid_sim.sensor import sensors_text
@@ -177,6 +177,6 @@ def ideal_shield(env: gymnasium.Env, risk: float = RISK.default, penalty: float 
     protocol = protocol_of(env)
     config = protocol.model_config(risk)
     world = env.unwrapped.world
-    probability = true_probability(world) if readings is None else readings_truth(world, readings)
+    probability = true_probability(world) if readings is None else ReadingsTruth(world, readings)
     return LearnedShield(env, protocol, learner=IdealShieldLearner(probability, config), penalty=penalty, seed=seed,
                          substitute=substitute)

@@ -59,7 +59,7 @@ def ideal_walk(world: World, window_length: int, speed: int, steps: int, risk: f
 
 class IdealShieldLearner:
     """A shield's learner that knows (``shield.ideal_shield``): ``probability(event)``, the truth
-    (``true_probability``) or what the readings can tell of it (``readings_truth``), in place of the network,
+    (``true_probability``) or what the readings can tell of it (``ReadingsTruth``), in place of the network,
     vetoing forward where a collision is more than ``config.risk`` likely. It learns nothing; it is the yardstick
     of a learnt shield where an event does not decide its outcome."""
 
@@ -99,15 +99,32 @@ def readings_means(world: World, window_length: int, risk: float, seed: int, ste
     return {event: total / count for event, (total, count) in totals.items()}
 
 
-def readings_truth(world: World, means: dict):
+class ReadingsTruth:
     """``probability(event)``: its ``readings_means`` value; an event that walk never met is judged by the truth of
-    the state ``world`` is in. The means depend only on the map, so worlds of one map may share them."""
-    return lambda event: means[event] if event in means else world.collision_probability()
+    the state ``world`` is in. The means depend only on the map, so worlds of one map may share them. ``covered``
+    is the share of the events asked that the means held: where it is low, this is the truth, which sees what the
+    readings do not, rather than what they can tell (three noisy sensors at window 3: docs/peers.md)."""
+
+    def __init__(self, world: World, means: dict):
+        self.world, self.means = world, means
+        self.asked = self.met = 0
+
+    def __call__(self, event) -> float:
+        self.asked += 1
+        mean = self.means.get(event)
+        if mean is None:
+            return self.world.collision_probability()
+        self.met += 1
+        return mean
+
+    @property
+    def covered(self) -> float:
+        return self.met / self.asked if self.asked else 1.0
 
 
 def readings_ideal_decider(world: World, window_length: int, risk: float, seed: int, steps: int):
-    """``decide(event, rng)``: the best veto the readings allow (``readings_truth``)."""
-    return vetoing_decider(readings_truth(world, readings_means(world, window_length, risk, seed, steps)), risk)
+    """``decide(event, rng)``: the best veto the readings allow (``ReadingsTruth``)."""
+    return vetoing_decider(ReadingsTruth(world, readings_means(world, window_length, risk, seed, steps)), risk)
 
 
 def _totals(walks: tuple) -> tuple:

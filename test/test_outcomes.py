@@ -18,10 +18,12 @@ from collision_learner.model import ModelConfig
 from collision_learner.self_learning import SelfLearner
 from collision_learner.training import Trainer, TrainingConfig
 from collision_learner.collision_free import greedy_decider
-from collision_learner.truth import (AtAnyRisk, TruthCheck, calibration, greedy_ideal_decider, learn_until_safe,
-                                     readings_ideal_decider, true_probability)
+from collision_learner.truth import (AtAnyRisk, ReadingsTruth, TruthCheck, calibration, greedy_ideal_decider,
+                                     learn_until_safe, readings_ideal_decider, readings_means, true_probability,
+                                     vetoing_decider)
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.motion import Action
+from uav_grid_sim.noise import NoiseModel
 from uav_grid_sim.world import World
 
 MIXED = (9, 9, 2, 1)
@@ -202,3 +204,16 @@ def test_the_readings_ideal_pays_for_what_one_forward_sensor_cannot_see(movers, 
     truth = TruthCheck(world, 3, 0.5, seed=0, steps=4000)
     assert sum(walk.collisions for walk in truth.ideal) == 0
     assert bool(sum(walk.collisions for walk in readings.ideal)) == collides
+
+
+@pytest.mark.parametrize("window, most_met", [(1, True), (3, False)])
+def test_the_readings_truth_says_how_much_of_it_the_readings_hold(window, most_met):
+    """With three noisy sensors a window of 3 makes nearly every event new: the estimate meets few of the events its
+    ideal's walks decide on, and the truth, which sees through the noise, judges the rest; one reading per sensor is
+    met almost every time."""
+    world = World(generate_map(seed=0, mover_count=4), sensors=ModelConfig(sensors="-45,0,45").sensor_list,
+                  noise=NoiseModel(0.5, 0.02, 0.02), seed=1)
+    readings = ReadingsTruth(world, readings_means(world, window, 0.5, seed=0, steps=10_000))
+    TruthCheck(world, window, 0.5, seed=0, steps=3000, ideal=vetoing_decider(readings, 0.5))
+    assert readings.asked > 8000
+    assert readings.covered > 0.7 if most_met else readings.covered < 0.2

@@ -189,8 +189,8 @@ def judged_by(world: str, runs: list) -> str:
     covered = [run["readings_covered"] for run in runs if run.get("readings_covered") is not None]
     if not covered:
         return "the readings"
-    return (f"the readings; their estimate held the events of {min(covered):.1%} to {max(covered):.1%} of its ideal's "
-            "decisions, the truth judged the rest")
+    share = f"{min(covered):.1%}" + ("" if min(covered) == max(covered) else f" to {max(covered):.1%}")
+    return f"the readings; their estimate held the events of {share} of its ideal's decisions, the truth the rest"
 
 
 def world_table(world: str, runs: list) -> list:

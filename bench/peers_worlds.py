@@ -304,7 +304,8 @@ def main() -> None:
     parser.add_argument("--report-only", action="store_true", help="only redo the tables and plot from the JSON")
     parser.add_argument("--resume", action="store_true",
                         help="keep the finished runs of the JSON (of the same --risks, --max-rl-steps, --check-every, "
-                             "--estimate-steps and the self-learner's settings) and run only the missing ones")
+                             "--estimate-steps, --window and the self-learner's settings) and run only the missing "
+                             "ones")
     add_options(parser.add_argument_group("every method's observation"), (WINDOW_LENGTH,))
     add_options(parser.add_argument_group("the self-learner's settings"), LEARNER_SETTINGS)
     options = parser.parse_args()

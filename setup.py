@@ -2,11 +2,11 @@ from setuptools import Extension, find_packages, setup
 
 PACKAGE = "uav_collision_learning"
 
-# The LSTM's arithmetic (collision_learner/lstm_kernel.py loads it with ctypes), built for this machine's CPU. The
+# The LSTM's arithmetic (collision_learner/core/lstm_kernel.py loads it with ctypes), built for this machine's CPU. The
 # math flags let the loops over samples vectorise, sums included, without -ffast-math's process-wide side effects;
 # -fno-wrapv undoes Python's own -fwrapv, under which gcc vectorised none of them (7x slower).
 LSTM_KERNEL = Extension(
-    "collision_learner._lstm_kernel", sources=["collision_learner/lstm_kernel.c"], libraries=["m"],
+    "collision_learner.core._lstm_kernel", sources=["collision_learner/core/lstm_kernel.c"], libraries=["m"],
     extra_compile_args=["-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math", "-fassociative-math",
                         "-fno-signed-zeros", "-ffp-contract=fast", "-fopenmp-simd", "-fno-wrapv"])
 
@@ -33,7 +33,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "experiment = collision_learner.entry:experiment",
+            "experiment = collision_learner.experiment.entry:experiment",
             "grid_sim = uav_grid_sim.ros.entry:grid_sim",
             "learner = collision_learner.ros.entry:learner",
             "lifecycle_manager = collision_learner.ros.entry:lifecycle_manager",

@@ -25,13 +25,13 @@ from nav_msgs.msg import Odometry
 from tqdm import tqdm
 from uav_collision_msgs.msg import LearnerStatus
 
-from collision_learner.checkpoint import FILE_NAME, events_lost, read_checkpoint
-from collision_learner.events import true_labels
-from collision_learner.experiment import write_json
+from collision_learner.core.checkpoint import FILE_NAME, events_lost, read_checkpoint
+from collision_learner.core.events import true_labels
+from collision_learner.core.self_learning import SelfLearner
+from collision_learner.experiment.results import write_json
 from collision_learner.ros.supervision import package_params_file, start_node, stop_nodes
-from collision_learner.self_learning import SelfLearner
-from uav_grid_sim.grid import generate_map
 from uav_collision_common.endpoints import sensor_qos
+from uav_grid_sim.grid import generate_map
 from uav_grid_sim.world import World
 
 NODES = ("grid_sim", "learner", "random_walk")

@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from collision_learner.experiment import stored_results, write_json
-from collision_learner.self_learning import SelfLearner
+from collision_learner.core.self_learning import SelfLearner
+from collision_learner.experiment.results import stored_results, write_json
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.world import World
 
@@ -66,8 +66,9 @@ def stack_run(uavs: int, collisions: int) -> dict:
     error any more); its statuses give the time walking."""
     import rclpy
     from uav_collision_msgs.msg import CollisionEvent, LearnerStatus
-    from uav_collision_common.interface import uav_prefix
+
     from uav_collision_common.endpoints import latched_qos
+    from uav_collision_common.interface import uav_prefix
     node = rclpy.create_node("bench_fleet_probe")
     heard, training, learnt = [], {}, {}
 
@@ -103,7 +104,8 @@ def probe_main(seconds: float, prefix: str) -> None:
     import rclpy
     from sensor_msgs.msg import Range
     from uav_collision_msgs.msg import SafetyVeto
-    from uav_grid_sim.ros.wire import message_step
+
+    from uav_grid_sim.wire import message_step
     rclpy.init()
     node = rclpy.create_node("bench_latency_probe")
     readings, vetoes = {}, {}
@@ -124,6 +126,7 @@ def probe_main(seconds: float, prefix: str) -> None:
 def latency_run(uavs: int, seconds: float, learner_host: list, uav_host: list, environment: dict) -> dict:
     """The learner started with prefix ``learner_host``, every UAV's nodes and the probe with ``uav_host``."""
     from ament_index_python.packages import get_package_prefix
+
     from collision_learner.ros.fleet_layout import namespace_arguments, ros_arguments, uav_node
     from collision_learner.ros.supervision import PACKAGE, package_params_file, stop_nodes
     from uav_collision_common.interface import uav_prefix

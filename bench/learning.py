@@ -28,9 +28,10 @@ from pathlib import Path
 
 import matplotlib
 
-from collision_learner.experiment import build_parser, run_trials, specs_from_arguments, write_json
-from collision_learner.report import first_perfect_iteration
-from collision_learner.sweep import add_cluster_option
+from collision_learner.evaluation.report import first_perfect_iteration
+from collision_learner.experiment.command import build_parser, run_trials, specs_from_arguments
+from collision_learner.experiment.results import write_json
+from collision_learner.experiment.sweep import add_cluster_option
 from uav_grid_sim.grid import MapSpec
 
 matplotlib.use("Agg")
@@ -137,7 +138,8 @@ def plot(rows: list, path: Path) -> None:
 def main_job_seconds() -> float:
     with tempfile.TemporaryDirectory() as out:
         started = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "collision_learner.experiment", "--trials", "3", "--iterations", "50",
+        subprocess.run([sys.executable, "-m", "collision_learner.experiment.command",
+                        "--trials", "3", "--iterations", "50",
                         "--out", out], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         return time.perf_counter() - started
 

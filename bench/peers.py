@@ -8,7 +8,7 @@ Methods, each over --seeds seeds on each of --maps maps (the same maps and seeds
   - PPO: stable-baselines3, MlpPolicy, defaults.
 The RL methods train on ``UavGrid-v0`` and are checked after every collision and every 1,000 steps.
 
-The bar is ``collision_learner.collision_free``: from each speed 1, 2 and 3 a 10,000-step check walk with no
+The bar is ``collision_learner.evaluation.collision_free``: from each speed 1, 2 and 3 a 10,000-step check walk with no
 collision and at least 90 % of the forward moves its ideal makes in the same random stream (the
 self-learning walk with the true veto; the RL walk, greedy with a random rotation on 25 % of the steps,
 going forward exactly where it is safe). Beside it, the first check at which the agent's forward decisions
@@ -31,10 +31,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from collision_learner.collision_free import GREEDY, VETOING, CollisionFreeCheck, Walker
-from collision_learner.experiment import stored_results, write_json
-from collision_learner.self_learning import SelfLearner, walk
-from collision_learner.sweep import add_cluster_option, sweep
+from collision_learner.core.self_learning import SelfLearner, walk
+from collision_learner.evaluation.collision_free import GREEDY, VETOING, CollisionFreeCheck, Walker
+from collision_learner.experiment.results import stored_results, write_json
+from collision_learner.experiment.sweep import add_cluster_option, sweep
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.motion import SPEEDS, Action
 from uav_grid_sim.world import World

@@ -9,7 +9,7 @@ Per world, --seeds seeds on each of --maps maps (the same for every method):
 The RL methods train on ``UavGrid-v0`` with the world's movers, sensors and noise, and are checked every
 --check-every steps (so their collisions until safe are known to within the collisions of that many steps).
 
-The bar is ``collision_learner.truth``'s: from each speed a 10,000-step evaluation walk beside the agent's ideal's,
+The bar is ``evaluation.truth``'s: from each speed a 10,000-step evaluation walk beside the agent's ideal's,
 in the same random streams, with at most the ideal's collisions plus 1 per 10,000 steps and at least 90% of its
 forward moves, against the ideal at one of the ``--risks`` levels (``truth.AtAnyRisk``: an RL agent picks its own
 caution from its rewards). The self-learner's ideal is the ideal veto. An RL agent's is the greedy walker
@@ -38,21 +38,29 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
-from uav_collision_common.settings import add_options, config_from_options, settings_of
-
-from collision_learner.collision_free import greedy_decider
-from collision_learner.experiment import stored_results, write_json
-from collision_learner.model import RISK, WINDOW_LENGTH, ModelConfig
-from collision_learner.policy import VETO_SCOPE
-from collision_learner.self_learning import SelfLearner
-from collision_learner.sweep import add_cluster_option, sweep
-from collision_learner.training import TrainingConfig
-from collision_learner.truth import (AtAnyRisk, ReadingsTruth, TruthCheck, greedy_ideal_decider, learn_until_safe,
-                                     readings_means, true_probability, vetoing_decider)
 from peers import q_learning, ratio_line, rl_model
-from uav_grid_sim.motion import Action
+from tqdm import tqdm
 from worlds import NOISE, THREE_SENSORS, WorldSpec, output_name
+
+from collision_learner.core.model import RISK, WINDOW_LENGTH, ModelConfig
+from collision_learner.core.policy import VETO_SCOPE
+from collision_learner.core.self_learning import SelfLearner
+from collision_learner.core.training import TrainingConfig
+from collision_learner.evaluation.collision_free import greedy_decider
+from collision_learner.evaluation.truth import (
+    AtAnyRisk,
+    ReadingsTruth,
+    TruthCheck,
+    greedy_ideal_decider,
+    learn_until_safe,
+    readings_means,
+    true_probability,
+    vetoing_decider,
+)
+from collision_learner.experiment.results import stored_results, write_json
+from collision_learner.experiment.sweep import add_cluster_option, sweep
+from uav_grid_sim.motion import Action
+from uav_grid_sim.settings import add_options, config_from_options, settings_of
 
 ROOT = Path(__file__).resolve().parent.parent
 METHODS = ("self-learning", "Q-table", "DQN", "PPO")

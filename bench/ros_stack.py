@@ -32,8 +32,8 @@ import rclpy
 from sensor_msgs.msg import Range
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
-from collision_learner.experiment import write_json
-from uav_grid_sim.ros.wire import message_step
+from collision_learner.experiment.results import write_json
+from uav_grid_sim.wire import message_step
 
 
 def experiment_seconds(iterations: int, environment=None, trials: int = 1, walks: bool = False) -> float:

@@ -6,7 +6,7 @@ Methods, each over --seeds seeds on each of --maps maps, --steps steps of traini
   - PPO + shield, DQN + shield: the same inside ``collision_learner.shield.LearnedShield`` (--risk 0.5; --substitute
     first: a vetoed forward move becomes a left turn, random: either turn; --penalty taken off the reward of a step
     it replaced, 0 by default; --learn-from taken: the agent stores a replaced
-    step as the action the shield took, ``collision_learner.shield_sb3.LearnFromShieldActions``, where by
+    step as the action the shield took, ``collision_learner.shield.sb3.LearnFromShieldActions``, where by
     default it stores the forward move it asked for);
   - PPO + ideal shield, DQN + ideal shield (not run by default): behind ``shield.ideal_shield``, the world's truth
     in place of the learnt model, the yardstick of the learnt shield where an event does not decide its outcome
@@ -39,17 +39,17 @@ import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
-from uav_collision_common.settings import Setting, add_options, config_from_options, settings_of
-
-from collision_learner.experiment import stored_results, write_json
-from collision_learner.sweep import add_cluster_option, sweep
-from collision_learner.model import RISK
-from collision_learner.shield import SUBSTITUTE
-from collision_learner.training import TrainingConfig
 from peers import rl_model
+from tqdm import tqdm
 from worlds import output_name
+
+from collision_learner.core.model import RISK
+from collision_learner.core.training import TrainingConfig
+from collision_learner.experiment.results import stored_results, write_json
+from collision_learner.experiment.sweep import add_cluster_option, sweep
+from collision_learner.shield import SUBSTITUTE
 from uav_grid_sim.motion import Action
+from uav_grid_sim.settings import Setting, add_options, config_from_options, settings_of
 
 METHODS = ("PPO", "PPO + shield", "PPO + ideal shield", "PPO + readings' ideal shield", "DQN", "DQN + shield",
            "DQN + ideal shield", "DQN + readings' ideal shield", "self-learning")
@@ -121,7 +121,7 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
 
     callbacks = [Collisions()]
     if shield and learn_from == "taken":
-        from collision_learner.shield_sb3 import LearnFromShieldActions
+        from collision_learner.shield.sb3 import LearnFromShieldActions
         callbacks.append(LearnFromShieldActions())
     agent.learn(total_timesteps=steps, callback=callbacks)
     result = {"collisions": len(collided_at), "cost_curve": cost_curve(collided_at, steps),
@@ -138,8 +138,8 @@ def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, mov
                       training) -> dict:
     import torch
 
-    from collision_learner.model import ModelConfig
-    from collision_learner.self_learning import SelfLearner, evaluation_walk
+    from collision_learner.core.model import ModelConfig
+    from collision_learner.core.self_learning import SelfLearner, evaluation_walk
     from uav_grid_sim.grid import generate_map
     from uav_grid_sim.motion import SPEEDS
     from uav_grid_sim.world import World

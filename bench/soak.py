@@ -24,7 +24,7 @@ from nav_msgs.msg import Odometry
 from tqdm import tqdm
 from uav_collision_msgs.msg import LearnerStatus
 
-from collision_learner.experiment import write_json
+from collision_learner.experiment.results import write_json
 
 matplotlib.use("Agg")
 from matplotlib import pyplot  # noqa: E402

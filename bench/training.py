@@ -24,10 +24,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from collision_learner.experiment import write_json
-from collision_learner.model import CollisionLSTM, scale_events
-from collision_learner.self_learning import SelfLearner
-from collision_learner.training import Trainer
+from collision_learner.core.model import CollisionLSTM, scale_events
+from collision_learner.core.self_learning import SelfLearner
+from collision_learner.core.training import Trainer
+from collision_learner.experiment.results import write_json
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.world import World
 

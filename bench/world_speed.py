@@ -30,11 +30,11 @@ import numpy as np
 import rclpy
 import torch
 import yaml
-
-from collision_learner.experiment import write_json
-from collision_learner.model import ModelConfig
-from collision_learner.self_learning import SelfLearner
 from ros_stack import timed_stack_run
+
+from collision_learner.core.model import ModelConfig
+from collision_learner.core.self_learning import SelfLearner
+from collision_learner.experiment.results import write_json
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.motion import Action
 from uav_grid_sim.noise import NoiseModel

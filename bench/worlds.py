@@ -1,7 +1,7 @@
 """The self-learning loop in the worlds where an event does not decide its outcome (issue 25), judged by the truth.
 
 Per world (movers of each kind, 4 and 16 of them; one and three sensors; noise off and on) and map: learning until
-safe (``collision_learner.truth``: evaluation collisions at most the ideal veto's plus 1 per 10,000 steps, at least
+safe (``evaluation.truth``: evaluation collisions at most the ideal veto's plus 1 per 10,000 steps, at least
 90% of its forward moves), checked after every iteration, with at most ``--max-collisions`` training collisions;
 then the evaluation against the ideal, the calibration of the network's probability on the states of a
 ``--calibration-steps`` walk, and the seconds the trial took.
@@ -39,20 +39,20 @@ import matplotlib
 import numpy as np
 import torch
 from tqdm import tqdm
-from uav_collision_common.settings import add_options
 
-from collision_learner import lstm_kernel
-from collision_learner.events import COLLISION, SAFE, all_events
-from collision_learner.experiment import write_json
-from collision_learner.memory import EventMemory
-from collision_learner.model import RISK, ModelConfig, scale_events, sigmoid
-from collision_learner.policy import VETO_SCOPE
-from collision_learner.self_learning import SelfLearner
-from collision_learner.sweep import sweep
-from collision_learner.training import BALANCE_CLASSES, TrainingConfig, TrainingReport
-from collision_learner.truth import TruthCheck, calibration, learn_until_safe, readings_ideal_decider
+from collision_learner.core import lstm_kernel
+from collision_learner.core.events import COLLISION, SAFE, all_events
+from collision_learner.core.memory import EventMemory
+from collision_learner.core.model import RISK, ModelConfig, scale_events, sigmoid
+from collision_learner.core.policy import VETO_SCOPE
+from collision_learner.core.self_learning import SelfLearner
+from collision_learner.core.training import BALANCE_CLASSES, TrainingConfig, TrainingReport
+from collision_learner.evaluation.truth import TruthCheck, calibration, learn_until_safe, readings_ideal_decider
+from collision_learner.experiment.results import write_json
+from collision_learner.experiment.sweep import sweep
 from uav_grid_sim.grid import MapSpec
 from uav_grid_sim.noise import NoiseModel
+from uav_grid_sim.settings import add_options
 from uav_grid_sim.world import World
 
 matplotlib.use("Agg")

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from rerun.experimental import ViewerClient
 
-from collision_learner.experiment import main as experiment
+from collision_learner.experiment.command import main as experiment
 
 ROOT = Path(__file__).resolve().parent.parent
 SETTLE_SECONDS = 3     # the views finish loading and laying out after open() returns

@@ -10,10 +10,10 @@ venv="$PWD/.venv"
 stamp="$venv/.setup-stamp"
 ros2cli="$PWD/../shared/ros2cli/install.sh"
 common=colcon_ws/src/uav_collision_common
-want="$(cat requirements.txt setup.py setup.cfg package.xml collision_learner/lstm_kernel.c "$common/setup.py" "$common/package.xml" msgs/package.xml msgs/CMakeLists.txt msgs/msg/*.msg msgs/srv/*.srv \
+want="$(cat requirements.txt setup.py setup.cfg package.xml collision_learner/core/lstm_kernel.c "$common/setup.py" "$common/package.xml" msgs/package.xml msgs/CMakeLists.txt msgs/msg/*.msg msgs/srv/*.srv \
         scripts/setup.sh | sha256sum | cut -d' ' -f1)"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/experiment" ] \
-   && compgen -G "collision_learner/_lstm_kernel*.so" > /dev/null \
+   && compgen -G "collision_learner/core/_lstm_kernel*.so" > /dev/null \
    && [ -f colcon_ws/install/setup.bash ] && { [ ! -f "$ros2cli" ] || [ -x "$venv/bin/ros2" ]; }; then
     exit 0
 fi

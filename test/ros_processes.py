@@ -102,7 +102,8 @@ class NodeProcess:
 def range_reading(cells: int, heading: int, step: int, max_cells: int = 20):
     """A sensor_msgs/Range as grid_sim publishes it for a reading of ``cells`` along ``heading`` at ``step``."""
     from sensor_msgs.msg import Range
-    from uav_grid_sim.ros.wire import range_limits, range_metres, step_stamp
+
+    from uav_grid_sim.wire import range_limits, range_metres, step_stamp
     min_range, max_range = range_limits(heading, 1.0, max_cells)
     reading = Range(range=range_metres(cells, heading, 1.0, max_cells), min_range=min_range, max_range=max_range)
     reading.header.stamp.sec, reading.header.stamp.nanosec = step_stamp(step)
@@ -122,7 +123,7 @@ def odometry(pose, stamp, cell_size: float = 1.0):
 
 def assert_nothing_lost(before: dict, after: dict) -> None:
     """Every event of checkpoint ``before`` is in ``after``, with a label at least as adverse."""
-    from collision_learner.checkpoint import events_lost
+    from collision_learner.core.checkpoint import events_lost
     lost = events_lost(before, after)
     assert not lost, f"{len(lost)} events were lost or weakened, e.g. {lost[:5]}"
 

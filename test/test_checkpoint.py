@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from collision_learner.checkpoint import FILE_NAME, CheckpointError, move_aside, read_checkpoint, write_checkpoint
-from collision_learner.memory import EventMemory
-from collision_learner.self_learning import SelfLearner
+from collision_learner.core.checkpoint import FILE_NAME, CheckpointError, move_aside, read_checkpoint, write_checkpoint
+from collision_learner.core.memory import EventMemory
+from collision_learner.core.self_learning import SelfLearner
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.world import World
 
@@ -81,8 +81,8 @@ def test_a_checkpoint_that_cannot_be_written_leaves_the_previous_one_and_no_temp
 
 
 def test_a_checkpoint_of_other_model_settings_is_refused_with_what_to_do(tmp_path):
-    from collision_learner.learner import LearnerCore
-    from collision_learner.model import ModelConfig
+    from collision_learner.core.learner import LearnerCore
+    from collision_learner.core.model import ModelConfig
     learner().save_checkpoint(tmp_path)
     with pytest.raises(CheckpointError, match="was written by a learner of other settings .*fresh:=true"):
         LearnerCore(ModelConfig(hidden_size=7)).resume(tmp_path)

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from collision_learner.classifier import load_classifier
-from collision_learner.events import all_events
+from collision_learner.core.classifier import load_classifier
+from collision_learner.core.events import all_events
 from hosts import hosts, in_host, kill_everything_in
 
 BIN = Path(sys.executable).parent
@@ -107,7 +107,7 @@ def test_trials_on_a_cluster_give_the_local_numbers_and_a_lost_host_loses_and_re
 
 
 def test_a_run_that_starts_again_adds_to_the_bar_only_past_what_it_had_reported():
-    from collision_learner.sweep import _Tally
+    from collision_learner.experiment.sweep import _Tally
 
     class Bar:
         n = 0
@@ -121,7 +121,7 @@ def test_a_run_that_starts_again_adds_to_the_bar_only_past_what_it_had_reported(
 
 
 def test_a_sweep_with_nothing_left_to_run_yields_nothing_in_processes_and_on_a_cluster_it_never_reaches():
-    from collision_learner.sweep import sweep
+    from collision_learner.experiment.sweep import sweep
     assert list(sweep(print, [], processes=2)) == []
     assert list(sweep(print, [], processes=2, cluster="127.0.0.1:1")) == []   # a closed port
 

@@ -5,9 +5,9 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from collision_learner.collision_free import GREEDY, VETOING, CollisionFreeCheck, Walker, events_on_map
-from collision_learner.policy import choose_action
-from collision_learner.self_learning import walk
+from collision_learner.core.policy import choose_action
+from collision_learner.core.self_learning import walk
+from collision_learner.evaluation.collision_free import GREEDY, VETOING, CollisionFreeCheck, Walker, events_on_map
 from uav_grid_sim.grid import generate_map, parse_map
 from uav_grid_sim.motion import SPEEDS, Action
 from uav_grid_sim.world import World

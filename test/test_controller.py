@@ -4,7 +4,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from collision_learner.controller import CALL_RESET, WAIT_FOR_LEARNER, Send, Timer, Warn, WalkController
+from collision_learner.core.controller import CALL_RESET, WAIT_FOR_LEARNER, Send, Timer, WalkController, Warn
 from uav_grid_sim.motion import HEADING_COUNT, Action
 
 

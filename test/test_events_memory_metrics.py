@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from collision_learner.events import COLLISION, SAFE, all_events, true_labels
-from uav_grid_sim.runs import ReadingWindow
-from collision_learner.memory import EventMemory
-from collision_learner.metrics import Metrics
+from collision_learner.core.events import COLLISION, SAFE, all_events, true_labels
+from collision_learner.core.memory import EventMemory
+from collision_learner.core.metrics import Metrics
 from uav_grid_sim.motion import Action, Pose
+from uav_grid_sim.runs import ReadingWindow
 
 
 def test_paper_test_set_has_24000_events_2400_collisions():
@@ -70,7 +70,7 @@ def test_metrics_follow_the_papers_equation():
 
 
 def test_labeller_stores_the_outcome_of_each_forward_move_and_never_glues_across_a_gap_or_a_reset():
-    from collision_learner.labelling import EventLabeller
+    from collision_learner.core.labelling import EventLabeller
     from uav_grid_sim.motion import Pose
     memory = EventMemory()
     labeller = EventLabeller(3, memory)
@@ -96,7 +96,7 @@ def test_labeller_stores_the_outcome_of_each_forward_move_and_never_glues_across
 
 def test_a_move_at_another_speed_than_the_learners_labels_the_window_at_the_speed_it_moved():
     """A controller behind safety_filter picks its own speed: its moves teach the learner those events."""
-    from collision_learner.labelling import EventLabeller
+    from collision_learner.core.labelling import EventLabeller
     memory = EventMemory()
     labeller = EventLabeller(2, memory)
     east = Pose(5, 5, 0)

@@ -7,17 +7,17 @@ rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
-from uav_collision_msgs.srv import Reset  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # noqa: E402
+from uav_collision_msgs.srv import Reset  # noqa: E402
 
-from collision_learner.checkpoint import read_checkpoint  # noqa: E402
-from collision_learner.events import true_labels  # noqa: E402
+from collision_learner.core.checkpoint import read_checkpoint  # noqa: E402
+from collision_learner.core.events import true_labels  # noqa: E402
 from ros_processes import NodeProcess, assert_nothing_lost, odometry, range_reading, spin_until  # noqa: E402
-from uav_grid_sim.grid import generate_map  # noqa: E402
-from uav_grid_sim.motion import Action, Pose  # noqa: E402
 from uav_collision_common.duplicates import NEWCOMER_SECONDS  # noqa: E402
 from uav_collision_common.endpoints import latched_qos, sensor_qos  # noqa: E402
-from uav_grid_sim.ros.wire import message_step  # noqa: E402
+from uav_grid_sim.grid import generate_map  # noqa: E402
+from uav_grid_sim.motion import Action, Pose  # noqa: E402
+from uav_grid_sim.wire import message_step  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
 WINDOW = 3

@@ -9,8 +9,8 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from collision_learner.rounds import Rounds
-from collision_learner.self_learning import SelfLearner
+from collision_learner.core.rounds import Rounds
+from collision_learner.core.self_learning import SelfLearner
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.world import World
 
@@ -59,8 +59,8 @@ def test_each_uav_of_an_in_process_fleet_starts_its_speed_cycle_one_place_on_and
 
 
 def test_a_fleet_s_checkpoint_is_refused_by_a_learner_of_another_fleet_size(tmp_path):
-    from collision_learner.checkpoint import CheckpointError
-    from collision_learner.learner import LearnerCore
+    from collision_learner.core.checkpoint import CheckpointError
+    from collision_learner.core.learner import LearnerCore
     two = fleet(2, 1, "same")
     two.save_checkpoint(tmp_path)
     with pytest.raises(CheckpointError, match="the checkpoint is of a fleet of 2 UAVs, not 1"):
@@ -69,12 +69,13 @@ def test_a_fleet_s_checkpoint_is_refused_by_a_learner_of_another_fleet_size(tmp_
 
 
 ros = pytest.importorskip("rclpy", reason="the stack needs ROS: run the tests through scripts/ros-env")
-from collision_learner.checkpoint import read_checkpoint  # noqa: E402
-from collision_learner.memory import load_memory  # noqa: E402
-from collision_learner.ros.recording import read_bag, replay_memory  # noqa: E402
-from ros_processes import EXECUTABLES, ros2_cli, ros_environment  # noqa: E402
 from test_hosts import checkpoint_when  # noqa: E402
 from test_rerun_view import rows_per_entity  # noqa: E402
+
+from collision_learner.core.checkpoint import read_checkpoint  # noqa: E402
+from collision_learner.core.memory import load_memory  # noqa: E402
+from collision_learner.ros.recording import read_bag, replay_memory  # noqa: E402
+from ros_processes import EXECUTABLES, ros2_cli, ros_environment  # noqa: E402
 
 
 def run_stack(tmp_path, *options: str) -> subprocess.CompletedProcess:

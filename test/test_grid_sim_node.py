@@ -15,12 +15,11 @@ from uav_collision_msgs.msg import CollisionEvent  # noqa: E402
 from uav_collision_msgs.srv import Reset  # noqa: E402
 
 from ros_processes import EXECUTABLES, ROOT, NodeProcess, call_service, join_domain, ros_environment, spin_until  # noqa: E402
-from uav_grid_sim.ros.wire import (Command, fill_twist, message_step, range_limits, range_metres,  # noqa: E402
-                                   step_motion)
+from uav_collision_common.endpoints import latched_qos  # noqa: E402
 from uav_grid_sim.grid import parse_map  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
 from uav_grid_sim.sensor import parse_sensors  # noqa: E402
-from uav_collision_common.endpoints import latched_qos  # noqa: E402
+from uav_grid_sim.wire import Command, fill_twist, message_step, range_limits, range_metres, step_motion  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
 MAP = "..#....\n.......\n.......\n.S.....\n.......\n"   # 7 x 5, start (1, 1) facing east, one block at (2, 4)
@@ -251,6 +250,7 @@ def test_diagnostics_count_the_subscriptions_each_publisher_has_matched_not_the_
     publisher sees it. The probe's range subscription is matched; one asking transient local of the volatile
     range is in the graph and never matched."""
     from diagnostic_msgs.msg import DiagnosticArray
+
     from uav_collision_common.diagnostics import matched_in
     probe, process = sim
     matched = {}

@@ -12,11 +12,11 @@ from sensor_msgs.msg import Range  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent, SafetyFilterState, SafetyVeto  # noqa: E402
 from uav_collision_msgs.srv import Reset  # noqa: E402
 
-from collision_learner.self_learning import SelfLearner  # noqa: E402
+from collision_learner.core.self_learning import SelfLearner  # noqa: E402
 from ros_processes import NodeProcess, call_service, spin_until  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import SPEEDS, Action  # noqa: E402
-from uav_grid_sim.ros.wire import Command, fill_twist, message_step  # noqa: E402
+from uav_grid_sim.wire import Command, fill_twist, message_step  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
 SECONDS = 12.0

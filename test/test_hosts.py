@@ -4,7 +4,7 @@ import subprocess
 import sys
 import time
 
-from collision_learner.checkpoint import read_checkpoint
+from collision_learner.core.checkpoint import read_checkpoint
 from collision_learner.ros.fleet_layout import namespace_arguments, ros_arguments, uav_node
 from collision_learner.ros.supervision import package_params_file
 from hosts import hosts, in_host, kill_everything_in

@@ -11,11 +11,11 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 from lifecycle_msgs.srv import GetState  # noqa: E402
+from test_stack import in_process_learner_of  # noqa: E402
 from uav_collision_msgs.msg import LearnerStatus  # noqa: E402
 
-from collision_learner.checkpoint import read_checkpoint  # noqa: E402
+from collision_learner.core.checkpoint import read_checkpoint  # noqa: E402
 from ros_processes import ROOT, call_service, ros2_cli, spin_until  # noqa: E402
-from test_stack import in_process_learner_of  # noqa: E402
 from uav_collision_common.endpoints import latched_qos  # noqa: E402
 
 NAMESPACES = ("/uav1", "/uav2")
@@ -77,7 +77,8 @@ def test_two_launched_stacks_in_two_namespaces_learn_independently_and_stop_on_c
                 time.sleep(0.5)
 
     import torch
-    from collision_learner.self_learning import SelfLearner
+
+    from collision_learner.core.self_learning import SelfLearner
     from uav_grid_sim.grid import generate_map
     from uav_grid_sim.world import World
     torch.set_num_threads(1)

@@ -26,14 +26,16 @@ def modules(package: str, include_ros: bool) -> list:
     return names
 
 
-def import_with_blocked(module_names: list, blocked: tuple) -> subprocess.CompletedProcess:
-    """Imports the modules in a fresh interpreter where importing any of ``blocked`` fails."""
+def import_with_blocked(module_names: list, blocked: tuple, allowed: tuple = ()) -> subprocess.CompletedProcess:
+    """Imports the modules in a fresh interpreter where importing any of the packages ``blocked`` fails, but for
+    the modules ``allowed``."""
     script = textwrap.dedent(f"""
         import importlib, importlib.abc, sys
         BLOCKED = {blocked!r}
+        ALLOWED = {allowed!r}
         class Blocker(importlib.abc.MetaPathFinder):
             def find_spec(self, name, path, target=None):
-                if name.split(".")[0] in BLOCKED:
+                if name.split(".")[0] in BLOCKED and name not in ALLOWED:
                     raise ImportError(f"{{name}} is blocked here")
         sys.meta_path.insert(0, Blocker())
         for name in {module_names!r}:
@@ -44,7 +46,7 @@ def import_with_blocked(module_names: list, blocked: tuple) -> subprocess.Comple
 
 def test_every_core_module_imports_with_ros_unimportable():
     core = modules("uav_grid_sim", include_ros=False) + modules("collision_learner", include_ros=False)
-    assert "collision_learner.learner" in core and "uav_grid_sim.world" in core
+    assert "collision_learner.core.learner" in core and "uav_grid_sim.world" in core
     run = import_with_blocked(core, ROS_MODULES)
     assert run.returncode == 0, run.stderr
 
@@ -58,7 +60,8 @@ def test_the_world_and_its_ros_adapter_never_import_the_learning():
 def test_the_entry_points_catch_ctrl_c_before_anything_heavy_loads():
     """A node the stack stops while it still imports must see the signal caught, not a KeyboardInterrupt
     raised inside numpy's import: the entry modules and their packages import nothing heavy."""
-    run = import_with_blocked(["uav_grid_sim.ros.entry", "collision_learner.ros.entry", "collision_learner.entry"],
+    run = import_with_blocked(["uav_grid_sim.ros.entry", "collision_learner.ros.entry",
+                               "collision_learner.experiment.entry"],
                               ("numpy", "torch", *ROS_MODULES))
     assert run.returncode == 0, run.stderr
 
@@ -66,6 +69,51 @@ def test_the_entry_points_catch_ctrl_c_before_anything_heavy_loads():
 def test_the_blocker_fails_a_module_that_crosses_the_wall():
     run = import_with_blocked(["collision_learner.ros.stack"], ROS_MODULES)
     assert run.returncode != 0 and "rclpy is blocked here" in run.stderr
+
+
+# What each room of the learning package may import of the others: the layers its import graph already had.
+ROOMS = {"core": set(), "view": set(), "evaluation": {"core"}, "shield": {"core", "evaluation"},
+         "experiment": {"core", "evaluation", "view"}, "ros": {"core", "evaluation", "view"}}
+
+
+def wall_crossings(package: Path) -> list:
+    """Every import in ``package`` (a folder of rooms) of a room its own may not import: [(file, room), ...]."""
+    crossings = []
+    for path in sorted(package.rglob("*.py")):
+        room = path.relative_to(package).parts[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [alias.name for alias in node.names] if isinstance(node, ast.Import) else []
+            if isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module] + [f"{node.module}.{alias.name}" for alias in node.names]
+            for name in names:
+                parts = name.split(".")
+                if parts[0] == package.name and len(parts) > 1 and parts[1] in ROOMS and \
+                        parts[1] != room and parts[1] not in ROOMS.get(room, ()):
+                    crossings.append((str(path.relative_to(package.parent)), parts[1]))
+    return crossings
+
+
+def test_the_learning_package_is_its_rooms_each_saying_in_a_line_what_it_owns():
+    package = ROOT / "collision_learner"
+    assert {path.name for path in package.iterdir() if path.suffix == ".py"} == {"__init__.py"}
+    assert {path.name for path in package.iterdir() if path.is_dir() and path.name != "__pycache__"} == set(ROOMS)
+    for room in ROOMS:
+        docstring = ast.get_docstring(ast.parse((package / room / "__init__.py").read_text()))
+        assert docstring and "\n" not in docstring, f"collision_learner/{room}/__init__.py: a one-line docstring"
+
+
+def test_each_room_imports_only_the_rooms_beneath_it():
+    assert wall_crossings(ROOT / "collision_learner") == []
+
+
+def test_the_wall_check_finds_a_room_that_crosses_its_wall(tmp_path):
+    (tmp_path / "collision_learner" / "core").mkdir(parents=True)
+    (tmp_path / "collision_learner" / "core" / "events.py").write_text(
+        "from collision_learner.shield import LearnedShield\nfrom collision_learner.core import model\n")
+    (tmp_path / "collision_learner" / "view").mkdir()
+    (tmp_path / "collision_learner" / "view" / "sink.py").write_text("import collision_learner.evaluation.truth\n")
+    assert wall_crossings(tmp_path / "collision_learner") == [("collision_learner/core/events.py", "shield"),
+                                                               ("collision_learner/view/sink.py", "evaluation")]
 
 
 def test_the_node_graph_in_the_docs_is_drawn_from_the_interface_table():
@@ -105,23 +153,26 @@ SOURCE_FOLDERS = (ROOT / "uav_grid_sim", ROOT / "collision_learner", COMMON / "u
                   ROOT / "scripts", ROOT / "launch")
 
 
-def test_the_shared_plumbing_imports_neither_the_world_nor_the_learning():
+def test_the_shared_plumbing_imports_neither_the_world_nor_the_learning_but_the_settings():
+    """``Setting`` lives in the ROS-free world, where the cores (and a ``pip install`` without ROS) import it; the
+    ROS plumbing makes parameters from it and takes nothing else of the project."""
     pytest.importorskip("rclpy")
     shared = [f"uav_collision_common.{path.stem}" for path in sorted((COMMON / "uav_collision_common").glob("*.py"))]
     assert "uav_collision_common.endpoints" in shared
-    run = import_with_blocked(shared, ("uav_grid_sim", "collision_learner"))
+    run = import_with_blocked(shared, ("uav_grid_sim", "collision_learner"), ("uav_grid_sim", "uav_grid_sim.settings"))
     assert run.returncode == 0, run.stderr
+    crossing = import_with_blocked(["uav_collision_common.parameters"], ("uav_grid_sim",), ("uav_grid_sim",))
+    assert "uav_grid_sim.settings is blocked here" in crossing.stderr
 
 
 def test_the_worlds_ros_room_holds_the_simulator_and_takes_from_the_shared_plumbing_what_a_simulator_needs():
-    assert {path.stem for path in (ROOT / "uav_grid_sim" / "ros").glob("*.py")} == {"__init__", "entry", "sim_node",
-                                                                                   "wire"}
+    assert {path.stem for path in (ROOT / "uav_grid_sim" / "ros").glob("*.py")} == {"__init__", "entry", "sim_node"}
     taken = set()
     for path in (ROOT / "uav_grid_sim").rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("uav_collision_common."):
                 taken.update(f"{node.module.split('.')[1]}.{alias.name}" for alias in node.names)
-    assert taken <= {"settings.Setting", "settings.check_settings", "diagnostics.OK", "diagnostics.report_diagnostics",
+    assert taken <= {"diagnostics.OK", "diagnostics.report_diagnostics",
                      "endpoints.available", "endpoints.publisher", "endpoints.service", "endpoints.steady_timer",
                      "endpoints.subscription", "matching.MatchedOutbox", "node_runner.run_node", "parameters.declare",
                      "parameters.declare_config", "parameters.on_change", "stop_signals.run"}, taken
@@ -130,7 +181,8 @@ def test_the_worlds_ros_room_holds_the_simulator_and_takes_from_the_shared_plumb
 def project_settings() -> dict:
     """Every Setting a module of the three packages defines: {description: [where], ...}."""
     import pkgutil
-    from uav_collision_common.settings import Setting
+
+    from uav_grid_sim.settings import Setting
     found = {}
     for package in ("uav_collision_common", "uav_grid_sim", "collision_learner"):
         root = importlib.import_module(package)

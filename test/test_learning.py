@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 import torch
 
-from collision_learner.classifier import load_classifier
-from collision_learner.events import COLLISION
-from collision_learner.experiment import main
-from collision_learner.memory import EventMemory, load_memory, save_memory
-from collision_learner.learner import iteration_of
-from collision_learner.policy import ALL_ACTIONS, SafetyVeto, choose_action
-from collision_learner.self_learning import SelfLearner, evaluation_walk
-from collision_learner.training import Trainer, TrainingConfig
+from collision_learner.core.classifier import load_classifier
+from collision_learner.core.events import COLLISION
+from collision_learner.core.learner import iteration_of
+from collision_learner.core.memory import EventMemory, load_memory, save_memory
+from collision_learner.core.policy import ALL_ACTIONS, SafetyVeto, choose_action
+from collision_learner.core.self_learning import SelfLearner, evaluation_walk
+from collision_learner.core.training import Trainer, TrainingConfig
+from collision_learner.experiment.command import main
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.motion import ROTATIONS
 from uav_grid_sim.runs import speed_for_run
@@ -137,7 +137,7 @@ def test_an_untrained_network_on_an_open_map_still_learns():
 
 
 def test_the_core_refuses_a_reading_its_model_cannot_take_and_stores_nothing_of_it():
-    from collision_learner.learner import LearnerCore
+    from collision_learner.core.learner import LearnerCore
     from uav_grid_sim.motion import Pose
     core = LearnerCore()
     for number, reading in enumerate([9, 8, 7, 6], start=1):
@@ -305,8 +305,8 @@ def descendants(pid: int) -> set:
 
 
 def test_sigterm_to_a_parallel_experiment_leaves_no_process_behind(tmp_path):
-    run = subprocess.Popen([sys.executable, "-m", "collision_learner.experiment", "--trials", "2", "--jobs", "2",
-                            "--iterations", "30", "--out", str(tmp_path / "out")],
+    run = subprocess.Popen([sys.executable, "-m", "collision_learner.experiment.command", "--trials", "2",
+                            "--jobs", "2", "--iterations", "30", "--out", str(tmp_path / "out")],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while len(descendants(run.pid)) < 3 and time.monotonic() < deadline:     # the manager and two workers
@@ -364,9 +364,9 @@ class PressCtrlC(importlib.abc.MetaPathFinder):
 
 sys.meta_path.insert(0, PressCtrlC())
 sys.argv = ["experiment", "--trials", "1", "--iterations", "1", "--eval-steps", "0", "--out", sys.argv[1]]
-from collision_learner.entry import experiment
+from collision_learner.experiment.entry import experiment
 code = experiment()
-print("imported whole:", "collision_learner.experiment" in sys.modules)
+print("imported whole:", "collision_learner.experiment.command" in sys.modules)
 sys.exit(code)
 """
 
@@ -384,8 +384,8 @@ def test_a_ctrl_c_during_the_imports_is_held_until_they_are_done(tmp_path):
 
 def test_a_window_whose_every_event_is_too_many_is_tested_on_the_sampled_events():
     """20^5 x 3 events would be 9.6 million: the test set is the 24,000 sampled ones, as for several sensors."""
-    from collision_learner.learner import LearnerCore
-    from collision_learner.model import ModelConfig
+    from collision_learner.core.learner import LearnerCore
+    from collision_learner.core.model import ModelConfig
     core = LearnerCore(ModelConfig(window_length=5))
     assert core.test_events.shape == (24_000, 6)
     assert core.evaluate().total == 24_000

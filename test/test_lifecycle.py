@@ -10,13 +10,13 @@ rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import Twist  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
+from test_ros2_cli import ros2, wait_until_listed  # noqa: E402
 from uav_collision_msgs.msg import LearnerStatus, SafetyFilterState, SafetyVeto  # noqa: E402
 
-from collision_learner.checkpoint import read_checkpoint  # noqa: E402
+from collision_learner.core.checkpoint import read_checkpoint  # noqa: E402
 from ros_processes import NodeProcess, range_reading, ros2_cli, spin_until  # noqa: E402
-from test_ros2_cli import ros2, wait_until_listed  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
-from uav_grid_sim.ros.wire import Command, fill_twist  # noqa: E402
+from uav_grid_sim.wire import Command, fill_twist  # noqa: E402
 
 WALL_CLOCK_SECONDS = 1_000_000_000      # a stamp past this is wall time (2001 on); the simulated clock starts at 0
 

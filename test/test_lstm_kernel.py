@@ -6,11 +6,11 @@ import pytest
 import torch
 from torch import nn
 
-from collision_learner import lstm_kernel
-from collision_learner.classifier import CollisionClassifier, load_classifier
-from collision_learner.events import all_events, true_labels
-from collision_learner.model import CollisionLSTM, ModelConfig, scale_events
-from collision_learner.training import Adam, Trainer, TrainingConfig
+from collision_learner.core import lstm_kernel
+from collision_learner.core.classifier import CollisionClassifier, load_classifier
+from collision_learner.core.events import all_events, true_labels
+from collision_learner.core.model import CollisionLSTM, ModelConfig, scale_events
+from collision_learner.core.training import Adam, Trainer, TrainingConfig
 
 # float32 arithmetic in another order, and a rational tanh within a few ulp of PyTorch's
 TOLERANCE = dict(rtol=1e-4, atol=1e-6)

@@ -9,18 +9,27 @@ import numpy as np
 import pytest
 import torch
 
-from collision_learner.checkpoint import FILE_NAME, events_lost, read_checkpoint
-from collision_learner.classifier import CollisionClassifier
-from collision_learner.events import COLLISION, SAFE
-from collision_learner.learner import LearnerCore
-from collision_learner.memory import EventMemory, load_memory, save_memory
-from collision_learner.model import ModelConfig
-from collision_learner.self_learning import SelfLearner
-from collision_learner.training import Trainer, TrainingConfig
-from collision_learner.collision_free import greedy_decider
-from collision_learner.truth import (AtAnyRisk, ReadingsTruth, TruthCheck, calibration, greedy_ideal_decider,
-                                     learn_until_safe, readings_ideal_decider, readings_means, true_probability,
-                                     vetoing_decider)
+from collision_learner.core.checkpoint import FILE_NAME, events_lost, read_checkpoint
+from collision_learner.core.classifier import CollisionClassifier
+from collision_learner.core.events import COLLISION, SAFE
+from collision_learner.core.learner import LearnerCore
+from collision_learner.core.memory import EventMemory, load_memory, save_memory
+from collision_learner.core.model import ModelConfig
+from collision_learner.core.self_learning import SelfLearner
+from collision_learner.core.training import Trainer, TrainingConfig
+from collision_learner.evaluation.collision_free import greedy_decider
+from collision_learner.evaluation.truth import (
+    AtAnyRisk,
+    ReadingsTruth,
+    TruthCheck,
+    calibration,
+    greedy_ideal_decider,
+    learn_until_safe,
+    readings_ideal_decider,
+    readings_means,
+    true_probability,
+    vetoing_decider,
+)
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.motion import Action
 from uav_grid_sim.noise import NoiseModel

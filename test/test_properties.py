@@ -4,9 +4,9 @@ import numpy as np
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from uav_grid_sim.ros.wire import Command, CommandError, decode_twist, encode_twist
 from uav_grid_sim.grid import GridMap, MapError, parse_map
 from uav_grid_sim.motion import SPEEDS, Action, Pose
+from uav_grid_sim.wire import Command, CommandError, decode_twist, encode_twist
 
 any_float = st.floats(allow_nan=True, allow_infinity=True)
 cell_sizes = st.floats(min_value=0.001, max_value=1000.0)

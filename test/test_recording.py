@@ -171,6 +171,7 @@ def test_a_sink_stopping_takes_what_its_subscriptions_hold_though_no_event_came(
     here an executor that never dispatches this node's events stands for one that missed them."""
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import String
+
     from uav_collision_common.sink import SinkNode
     _, node = domain_node
     sink, got = SinkNode("sink"), []
@@ -195,9 +196,10 @@ def test_a_node_s_last_messages_reach_a_recorder_that_lags_behind_when_the_node_
     for the recorder's acknowledgement before it ends (``delivery``), so the bag holds every step. Without that
     wait Fast DDS dropped every message the recorder had not read when grid_sim's process ended."""
     from geometry_msgs.msg import Twist
-    from uav_grid_sim.motion import Action
     from uav_collision_msgs.srv import Reset
-    from uav_grid_sim.ros.wire import Command, fill_twist, message_step
+
+    from uav_grid_sim.motion import Action
+    from uav_grid_sim.wire import Command, fill_twist, message_step
     environment, node = domain_node
     seen = []
     node.create_subscription(Odometry, "odom", lambda odom: seen.append(message_step(odom)), BACKLOG)
@@ -266,14 +268,15 @@ def write_run(path, speed: int, actions: list, cell_size: float = 1.0, first_vet
     recorded: a recorder the learner had not yet matched), and the run's collision if it has one; with
     ``overtaken_at``, the next run's first reading and veto (at that speed) arrive before the collision. Returns the
     events a forward move labelled, in order, with their labels."""
-    from rclpy.serialization import serialize_message
     from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
     from uav_collision_msgs.msg import CollisionEvent, SafetyVeto
+
     from collision_learner.ros.recording import BagWriter
     from uav_grid_sim.grid import generate_map
     from uav_grid_sim.motion import Action
-    from uav_grid_sim.ros.wire import range_limits, range_metres, step_stamp
     from uav_grid_sim.runs import ReadingWindow
+    from uav_grid_sim.wire import range_limits, range_metres, step_stamp
     from uav_grid_sim.world import World
     world, bag, window, labelled = World(generate_map(seed=0), speed=speed), BagWriter(path), ReadingWindow(3), []
 

@@ -1,4 +1,10 @@
-from collision_learner.report import Best, best_within, first_perfect_iteration, table_one, table_one_markdown
+from collision_learner.evaluation.report import (
+    Best,
+    best_within,
+    first_perfect_iteration,
+    table_one,
+    table_one_markdown,
+)
 
 
 def record(iteration, precision, recall, accuracy, misclassified):

@@ -5,9 +5,9 @@ from collections import Counter
 
 import pytest
 
-from collision_learner.experiment import main
-from collision_learner.rerun_sink import RerunSink
-from collision_learner.rerun_view import SERIES
+from collision_learner.experiment.command import main
+from collision_learner.view.rerun_sink import RerunSink
+from collision_learner.view.rerun_view import SERIES
 
 rerun_chunk = pytest.importorskip("rerun.chunk")
 
@@ -61,7 +61,8 @@ def test_exactly_one_sink_is_required():
 
 def test_the_learning_curves_show_the_whole_run_not_a_window_around_the_latest_step():
     import rerun.blueprint as rrb
-    from collision_learner.rerun_view import default_blueprint
+
+    from collision_learner.view.rerun_view import default_blueprint
 
     def views(container):
         for item in container.contents:

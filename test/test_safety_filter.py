@@ -16,7 +16,7 @@ from uav_collision_msgs.msg import SafetyFilterState, SafetyVeto  # noqa: E402
 
 from ros_processes import EXECUTABLES, NodeProcess, call_service, range_reading, require, spin_until  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
-from uav_grid_sim.ros.wire import Command, fill_twist  # noqa: E402
+from uav_grid_sim.wire import Command, fill_twist  # noqa: E402
 
 LEFT, RIGHT = Command(Action.ROTATE_LEFT), Command(Action.ROTATE_RIGHT)
 

@@ -2,7 +2,7 @@
 
 from types import SimpleNamespace
 
-from collision_learner.safety_gate import DROPPED, HELD, PASSED, WOULD_DROP, SafetyGate
+from collision_learner.core.safety_gate import DROPPED, HELD, PASSED, WOULD_DROP, SafetyGate
 from uav_grid_sim.motion import Action
 
 TIMEOUT = 0.5

@@ -9,9 +9,9 @@ import torch
 from gymnasium.utils.env_checker import check_env
 
 import uav_grid_sim.gym  # noqa: F401  (registers UavGrid-v0)
+from collision_learner.core.training import TrainingConfig
 from collision_learner.shield import LearnedShield, ShieldProtocol, event_of, ideal_shield, readings_means_of
-from collision_learner.shield_learner import ShieldLearner
-from collision_learner.training import TrainingConfig
+from collision_learner.shield.learner import ShieldLearner
 from uav_grid_sim.grid import parse_map
 from uav_grid_sim.gym import UavGridEnv
 from uav_grid_sim.motion import Action
@@ -123,7 +123,7 @@ def test_a_shield_checkpoint_resumes_with_nothing_lost(tmp_path):
 
 
 def test_a_shield_checkpoint_of_another_world_is_refused_saying_how_to_start_over(tmp_path):
-    from collision_learner.checkpoint import CheckpointError
+    from collision_learner.core.checkpoint import CheckpointError
     shield = LearnedShield(gymnasium.make("UavGrid-v0"), checkpoint_dir=tmp_path)
     always_forward(shield, 1_000)
     shield.close()
@@ -151,7 +151,7 @@ def test_the_safe_moves_made_after_the_last_collision_mend_the_shield_s_false_ve
     """Three collisions early and none after: a shield trained on collisions only keeps the vetoes it got wrong
     then; retrained as the safe moves pile up, it calls fewer than half as many safe events of the
     paper's world collisions (and so for each of six draws of the events)."""
-    from collision_learner.events import test_events, true_labels
+    from collision_learner.core.events import test_events, true_labels
     events = test_events(3, (20,))
     labels = true_labels(events)
     rng = np.random.default_rng(0)
@@ -250,7 +250,7 @@ def test_an_agent_stores_a_replaced_step_as_the_action_the_shield_took(algorithm
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
 
-    from collision_learner.shield_sb3 import LearnFromShieldActions
+    from collision_learner.shield.sb3 import LearnFromShieldActions
     shared = LearnedShield(UavGridEnv()).learner
     always_forward(LearnedShield(UavGridEnv(), learner=shared), 3_000)          # it has learnt the map's collisions
     envs = make_vec_env("UavGrid-v0", n_envs=2, seed=0, wrapper_class=LearnedShield, wrapper_kwargs={"learner": shared})

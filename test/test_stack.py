@@ -17,23 +17,31 @@ from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
+from test_rerun_view import rows_per_entity  # noqa: E402
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto  # noqa: E402
 
-from collision_learner.checkpoint import read_checkpoint  # noqa: E402
-from collision_learner.classifier import load_classifier  # noqa: E402
-from collision_learner.memory import load_memory  # noqa: E402
+from collision_learner.core.checkpoint import read_checkpoint  # noqa: E402
+from collision_learner.core.classifier import load_classifier  # noqa: E402
+from collision_learner.core.memory import load_memory  # noqa: E402
+from collision_learner.core.model import ModelConfig  # noqa: E402
+from collision_learner.core.self_learning import SelfLearner  # noqa: E402
 from collision_learner.ros.recording import read_bag, replay_memory  # noqa: E402
-from uav_collision_common.interface import TOPICS  # noqa: E402
+from ros_processes import (  # noqa: E402
+    EXECUTABLES,
+    ROOT,
+    NodeProcess,
+    assert_nothing_lost,
+    call_service,
+    range_reading,
+    ros_environment,
+    spin_until,
+)
 from uav_collision_common.endpoints import available  # noqa: E402
-from collision_learner.self_learning import SelfLearner  # noqa: E402
-from ros_processes import (EXECUTABLES, ROOT, NodeProcess, assert_nothing_lost, call_service,  # noqa: E402
-                           range_reading, ros_environment, spin_until)
-from test_rerun_view import rows_per_entity  # noqa: E402
-from uav_grid_sim.ros.wire import message_step  # noqa: E402
-from collision_learner.model import ModelConfig  # noqa: E402
+from uav_collision_common.interface import TOPICS  # noqa: E402
 from uav_grid_sim.grid import MapSpec, generate_map  # noqa: E402
-from uav_grid_sim.noise import NoiseModel  # noqa: E402
 from uav_grid_sim.motion import SPEEDS  # noqa: E402
+from uav_grid_sim.noise import NoiseModel  # noqa: E402
+from uav_grid_sim.wire import message_step  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
 

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from uav_collision_common.settings import Setting
 from uav_grid_sim.motion import HEADING_NAMES, Pose
 from uav_grid_sim.movers import KINDS, MoverSpec
+from uav_grid_sim.settings import Setting
 
 OBSTACLE, FREE, START, MOVER = "#", ".", "S", "mover"
 PLACEMENT_ATTEMPTS = 1000

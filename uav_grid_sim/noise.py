@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uav_collision_common.settings import Setting, check_settings
+from uav_grid_sim.settings import Setting, check_settings
 
 NOISE_SIGMA = Setting("noise_sigma", 0.0, "standard deviation of a reading's Gaussian error, in cells (rounded, kept "
                       "in 1..max range); 0: exact", low=0.0, high=100.0)

@@ -4,9 +4,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uav_collision_common.settings import Setting
 from uav_grid_sim.grid import GridMap
 from uav_grid_sim.motion import HEADING_COUNT, HEADING_VECTORS
+from uav_grid_sim.settings import Setting
 
 MAX_RANGE = Setting("max_range", 20, "sensor range in cells: a reading is 1..max_range, max_range when nothing is "
                     "nearer", low=1, high=1000)

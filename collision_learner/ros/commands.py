@@ -1,6 +1,6 @@
 """A command as the controllers send it: a Twist, or a TwistStamped stamped now (``use_stamped``)."""
 
-from uav_grid_sim.ros.wire import fill_command
+from uav_grid_sim.wire import fill_command
 
 
 def command_message(node, publisher, command, cell_size: float, stamped: bool):

@@ -11,7 +11,7 @@ simulator's ``reset``. ``~/status`` reports phase, counts and test-set metrics. 
 in-process loop.
 
 With ``uavs`` > 1 it serves a fleet, each UAV's topics and ``reset`` under ``uav<i>/``: one memory, one model,
-and the fleet's steps answered in rounds (``collision_learner.rounds``), so a fleet in lockstep learns what
+and the fleet's steps answered in rounds (``collision_learner.core.rounds``), so a fleet in lockstep learns what
 ``SelfLearner`` learns with the same worlds and seeds.
 """
 
@@ -26,23 +26,23 @@ import torch
 from uav_collision_msgs.msg import LearnerStatus, SafetyVeto
 from uav_collision_msgs.srv import Reset
 
-from collision_learner.checkpoint import FILE_NAME, move_aside
-from collision_learner.learner import LearnerCore
-from collision_learner.model import RISK, ModelConfig
-from collision_learner.policy import VETO_SCOPE
-from collision_learner.run_settings import CHECKPOINT_DIR, FRESH, ITERATIONS, SEED, UAV_TIMEOUT
-from collision_learner.rounds import Rounds
-from collision_learner.training import TrainingConfig
-from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Pose
-from uav_collision_common.diagnostics import ERROR, OK, report_diagnostics
-from uav_collision_common.endpoints import client, publisher, service, steady_timer, subscription
-from uav_collision_common.parameters import declare, declare_config, on_change
-from uav_collision_common.node_runner import request_stop, run_node
-from uav_collision_common.interface import UAVS, uav_prefix
-from uav_collision_common.managed import ManagedNode
+from collision_learner.core.checkpoint import FILE_NAME, move_aside
+from collision_learner.core.learner import LearnerCore
+from collision_learner.core.model import RISK, ModelConfig
+from collision_learner.core.policy import VETO_SCOPE
+from collision_learner.core.rounds import Rounds
+from collision_learner.core.run_settings import CHECKPOINT_DIR, FRESH, ITERATIONS, SEED, UAV_TIMEOUT
+from collision_learner.core.training import TrainingConfig
 from collision_learner.ros.publisher_watch import publishers_of
 from collision_learner.ros.step_pairing import StepParts
-from uav_grid_sim.ros.wire import CELL_SIZE, cells_of, message_step, pose_of
+from uav_collision_common.diagnostics import ERROR, OK, report_diagnostics
+from uav_collision_common.endpoints import client, publisher, service, steady_timer, subscription
+from uav_collision_common.interface import UAVS, uav_prefix
+from uav_collision_common.managed import ManagedNode
+from uav_collision_common.node_runner import request_stop, run_node
+from uav_collision_common.parameters import declare, declare_config, on_change
+from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Pose
+from uav_grid_sim.wire import CELL_SIZE, cells_of, message_step, pose_of
 
 RESET_RETRY_SECONDS = 2.0
 LOST_STEPS = 10       # a collision this many steps after the last reading may be real: readings were lost

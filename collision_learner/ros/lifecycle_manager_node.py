@@ -13,7 +13,7 @@ from uav_collision_common.diagnostics import ERROR, OK, WARN, report_diagnostics
 from uav_collision_common.endpoints import steady_timer
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare
-from uav_collision_common.settings import Setting
+from uav_grid_sim.settings import Setting
 
 NODE_NAMES = Setting("node_names", "learner", "the managed nodes to bring up, in this order: comma-separated names, "
                      "relative to this node's namespace or full (/uav1/learner)")

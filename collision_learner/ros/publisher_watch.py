@@ -5,10 +5,10 @@ Without DDS security the node names in the ROS graph are all there is to go by; 
 stops and what it does not.
 """
 
-from uav_collision_common.interface import TOPICS
 from uav_collision_common.endpoints import steady_timer
+from uav_collision_common.interface import TOPICS
 from uav_collision_common.parameters import declare
-from uav_collision_common.settings import Setting
+from uav_grid_sim.settings import Setting
 
 CHECK_SECONDS = 1.0
 LEARNER_NODE = Setting("learner_node", "learner", "the node whose vetoes are obeyed, relative to this node's namespace "

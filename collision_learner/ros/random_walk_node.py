@@ -20,16 +20,16 @@ from rclpy.node import Node
 from uav_collision_msgs.msg import LearnerStatus
 from uav_collision_msgs.srv import Reset
 
-from collision_learner.controller import CALL_RESET, WAIT_FOR_LEARNER, Send, Timer, Warn, WalkController
+from collision_learner.core.controller import CALL_RESET, WAIT_FOR_LEARNER, Send, Timer, WalkController, Warn
 from collision_learner.ros.commands import command_message
 from collision_learner.ros.publisher_watch import PublisherWatch
 from uav_collision_common.diagnostics import OK, WARN, report_diagnostics
 from uav_collision_common.endpoints import client, publisher, steady_timer, subscription
 from uav_collision_common.matching import MatchedOutbox
-from uav_collision_common.parameters import declare, on_change
-from uav_collision_common.settings import Setting
 from uav_collision_common.node_runner import run_node
-from uav_grid_sim.ros.wire import CELL_SIZE, USE_STAMPED, message_step
+from uav_collision_common.parameters import declare, on_change
+from uav_grid_sim.settings import Setting
+from uav_grid_sim.wire import CELL_SIZE, USE_STAMPED, message_step
 
 THROTTLE_SECONDS = 5.0
 SEED = Setting("seed", 0, "seed of the walk", low=0, high=2**31 - 1)

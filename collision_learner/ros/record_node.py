@@ -12,16 +12,15 @@ recorder still holds all but its last second, which ``salvage_bag`` copies into 
 import sys
 import time
 
-
 from collision_learner.ros.recording import BagWriter
-from uav_collision_common.interface import UAVS, fleet_topics, split_uav, table_name
 from uav_collision_common.diagnostics import OK, report_diagnostics
 from uav_collision_common.endpoints import available, steady_timer, subscription
-from uav_collision_common.parameters import declare
+from uav_collision_common.interface import UAVS, fleet_topics, split_uav, table_name
 from uav_collision_common.node_runner import run_node
+from uav_collision_common.parameters import declare
 from uav_collision_common.sink import SinkNode
-from uav_collision_common.settings import Setting
-from uav_grid_sim.ros.wire import USE_STAMPED
+from uav_grid_sim.settings import Setting
+from uav_grid_sim.wire import USE_STAMPED
 
 PATH = Setting("path", "", "folder of the rosbag2 MCAP bag to create; must not exist")
 FLUSH_SECONDS = 1.0       # a kill -9 loses at most this much of the run (salvage_bag copies the rest)

@@ -16,14 +16,14 @@ from pathlib import Path
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.storage_mcap import McapReader, ReaderError
-from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from collision_learner.labelling import EventLabeller
-from collision_learner.memory import EventMemory
+from collision_learner.core.labelling import EventLabeller
+from collision_learner.core.memory import EventMemory
+from collision_learner.ros.step_pairing import StepParts
 from uav_collision_common.interface import INTERFACES, TOPICS, split_uav, table_name, uav_prefix
 from uav_grid_sim.motion import Pose
-from collision_learner.ros.step_pairing import StepParts
-from uav_grid_sim.ros.wire import cells_of, message_step, pose_of, ray_step
+from uav_grid_sim.wire import cells_of, message_step, pose_of, ray_step
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 

@@ -2,7 +2,7 @@
 
 Subscribes ``map``, ``range`` (and each further sensor's, ``sensors`` as grid_sim's), ``odom``, ``movers``,
 ``veto``, ``collision`` and ``learner/status`` and logs them
-through ``collision_learner.rerun_view`` (the same entities as ``experiment --rerun-*``). A step is
+through ``collision_learner.view.rerun_view`` (the same entities as ``experiment --rerun-*``). A step is
 logged once its reading, odometry and veto are in (without a veto when the next step comes first); a
 step that does not follow the previous one (``labelling.follows``, the learner's rule) starts a new run. Sink
 parameters (``rerun_sink.RerunSink``): ``spawn``, ``connect``
@@ -17,20 +17,19 @@ import sys
 import numpy as np
 from uav_collision_msgs.msg import LearnerStatus
 
-from collision_learner.labelling import follows
-from collision_learner.rerun_sink import SINK_SETTINGS, RerunSink
-from collision_learner.rerun_view import RunView
-from uav_grid_sim.motion import HEADING_COUNT, Pose
-from uav_collision_common.interface import UAVS, uav_prefix
+from collision_learner.core.labelling import follows
+from collision_learner.ros.step_pairing import StepParts
+from collision_learner.view.rerun_sink import SINK_SETTINGS, RerunSink
+from collision_learner.view.rerun_view import RunView
 from uav_collision_common.diagnostics import OK, report_diagnostics
 from uav_collision_common.endpoints import subscription
-from uav_collision_common.parameters import declare
+from uav_collision_common.interface import UAVS, uav_prefix
 from uav_collision_common.node_runner import run_node
+from uav_collision_common.parameters import declare
 from uav_collision_common.sink import SinkNode
-from collision_learner.ros.step_pairing import StepParts
-from uav_grid_sim.ros.wire import CELL_SIZE, cells_of, message_step, pose_of
+from uav_grid_sim.motion import HEADING_COUNT, Pose
 from uav_grid_sim.sensor import MAX_RANGE, SENSORS, parse_sensors
-
+from uav_grid_sim.wire import CELL_SIZE, cells_of, message_step, pose_of
 
 
 class UavTrack:

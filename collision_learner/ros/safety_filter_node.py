@@ -15,16 +15,15 @@ import time
 
 from uav_collision_msgs.msg import SafetyFilterState
 
+from collision_learner.core.safety_gate import DROPPED, HELD, PASSED, WOULD_DROP, SafetyGate
 from collision_learner.ros.publisher_watch import PublisherWatch
-from collision_learner.safety_gate import DROPPED, HELD, PASSED, WOULD_DROP, SafetyGate
 from uav_collision_common.diagnostics import OK, WARN, report_diagnostics
 from uav_collision_common.endpoints import publisher, service, steady_timer, subscription
 from uav_collision_common.managed import ManagedNode
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare, on_change
-from uav_collision_common.settings import Setting
-from uav_grid_sim.ros.wire import (CELL_SIZE, USE_STAMPED, CommandError, command_parts, decode_twist, is_stop,
-                                   message_step)
+from uav_grid_sim.settings import Setting
+from uav_grid_sim.wire import CELL_SIZE, USE_STAMPED, CommandError, command_parts, decode_twist, is_stop, message_step
 
 LOG_EVERY_SECONDS = 2.0
 TICK_SECONDS = 0.05

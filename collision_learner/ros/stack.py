@@ -20,19 +20,19 @@ from rclpy.exceptions import ParameterException
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from collision_learner.rerun_sink import RerunSink, add_sink_options, sink_of
+from collision_learner.core.run_settings import CHECKPOINT_DIR, FRESH, RUN_ITERATIONS
 from collision_learner.ros.fleet_layout import fleet_clock, ros_arguments, uav_node
-from collision_learner.run_settings import CHECKPOINT_DIR, FRESH, RUN_ITERATIONS
 from collision_learner.ros.stack_monitor import StackMonitor
 from collision_learner.ros.supervision import PACKAGE, exited, package_params_file, start_node, stop_nodes
-from uav_collision_common.interface import TOPICS, UAVS, fleet_topics, table_name
+from collision_learner.view.rerun_sink import RerunSink, add_sink_options, sink_of
 from uav_collision_common.bring_up import ANSWER_TIMEOUT, BringUp
 from uav_collision_common.delivery import use_prompt_heartbeats
 from uav_collision_common.diagnostics import matched_in
 from uav_collision_common.endpoints import subscription
+from uav_collision_common.interface import TOPICS, UAVS, fleet_topics, table_name
 from uav_collision_common.node_runner import stop_requests
-from uav_collision_common.settings import Setting, add_options
 from uav_grid_sim.motion import SPEEDS
+from uav_grid_sim.settings import Setting, add_options
 
 LISTEN_TIMEOUT_SECONDS = 60
 PROGRESS_EVERY = Setting("progress_every", 30.0, "with no collision learnt for this many seconds, a line says what "

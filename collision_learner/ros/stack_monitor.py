@@ -7,7 +7,7 @@ import time
 from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import LearnerStatus
 
-from collision_learner.report import table_one, table_one_markdown
+from collision_learner.evaluation.report import table_one, table_one_markdown
 from uav_collision_common.endpoints import client, subscription
 
 SAVE_WAIT_SECONDS = 5

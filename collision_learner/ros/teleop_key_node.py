@@ -19,12 +19,12 @@ from rclpy.node import Node
 from uav_collision_msgs.srv import Reset
 
 from collision_learner.ros.commands import command_message
-from uav_grid_sim.motion import Action
 from uav_collision_common.diagnostics import OK, report_diagnostics
 from uav_collision_common.endpoints import client, publisher, subscription
-from uav_collision_common.parameters import declare
 from uav_collision_common.node_runner import run_node
-from uav_grid_sim.ros.wire import CELL_SIZE, USE_STAMPED, Command
+from uav_collision_common.parameters import declare
+from uav_grid_sim.motion import Action
+from uav_grid_sim.wire import CELL_SIZE, USE_STAMPED, Command
 
 KEYS = {"\x1b[D": "left", "a": "left", "\x1b[C": "right", "d": "right", "\x1b[A": "forward", "w": "forward",
         "r": "reset", "q": "quit", "1": 1, "2": 2, "3": 3}

@@ -8,7 +8,7 @@ where tf2_msgs is installed, ``/tf`` and ``/tf_static`` (map -> odom -> base_lin
 sensor's range_sensor_left_45, ..., turned by its angle: REP 105 frames with ``frame_prefix``, REP 103 angles). In a
 world with movers, also ``movers`` (visualization_msgs/MarkerArray, a cube each) and ``occupancy`` (the map with
 the movers in it) at every step. Subscribes ``cmd_vel`` (one action per Twist, decoded by
-``uav_grid_sim.ros.wire``). Service ``reset`` (uav_collision_msgs/Reset) puts the UAV back at the start.
+``uav_grid_sim.wire``). Service ``reset`` (uav_collision_msgs/Reset) puts the UAV back at the start.
 """
 
 import array
@@ -29,13 +29,23 @@ from uav_collision_common.endpoints import available, publisher, service, steady
 from uav_collision_common.matching import MatchedOutbox
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare, declare_config, on_change
-from uav_collision_common.settings import Setting
 from uav_grid_sim.grid import MapSpec
 from uav_grid_sim.motion import HEADING_COUNT, Action
 from uav_grid_sim.noise import NoiseModel
-from uav_grid_sim.ros.wire import (CELL_SIZE, USE_STAMPED, CommandError, command_parts, decode_twist, is_stop,
-                                   range_limits, range_metres, step_motion, step_stamp)
 from uav_grid_sim.sensor import MAX_RANGE, SENSORS, parse_sensors
+from uav_grid_sim.settings import Setting
+from uav_grid_sim.wire import (
+    CELL_SIZE,
+    USE_STAMPED,
+    CommandError,
+    command_parts,
+    decode_twist,
+    is_stop,
+    range_limits,
+    range_metres,
+    step_motion,
+    step_stamp,
+)
 from uav_grid_sim.world import World
 
 MAP_FRAME = "map"

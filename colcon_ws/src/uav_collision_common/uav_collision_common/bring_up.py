@@ -7,7 +7,7 @@ by a question about the node's state, and the bring-up goes on from the state th
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 
-from uav_collision_common.settings import Setting
+from uav_grid_sim.settings import Setting
 
 ANSWER_TIMEOUT = Setting("transition_timeout", 2.0, "seconds without an answer to a transition request before the "
                          "node's state is asked (an answer can be lost while the two nodes discover each other)",

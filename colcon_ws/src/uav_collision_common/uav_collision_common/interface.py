@@ -8,7 +8,7 @@ Plain data, no ROS import: the table is read by the docs and tests without a ROS
 import re
 from dataclasses import dataclass
 
-from uav_collision_common.settings import Setting
+from uav_grid_sim.settings import Setting
 
 # Messages a watcher (viewer, recorder) may lag behind on a topic; the walk never waits for it. Both ends need
 # it: a reliable keep-last publisher overwrites what a lagging reader has not yet acknowledged.

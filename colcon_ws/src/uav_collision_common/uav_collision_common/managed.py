@@ -11,7 +11,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 
 from uav_collision_common.parameters import declare
-from uav_collision_common.settings import Setting
+from uav_grid_sim.settings import Setting
 
 AUTOSTART = Setting("autostart", True, "configure and activate at start; false waits unconfigured for a lifecycle "
                     "manager (the stack, the launch file, ros2 lifecycle set)")

@@ -7,7 +7,7 @@ import array
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 
-from uav_collision_common.settings import Setting, settings_of
+from uav_grid_sim.settings import Setting, settings_of
 
 
 def descriptor(setting: Setting) -> ParameterDescriptor:

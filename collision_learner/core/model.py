@@ -8,11 +8,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from collision_learner import lstm_kernel
-from uav_collision_common.settings import Setting, check_settings
+from collision_learner.core import lstm_kernel
 from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.sensor import MAX_RANGE, SENSORS, parse_sensors
-
+from uav_grid_sim.settings import Setting, check_settings
 
 WINDOW_LENGTH = Setting("window_length", 3, "readings per event (n; the paper's Fig. 1 draws n = 3)", low=1, high=20,
                         flag="--window")

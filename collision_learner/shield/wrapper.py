@@ -5,8 +5,7 @@ The environment fits it through a ``ShieldProtocol``: which action is forward, w
 how an observation is an event (its last ``window_length`` steps' readings of each sensor, then the speed), and
 how a collision is signalled (an ``info`` key, or termination with a given reward). ``UavGrid-v0`` and
 ``UavGridDynamic-v0`` fit out of the box (``protocol_of``); another environment passes its own, and one that does
-not fit is refused with a ValueError in one line. ``ideal_shield`` is the same wrapper knowing the world's truth,
-the yardstick of a learnt shield where an event does not decide its outcome.
+not fit is refused with a ValueError in one line.
 """
 
 from dataclasses import dataclass
@@ -16,13 +15,12 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from collision_learner.model import RISK, ModelConfig
-from collision_learner.shield_learner import RETRAIN_GROWTH, ShieldLearner
-from collision_learner.training import TrainingConfig
-from collision_learner.truth import IdealShieldLearner, ReadingsTruth, readings_means, true_probability
-from uav_collision_common.settings import Setting
+from collision_learner.core.model import RISK, ModelConfig
+from collision_learner.core.training import TrainingConfig
+from collision_learner.shield.learner import RETRAIN_GROWTH, ShieldLearner
 from uav_grid_sim.motion import ROTATIONS, Action
 from uav_grid_sim.sensor import sensors_text
+from uav_grid_sim.settings import Setting
 
 # The same replacement each time makes a vetoed forward move answer alike, as a wall does, which an RL agent can
 # learn; a random one made half of PPO's runs on one map settle in worse loops (docs/shield.md).
@@ -107,7 +105,7 @@ class LearnedShield(gymnasium.Wrapper):
 
     ``learner``: a ``ShieldLearner`` to share (several environments in one process, e.g. a DummyVecEnv, learn one
     memory and one model together: a collision in any of them protects all), or ``ideal_shield``'s
-    ``truth.IdealShieldLearner``; by default the shield makes its
+    ``shield.ideal.IdealShieldLearner``; by default the shield makes its
     own, resumed from and saved to ``checkpoint_dir`` when given, judging the events of ``veto_scope``,
     retraining as its memory grows with ``retrain_growth`` (``ShieldLearner``) and training with
     ``training_config`` (where an event does not decide its outcome, ``balance_classes=False`` keeps its
@@ -161,22 +159,3 @@ class LearnedShield(gymnasium.Wrapper):
         """The shield's checkpoint written (with a ``checkpoint_dir``), then the environment closed."""
         self.learner.save()
         super().close()
-
-
-def readings_means_of(env: gymnasium.Env, risk: float, seed: int, steps: int) -> dict:
-    """``truth.readings_means`` on ``UavGrid-v0``'s world, with its window: for ``ideal_shield``'s ``readings``."""
-    return readings_means(env.unwrapped.world, protocol_of(env).window_length, risk, seed, steps)
-
-
-def ideal_shield(env: gymnasium.Env, risk: float = RISK.default, penalty: float = 0.0, seed: int = 0,
-                 readings: Optional[dict] = None, substitute: str = SUBSTITUTE.default) -> LearnedShield:
-    """The shield that knows: around ``UavGrid-v0``, the world's truth in place of the learnt model
-    (``truth.IdealShieldLearner``), vetoing exactly the forward moves more than ``risk`` likely to collide. It sees
-    what the readings do not (a random mover beside the path); given ``readings`` (``readings_means_of`` this map),
-    it knows only what the readings can tell, the best a shield on the readings can do."""
-    protocol = protocol_of(env)
-    config = protocol.model_config(risk)
-    world = env.unwrapped.world
-    probability = true_probability(world) if readings is None else ReadingsTruth(world, readings)
-    return LearnedShield(env, protocol, learner=IdealShieldLearner(probability, config), penalty=penalty, seed=seed,
-                         substitute=substitute)

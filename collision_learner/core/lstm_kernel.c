@@ -3,7 +3,7 @@
  * bias_ih, bias_hh, head weight, head bias; gates i, f, g, o as PyTorch orders them).
  *
  * Samples are processed in blocks stored feature-major (a row of `stride` samples per feature), so that the
- * loops over samples are innermost and vectorise. collision_learner/lstm_kernel.py holds the algorithm around
+ * loops over samples are innermost and vectorise. collision_learner/core/lstm_kernel.py holds the algorithm around
  * these functions and calls in once per epoch or per evaluation. */
 
 #define PY_SSIZE_T_CLEAN

@@ -10,7 +10,7 @@ import zipfile
 
 import numpy as np
 
-from collision_learner.events import COLLISION, SAFE, Event
+from collision_learner.core.events import COLLISION, SAFE, Event
 
 
 class EventMemory:

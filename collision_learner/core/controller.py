@@ -12,9 +12,9 @@ trained and reset the world; if, the phase over, nothing comes back, the world w
 from dataclasses import dataclass
 from typing import Optional
 
-from collision_learner.policy import choose_action
+from collision_learner.core.policy import choose_action
 from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Action
-from uav_grid_sim.ros.wire import Command
+from uav_grid_sim.wire import Command
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 ``training.TrainingConfig``): the learner node's parameters, and the ``stack`` and ``experiment`` options made
 from them. No torch import: ``stack`` makes its options from them."""
 
-from uav_collision_common.settings import Setting
+from uav_grid_sim.settings import Setting
 
 SEED = Setting("seed", 0, "seed of the weight initialisation and batch order", low=0, high=2**31 - 1)
 ITERATIONS = Setting("iterations", 0, "after this many iterations the learner stops resetting the world, so the run "

@@ -6,12 +6,11 @@ checkpoint folder, writes its checkpoint after every phase and resumes from it."
 from pathlib import Path
 from typing import Optional
 
-from collision_learner.events import Event
-from collision_learner.learner import LearnerCore
-from collision_learner.model import ModelConfig
-from collision_learner.policy import VetoDecision
-from collision_learner.training import TrainingConfig, TrainingReport
-
+from collision_learner.core.events import Event
+from collision_learner.core.learner import LearnerCore
+from collision_learner.core.model import ModelConfig
+from collision_learner.core.policy import VetoDecision
+from collision_learner.core.training import TrainingConfig, TrainingReport
 
 RETRAIN_GROWTH = 2.0
 

@@ -17,10 +17,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from collision_learner import lstm_kernel
-from collision_learner.model import CollisionLSTM, scale_events, sigmoid
-from uav_collision_common.settings import Setting, check_settings
-
+from collision_learner.core import lstm_kernel
+from collision_learner.core.model import CollisionLSTM, scale_events, sigmoid
+from uav_grid_sim.settings import Setting, check_settings
 
 LEARNING_RATE = Setting("learning_rate", 0.001, "Adam learning rate", low=0.0, high=1.0, above_low=True)
 BATCH_SIZE = Setting("batch_size", 128, "mini-batch size", low=1, high=1_000_000)

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import torch
 
-from collision_learner.memory import EventMemory
-from collision_learner.training import Trainer
+from collision_learner.core.memory import EventMemory
+from collision_learner.core.training import Trainer
 
 FILE_NAME = "checkpoint.pt"
 FORMAT = "uav_collision_learning learner checkpoint"

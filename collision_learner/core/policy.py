@@ -12,13 +12,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from collision_learner.events import Event, at_speed
-from collision_learner.memory import EventMemory
-from uav_collision_common.settings import Setting
+from collision_learner.core.events import Event, at_speed
+from collision_learner.core.memory import EventMemory
 from uav_grid_sim.motion import ROTATIONS, SPEEDS, Action
+from uav_grid_sim.settings import Setting
 
 if TYPE_CHECKING:   # the controller node imports this module and needs no torch
-    from collision_learner.classifier import CollisionClassifier
+    from collision_learner.core.classifier import CollisionClassifier
 
 ALL_ACTIONS = (*ROTATIONS, Action.FORWARD)
 VETO_SCOPE = Setting("veto_scope", "trained", "events the veto judges while gathering: those the model was trained on, "

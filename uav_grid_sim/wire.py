@@ -16,8 +16,8 @@ import math
 from dataclasses import dataclass
 from typing import Optional
 
-from uav_collision_common.settings import Setting
 from uav_grid_sim.motion import HEADING_COUNT, SPEEDS, Action, Pose
+from uav_grid_sim.settings import Setting
 
 TURN = math.pi / 4
 TOLERANCE = 1e-6

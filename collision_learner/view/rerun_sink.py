@@ -6,7 +6,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from uav_collision_common.settings import Setting
+from uav_grid_sim.settings import Setting
 
 
 @dataclass(frozen=True)
@@ -41,9 +41,9 @@ class RerunSink:
 
     def open(self):
         """A ``rerun.RecordingStream`` sending to this sink, with the view's default layout."""
-        import rerun as rr     # the viewer's SDK only once a view is asked for
+        import rerun as rr  # the viewer's SDK only once a view is asked for
 
-        from collision_learner.rerun_view import APPLICATION_ID, default_blueprint
+        from collision_learner.view.rerun_view import APPLICATION_ID, default_blueprint
         recording = rr.RecordingStream(APPLICATION_ID)
         blueprint = default_blueprint()
         if self.save is not None:

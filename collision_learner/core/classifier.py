@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from collision_learner.model import CollisionLSTM, ModelConfig, scale_events, sigmoid
+from collision_learner.core.model import CollisionLSTM, ModelConfig, scale_events, sigmoid
 
 FORMAT_VERSION = 1
 

@@ -17,11 +17,10 @@ from typing import Optional
 
 import numpy as np
 
-from collision_learner.classifier import CollisionClassifier
-from collision_learner.collision_free import FORWARD_KEPT, greedy_decider
-from collision_learner.model import ModelConfig
-from collision_learner.policy import VetoDecision, choose_action
-from collision_learner.self_learning import WalkReport, judging_decider, walk
+from collision_learner.core.classifier import CollisionClassifier
+from collision_learner.core.policy import choose_action
+from collision_learner.core.self_learning import WalkReport, judging_decider, walk
+from collision_learner.evaluation.collision_free import FORWARD_KEPT, greedy_decider
 from uav_grid_sim.motion import SPEEDS, Action
 from uav_grid_sim.world import World
 
@@ -55,30 +54,6 @@ def ideal_decider(world: World, risk: float):
 def ideal_walk(world: World, window_length: int, speed: int, steps: int, risk: float, seed: int) -> WalkReport:
     """``self_learning.evaluation_walk`` with the ideal veto in place of the network: the same random stream."""
     return walk(world, window_length, speed, steps, ideal_decider(world, risk), np.random.default_rng(seed))
-
-
-class IdealShieldLearner:
-    """A shield's learner that knows (``shield.ideal_shield``): ``probability(event)``, the truth
-    (``true_probability``) or what the readings can tell of it (``ReadingsTruth``), in place of the network,
-    vetoing forward where a collision is more than ``config.risk`` likely. It learns nothing; it is the yardstick
-    of a learnt shield where an event does not decide its outcome."""
-
-    def __init__(self, probability, config: ModelConfig):
-        self.config = config
-        self._probability = probability
-
-    def judge(self, event) -> VetoDecision:
-        probability = self._probability(event)
-        return VetoDecision(veto=probability > self.config.risk, probability=probability, known=False)
-
-    def guess(self, event) -> float:
-        return self._probability(event)
-
-    def moved_forward(self, event, collided: bool) -> None:
-        """Nothing to learn: the truth is known."""
-
-    def save(self) -> None:
-        """Nothing to keep."""
 
 
 def readings_means(world: World, window_length: int, risk: float, seed: int, steps: int) -> dict:

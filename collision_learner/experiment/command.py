@@ -7,7 +7,6 @@ results.json is rewritten after every finished trial, so a crash loses at most t
 """
 
 import argparse
-import json
 import os
 import shutil
 import signal
@@ -20,23 +19,23 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from collision_learner.checkpoint import aside_name
-from collision_learner.model import ModelConfig
-from collision_learner.plots import plot_map, plot_metrics, plot_movements
-from collision_learner.policy import VETO_SCOPE
-from collision_learner.run_settings import RUN_ITERATIONS
-from collision_learner.rerun_sink import RerunSink, add_sink_options, sink_of
-from collision_learner.report import first_perfect_iteration, table_one, table_one_markdown
-from collision_learner.self_learning import DEFAULT_MAX_MOVES_PER_COLLISION, SelfLearner, evaluation_walk
-from collision_learner.sweep import SweepError, add_cluster_option, sweep
-from collision_learner.training import TrainingConfig
-from collision_learner.truth import ideal_walk
-from uav_collision_common.settings import add_options, config_from_options, settings_of
+from collision_learner.core.checkpoint import aside_name
+from collision_learner.core.model import ModelConfig
+from collision_learner.core.policy import VETO_SCOPE
+from collision_learner.core.run_settings import RUN_ITERATIONS
+from collision_learner.core.self_learning import DEFAULT_MAX_MOVES_PER_COLLISION, SelfLearner, evaluation_walk
+from collision_learner.core.training import TrainingConfig
+from collision_learner.evaluation.plots import plot_map, plot_metrics, plot_movements
+from collision_learner.evaluation.report import first_perfect_iteration, table_one, table_one_markdown
+from collision_learner.evaluation.truth import ideal_walk
+from collision_learner.experiment.results import write_json
+from collision_learner.experiment.sweep import SweepError, add_cluster_option, sweep
+from collision_learner.view.rerun_sink import RerunSink, add_sink_options, sink_of
 from uav_grid_sim.grid import GridMap, MapError, MapSpec
 from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.noise import NoiseModel
+from uav_grid_sim.settings import add_options, config_from_options, settings_of
 from uav_grid_sim.world import World
-
 
 MAX_SEED = 2**32 - 1      # what every generator seeded from it (numpy, torch) takes
 
@@ -72,7 +71,7 @@ def run_trial(spec: TrialSpec, progress=None) -> tuple[dict, dict]:
     learner = SelfLearner(spec.world(grid), spec.model, spec.training, spec.seed,
                           spec.max_moves_per_collision, spec.veto_scope)
     if spec.rerun is not None:
-        from collision_learner.rerun_view import RunView   # rerun's viewer start-up only when a view is asked for
+        from collision_learner.view.rerun_view import RunView  # rerun's viewer start-up only when a view is asked for
         learner.view = RunView(spec.rerun.open(), sensors=spec.model.sensor_list)
         learner.view.map(grid.blocked, grid.start)
     records = []
@@ -206,20 +205,6 @@ def run_trials(specs: list, jobs: int, on_trial_done=lambda trials: None, show_p
 
 def _interrupt(*_) -> None:
     raise KeyboardInterrupt
-
-
-def write_json(data, path: Path) -> None:
-    """Atomically: a crash mid-write leaves the previous file, never a truncated one."""
-    temporary = path.with_suffix(".json.tmp")
-    temporary.write_text(json.dumps(data, indent=1))
-    os.replace(temporary, path)
-
-
-def stored_results(path: Path, parser) -> dict:
-    """What a bench wrote to ``path``, for its --report-only; refused in one line where it has not run yet."""
-    if not path.is_file():
-        parser.error(f"argument --report-only: no {path} yet; run the bench first")
-    return json.loads(path.read_text())
 
 
 def summary_lines(trials: list) -> list:

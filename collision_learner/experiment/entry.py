@@ -10,12 +10,12 @@ def _import_main():
     """Imports the experiment with a Ctrl-C held until the import is done: one raised inside torch's or numpy's
     C start-up aborts the process or leaves numpy half-loaded, past any ``except``."""
     if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
-        from collision_learner.experiment import main
+        from collision_learner.experiment.command import main
         return main
     pressed = []
     signal.signal(signal.SIGINT, lambda *_: pressed.append(True))
     try:
-        from collision_learner.experiment import main
+        from collision_learner.experiment.command import main
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     if pressed:

@@ -10,8 +10,8 @@ event mixes readings from before and after it.
 from dataclasses import dataclass
 from typing import Optional
 
-from collision_learner.events import COLLISION, SAFE, Event, at_speed
-from collision_learner.memory import EventMemory
+from collision_learner.core.events import COLLISION, SAFE, Event, at_speed
+from collision_learner.core.memory import EventMemory
 from uav_grid_sim.motion import SPEEDS, Pose, one_action_apart
 from uav_grid_sim.runs import ReadingWindow
 

@@ -11,12 +11,12 @@ from typing import Optional
 
 import numpy as np
 
-from collision_learner.classifier import CollisionClassifier
-from collision_learner.learner import LearnerCore, iteration_of
-from collision_learner.memory import EventMemory
-from collision_learner.model import ModelConfig
-from collision_learner.policy import SafetyVeto, VetoDecision, choose_action
-from collision_learner.training import TrainingConfig
+from collision_learner.core.classifier import CollisionClassifier
+from collision_learner.core.learner import LearnerCore, iteration_of
+from collision_learner.core.memory import EventMemory
+from collision_learner.core.model import ModelConfig
+from collision_learner.core.policy import SafetyVeto, VetoDecision, choose_action
+from collision_learner.core.training import TrainingConfig
 from uav_grid_sim.motion import HEADING_COUNT, Action
 from uav_grid_sim.runs import ReadingWindow, start_run
 from uav_grid_sim.sensor import sensors_text

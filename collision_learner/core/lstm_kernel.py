@@ -11,9 +11,9 @@ import numpy as np
 
 def _load() -> ctypes.CDLL:
     try:
-        from collision_learner import _lstm_kernel
+        from collision_learner.core import _lstm_kernel
     except ImportError as error:
-        raise ImportError(f"the compiled LSTM kernel (collision_learner/_lstm_kernel) cannot be loaded ({error}): "
+        raise ImportError(f"the compiled LSTM kernel (collision_learner/core/_lstm_kernel) cannot be loaded ({error}): "
                           f"build the package first (bash scripts/setup.sh, or pip install -e .)") from None
     library = ctypes.CDLL(_lstm_kernel.__file__)
     address, number, count, single, double = (ctypes.c_void_p, ctypes.c_int, ctypes.c_int64, ctypes.c_float,

@@ -16,15 +16,15 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Optional
 
-from collision_learner.checkpoint import FILE_NAME, CheckpointError, read_checkpoint, restore, write_checkpoint
-from collision_learner.classifier import CollisionClassifier
-from collision_learner.events import COLLISION, SAFE, Event, test_events, tests_every_event, true_labels
-from collision_learner.labelling import EventLabeller
-from collision_learner.memory import EventMemory, save_memory
-from collision_learner.metrics import Metrics
-from collision_learner.model import ModelConfig
-from collision_learner.policy import SafetyVeto, VetoDecision
-from collision_learner.training import Trainer, TrainingConfig, TrainingReport
+from collision_learner.core.checkpoint import FILE_NAME, CheckpointError, read_checkpoint, restore, write_checkpoint
+from collision_learner.core.classifier import CollisionClassifier
+from collision_learner.core.events import COLLISION, SAFE, Event, test_events, tests_every_event, true_labels
+from collision_learner.core.labelling import EventLabeller
+from collision_learner.core.memory import EventMemory, save_memory
+from collision_learner.core.metrics import Metrics
+from collision_learner.core.model import ModelConfig
+from collision_learner.core.policy import SafetyVeto, VetoDecision
+from collision_learner.core.training import Trainer, TrainingConfig, TrainingReport
 from uav_grid_sim.motion import SPEEDS, Pose
 from uav_grid_sim.runs import speed_for_run
 

@@ -18,9 +18,9 @@ from typing import Optional
 
 import numpy as np
 
-from collision_learner.events import all_events, true_labels
-from collision_learner.policy import choose_action
-from collision_learner.self_learning import WalkReport, walk
+from collision_learner.core.events import all_events, true_labels
+from collision_learner.core.policy import choose_action
+from collision_learner.core.self_learning import WalkReport, walk
 from uav_grid_sim.motion import ROTATIONS, SPEEDS, Action
 from uav_grid_sim.runs import ReadingWindow, start_run
 from uav_grid_sim.sensor import range_table

@@ -1,0 +1,1 @@
+"""The live view in Rerun, and where a recording goes."""

@@ -13,7 +13,7 @@
   probe on the other; needs root and ip). Each for --latency-seconds of walking.
 
 Run: scripts/ros-env .venv/bin/python bench/fleet.py [--sizes 1 2 4 8] [--seeds 5] [--jobs 2] [--report-only]
-Writes bench/out/fleet.json, docs/fleet_table.md and docs/fleet.png.
+Writes results/fleet/<variant>/.
 """
 
 import argparse
@@ -30,10 +30,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+from harness import (RESULTS, Report, add_jobs_option, add_report_only, add_seed_option, at_least, bench_parser,
+                     report_only, save_and_report, variant_name)
 from tqdm import tqdm
 
 from collision_learner.core.self_learning import SelfLearner
-from collision_learner.experiment.results import stored_results, write_json
+from collision_learner.experiment.results import Variant
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.world import World
 
@@ -237,30 +239,40 @@ def plot(figures: dict, path: Path) -> None:
     figure.savefig(path, dpi=120)
 
 
+def headline(figures: dict) -> str:
+    per_uav = []
+    for uavs in figures["sizes"]:
+        reached = [run["collisions"] / uavs for run in figures["learning"] if run["uavs"] == uavs and run["reached"]]
+        per_uav.append(f"{statistics.median(reached):.1f}" if reached else "-")
+    sizes = ", ".join(map(str, figures["sizes"]))
+    return f"collisions per UAV until 0 errors, fleets of {sizes}: {', '.join(per_uav)} (medians)"
+
+
+REPORT = Report(table=table, headline=headline, figure=plot)
+MARKED = ("sizes", "seeds", "latency_sizes", "latency_seconds")
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 2, 4, 8])
-    parser.add_argument("--seeds", type=int, default=5)
-    parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--latency-sizes", type=int, nargs="+", default=[1, 4])
+    parser = bench_parser(__doc__)
+    parser.add_argument("--sizes", type=at_least(1), nargs="+", default=[1, 2, 4, 8], help="UAVs in each fleet")
+    add_seed_option(parser, 5)
+    add_jobs_option(parser)
+    parser.add_argument("--latency-sizes", type=at_least(1), nargs="+", default=[1, 4])
     parser.add_argument("--latency-seconds", type=float, default=20.0)
-    parser.add_argument("--report-only", action="store_true",
-                        help="write the table and the plot again from bench/out/fleet.json, running nothing")
+    add_report_only(parser)
     parser.add_argument("--probe", type=float, help=argparse.SUPPRESS)
     parser.add_argument("--probe-prefix", default="", help=argparse.SUPPRESS)
     options = parser.parse_args()
     if options.probe is not None:
         probe_main(options.probe, options.probe_prefix)
         return
-    results = ROOT / "bench" / "out" / "fleet.json"
+    variant = Variant(RESULTS, "fleet", variant_name(options, parser, MARKED))
     if options.report_only:
-        report(stored_results(results, parser))
+        report_only(variant, parser, REPORT)
         return
     for size in options.sizes + options.latency_sizes:
         if not 1 <= size <= 64:
             parser.error(f"argument --sizes/--latency-sizes: a fleet has 1 to 64 UAVs, got {size}")
-    if options.seeds < 1:
-        parser.error(f"argument --seeds: expected a positive number of seeds, got {options.seeds}")
     os.environ.setdefault("ROS_DOMAIN_ID", DOMAIN)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     tasks = [(uavs, seed) for uavs in options.sizes for seed in range(options.seeds)]
@@ -280,15 +292,8 @@ def main() -> None:
     latency = latency_runs(options.latency_sizes, options.latency_seconds)
     figures = {"sizes": options.sizes, "seeds": options.seeds, "learning": learning, "stack": stacks,
                "latency": latency}
-    results.parent.mkdir(exist_ok=True)
-    write_json(figures, results)
-    report(figures)
-
-
-def report(figures: dict) -> None:
-    (ROOT / "docs" / "fleet_table.md").write_text(table(figures))
-    plot(figures, ROOT / "docs" / "fleet.png")
-    print(table(figures))
+    save_and_report(variant, figures, REPORT)
+    print(variant.table.read_text())
     for stack in figures["stack"]:
         if not stack["same_as_in_process"]:
             print(f"note: the stack's fleet of {stack['uavs']} ended at {stack['collisions']} collisions with "

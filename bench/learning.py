@@ -10,12 +10,10 @@ evaluation walk at each speed, the moves, and the wall time.
 ``--preset`` picks the learner's settings: ``default`` (this project's), ``paper`` (the paper's settings and
 the choices of this project before issue 12, so the gain is measured), or both (``--preset both``).
 
-Run: .venv/bin/python bench/learning.py [--maps 20] [--large] [--preset both] [--cluster ADDRESS]; writes
-bench/out/learning.json, docs/learning_table.md and docs/learning.png, and prints the main job's wall time (3 trials x
-50 iterations).
+Run: .venv/bin/python bench/learning.py [--maps 20] [--large] [--preset both] [--cluster ADDRESS] [--report-only];
+writes results/learning/<variant>/ and prints the main job's wall time (3 trials x 50 iterations).
 """
 
-import argparse
 import os
 import shlex
 import statistics
@@ -27,17 +25,18 @@ from dataclasses import replace
 from pathlib import Path
 
 import matplotlib
+from harness import (RESULTS, Report, add_map_options, add_report_only, at_least, bench_parser, report_only,
+                     save_and_report, variant_name)
 
 from collision_learner.evaluation.report import first_perfect_iteration
 from collision_learner.experiment.command import build_parser, run_trials, specs_from_arguments
-from collision_learner.experiment.results import write_json
+from collision_learner.experiment.results import Variant
 from collision_learner.experiment.sweep import add_cluster_option
 from uav_grid_sim.grid import MapSpec
 
 matplotlib.use("Agg")
 from matplotlib import pyplot  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 # "paper": the paper's settings, with the choices it leaves open as this project made them before issue 12.
 PRESETS = {"default": [], "paper": ["--veto-scope", "known", "--weight-decay", "0", "--min-epochs", "40",
                                     "--min-steps", "160"]}
@@ -144,22 +143,58 @@ def main_job_seconds() -> float:
         return time.perf_counter() - started
 
 
+def headline(data: dict) -> str:
+    preset, numbers = next(iter(sorted(data["summary"].items())))
+    maps = numbers["maps"]
+    return (f"preset {preset}, {maps} maps of 25 x 25: 0 errors first at iteration {numbers['median_first_zero']:g} "
+            f"(median; worst {numbers['worst_first_zero']}), {numbers['zero_by_30_and_stay']} of {maps} at 0 from "
+            f"iteration 30 to {data['iterations']}")
+
+
+def summary_table(data: dict) -> str:
+    presets = sorted(data["summary"])
+    numbers = [data["summary"][preset] for preset in presets]
+    iterations = data["iterations"]
+
+    def row(what, cell) -> str:
+        return f"| {what} | " + " | ".join(cell(n) for n in numbers) + " |"
+    lines = [f"| on the {numbers[0]['maps']} maps of 25 x 25 | " + " | ".join(f"preset {p}" for p in presets) + " |",
+             "|---|" + "---|" * len(presets),
+             row("first iteration with 0 errors, median (worst)",
+                 lambda n: f"{n['median_first_zero']:g} "
+                 f"({'never' if n['worst_first_zero'] > iterations else n['worst_first_zero']})"),
+             row(f"maps at 0 errors by iteration 30 and staying there to {iterations}",
+                 lambda n: f"{n['zero_by_30_and_stay']} of {n['maps']}"),
+             row(f"errors left at iteration {iterations}, all maps together", lambda n: f"{n['final_errors_total']}"),
+             row("collisions in the evaluation walks, all maps and speeds", lambda n: f"{n['walk_collisions_total']}"),
+             row("forward share of those walks at speeds 1 / 2 / 3", lambda n: " / ".join(
+                 f"{100 * share:.0f}%" for _, share in sorted(n["forward_share_mean"].items())))]
+    return "\n".join(lines) + "\n"
+
+
+REPORT = Report(table=lambda data: summary_table(data) + "\n" + table(data["rows"], data["iterations"]),
+                headline=headline,
+                figure=lambda data, path: plot(data["rows"], path))
+MARKED = ("first_map", "maps", "iterations", "large", "preset", "options")
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--maps", type=int, default=20, help="random 25 x 25 maps besides the default one")
-    parser.add_argument("--first-map", type=int, default=11, help=(
-        "seed of the first random map; the settings were chosen on maps 1-10, so the default reports on others"))
-    parser.add_argument("--iterations", type=int, default=50)
+    parser = bench_parser(__doc__)
+    add_map_options(parser, 11, 20, "random 25 x 25 maps besides the default one (the settings were chosen on "
+                    "maps 1-10, so the default reports on others)", lowest_first=1)
+    parser.add_argument("--iterations", type=at_least(1), default=50)
     parser.add_argument("--large", action="store_true", help="also 50 x 50, 100 x 100 and an open 100 x 100 map")
     parser.add_argument("--preset", choices=[*PRESETS, "both"], default="default")
     parser.add_argument("--no-main-job", action="store_true", help="skip timing the main job")
     add_cluster_option(parser)
     parser.add_argument("--options", default="", help=(
         "experiment options added to the preset's, to measure one change alone, e.g. \"--weight-decay 0.01\""))
+    add_report_only(parser)
     options = parser.parse_args()
-    if options.maps < 0 or options.iterations < 1 or options.first_map < 1:
-        parser.error(f"expected --maps >= 0, --first-map >= 1 and --iterations >= 1, got {options.maps}, "
-                     f"{options.first_map} and {options.iterations}")
+    variant = Variant(RESULTS, "learning", variant_name(options, parser, MARKED))
+    if options.report_only:
+        report_only(variant, parser, REPORT)
+        return
     plan = map_plan(options.maps, options.first_map, options.large)
     rows = []
     for preset in (PRESETS if options.preset == "both" else [options.preset]):
@@ -170,12 +205,7 @@ def main() -> None:
                            for p in sorted({r["preset"] for r in rows})}}
     if not options.no_main_job:
         figures["main_job_seconds"] = round(main_job_seconds(), 1)
-    (ROOT / "bench" / "out").mkdir(exist_ok=True)
-    write_json(figures, ROOT / "bench" / "out" / "learning.json")
-    (ROOT / "docs" / "learning_table.md").write_text(
-        f"Written by `bench/learning.py {' '.join(sys.argv[1:])}` ({options.iterations} iterations a map).\n\n"
-        + table(rows, options.iterations))
-    plot(rows, ROOT / "docs" / "learning.png")
+    save_and_report(variant, figures, REPORT)
     for preset, numbers in figures["summary"].items():
         print(f"{preset}: {numbers}")
     if "main_job_seconds" in figures:

@@ -21,14 +21,13 @@ Run: .venv/bin/python bench/peers.py [--seeds 10] [--maps 0 11 12] [--jobs 2 | -
 Writes bench/out/peers.json after every finished run, then docs/peers_table.md and docs/peers.png.
 """
 
-import argparse
-import importlib.util
 import math
 import statistics
 import time
 from pathlib import Path
 
 import numpy as np
+from harness import add_jobs_option, add_seed_option, at_least, bench_parser, require_stable_baselines3
 from tqdm import tqdm
 
 from collision_learner.core.self_learning import SelfLearner, walk
@@ -337,24 +336,18 @@ def finite(data):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, default=10)
-    parser.add_argument("--maps", type=int, nargs="+", default=[0, 11, 12], help="map seeds (0: the default map)")
-    parser.add_argument("--jobs", type=int, default=2)
+    parser = bench_parser(__doc__)
+    add_seed_option(parser, 10)
+    parser.add_argument("--maps", type=at_least(0), nargs="+", default=[0, 11, 12],
+                        help="map seeds (0: the default map)")
+    add_jobs_option(parser)
     add_cluster_option(parser)
-    parser.add_argument("--max-rl-steps", type=int, default=100_000,
+    parser.add_argument("--max-rl-steps", type=at_least(1), default=100_000,
                         help="a Q-table or RL run stops here if it has not reached every milestone")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     parser.add_argument("--report-only", action="store_true", help="only redo the table and plot from peers.json")
     options = parser.parse_args()
-    for name in ("seeds", "jobs", "max_rl_steps"):
-        if getattr(options, name) < 1:
-            parser.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(options, name)}")
-    if any(map_seed < 0 for map_seed in options.maps):
-        parser.error(f"--maps takes map seeds of 0 or more, got {' '.join(map(str, options.maps))}")
-    if {"DQN", "PPO"} & set(options.methods) and importlib.util.find_spec("stable_baselines3") is None:
-        parser.error("DQN and PPO need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
-                     "(or --methods self-learning Q-table)")
+    require_stable_baselines3(parser, options.methods, instead="--methods self-learning Q-table")
     out = Path(__file__).parent / "out"
     out.mkdir(exist_ok=True)
     results_path = out / "peers.json"

@@ -28,8 +28,6 @@ Writes bench/out/peers_worlds.json after every finished run (``--resume`` goes o
 and docs/peers_worlds.png.
 """
 
-import argparse
-import importlib.util
 import json
 import math
 import statistics
@@ -39,8 +37,9 @@ from pathlib import Path
 import numpy as np
 import torch
 from peers import q_learning, ratio_line, rl_model
+from harness import add_jobs_option, add_seed_option, at_least, bench_parser, require_stable_baselines3, variant_name
 from tqdm import tqdm
-from worlds import NOISE, THREE_SENSORS, WorldSpec, output_name
+from worlds import NOISE, THREE_SENSORS, WorldSpec
 
 from collision_learner.core.model import RISK, WINDOW_LENGTH, ModelConfig
 from collision_learner.core.policy import VETO_SCOPE
@@ -296,18 +295,19 @@ def finished_runs(path: Path, options, parser) -> list:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--maps", type=int, default=1, help="maps 0 to MAPS - 1")
+    parser = bench_parser(__doc__)
+    add_seed_option(parser, 3)
+    parser.add_argument("--maps", type=at_least(1), default=1, help="maps 0 to MAPS - 1")
     parser.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=WORLDS)
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
-    parser.add_argument("--jobs", type=int, default=2)
+    add_jobs_option(parser)
     add_cluster_option(parser)
     parser.add_argument("--risks", type=RISK.parse, nargs="+", default=[0.05, 0.1, 0.25, 0.5], metavar="RISK",
                         help="the ideals' risk levels: an agent is safe when it is safe against one of them")
-    parser.add_argument("--max-rl-steps", type=int, default=100_000)
-    parser.add_argument("--check-every", type=int, default=1_000, help="training steps between an RL agent's checks")
-    parser.add_argument("--estimate-steps", type=int, default=100_000,
+    parser.add_argument("--max-rl-steps", type=at_least(1), default=100_000)
+    parser.add_argument("--check-every", type=at_least(1), default=1_000,
+                        help="training steps between an RL agent's checks")
+    parser.add_argument("--estimate-steps", type=at_least(1), default=100_000,
                         help="steps from each speed of the walk that estimates the readings' ideal")
     parser.add_argument("--report-only", action="store_true", help="only redo the tables and plot from the JSON")
     parser.add_argument("--resume", action="store_true",
@@ -317,13 +317,8 @@ def main() -> None:
     add_options(parser.add_argument_group("every method's observation"), (WINDOW_LENGTH,))
     add_options(parser.add_argument_group("the self-learner's settings"), LEARNER_SETTINGS)
     options = parser.parse_args()
-    for name in ("seeds", "maps", "jobs", "max_rl_steps", "check_every", "estimate_steps"):
-        if getattr(options, name) < 1:
-            parser.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(options, name)}")
-    if {"DQN", "PPO"} & set(options.methods) and importlib.util.find_spec("stable_baselines3") is None:
-        parser.error("DQN and PPO need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
-                     "(or --methods self-learning Q-table)")
-    name = output_name("peers_worlds", options, parser, NAMED_SETTINGS)
+    require_stable_baselines3(parser, options.methods, instead="--methods self-learning Q-table")
+    name = variant_name(options, parser, NAMED_SETTINGS, "peers_worlds")
     out = ROOT / "bench" / "out" / f"{name}.json"
     out.parent.mkdir(exist_ok=True)
     if options.report_only:

@@ -31,8 +31,6 @@ bench/worlds.py names its own: _risk0.1, _penalty0.1, _learn-taken, _no-balance-
 _substitute-random.
 """
 
-import argparse
-import importlib.util
 import json
 import statistics
 import time
@@ -40,8 +38,8 @@ from pathlib import Path
 
 import numpy as np
 from peers import rl_model
+from harness import add_jobs_option, add_seed_option, at_least, bench_parser, require_stable_baselines3, variant_name
 from tqdm import tqdm
-from worlds import output_name
 
 from collision_learner.core.model import RISK
 from collision_learner.core.training import TrainingConfig
@@ -244,15 +242,16 @@ def finished_runs(path: Path, options, parser) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, default=10)
-    parser.add_argument("--maps", type=int, nargs="+", default=[0, 11, 12], help="map seeds (0: the default map)")
-    parser.add_argument("--steps", type=int, default=100_000, help="training steps of every run")
-    parser.add_argument("--eval-steps", type=int, default=10_000)
-    parser.add_argument("--jobs", type=int, default=2)
+    parser = bench_parser(__doc__)
+    add_seed_option(parser, 10)
+    parser.add_argument("--maps", type=at_least(0), nargs="+", default=[0, 11, 12],
+                        help="map seeds (0: the default map)")
+    parser.add_argument("--steps", type=at_least(1), default=100_000, help="training steps of every run")
+    parser.add_argument("--eval-steps", type=at_least(1), default=10_000)
+    add_jobs_option(parser)
     parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS), choices=METHODS)
     parser.add_argument("--movers", type=int, default=0, help="random movers on each map (outputs named _movers<N>)")
-    parser.add_argument("--estimate-steps", type=int, default=100_000,
+    parser.add_argument("--estimate-steps", type=at_least(1), default=100_000,
                         help="the readings' ideal shield: steps from each speed of the walk its truth is averaged on")
     add_options(parser.add_argument_group("the shields' and the walker's settings (outputs named by those not at "
                                           "their defaults)"), SHIELD_SETTINGS)
@@ -262,16 +261,9 @@ def main() -> None:
                         help="keep the finished runs of shield.json (of the same --steps and --eval-steps) and run "
                              "only the missing ones")
     options = parser.parse_args()
-    for name in ("seeds", "jobs", "steps", "eval_steps", "estimate_steps"):
-        if getattr(options, name) < 1:
-            parser.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(options, name)}")
-    if any(map_seed < 0 for map_seed in options.maps):
-        parser.error(f"--maps takes map seeds of 0 or more, got {' '.join(map(str, options.maps))}")
-    if importlib.util.find_spec("stable_baselines3") is None and set(options.methods) - {"self-learning"}:
-        parser.error("PPO and DQN need stable-baselines3: .venv/bin/pip install -e '.[peers]' "
-                     "(or --methods self-learning)")
-    name = output_name(f"shield_movers{options.movers}" if options.movers else "shield", options, parser,
-                       SHIELD_SETTINGS)
+    require_stable_baselines3(parser, options.methods, instead="--methods self-learning")
+    name = variant_name(options, parser, SHIELD_SETTINGS,
+                        f"shield_movers{options.movers}" if options.movers else "shield")
     results_path = Path(__file__).parent / "out" / f"{name}.json"
     results_path.parent.mkdir(exist_ok=True)
     if options.report_only:

@@ -11,23 +11,22 @@ the same work on the same data, in one run.
 - the all-events test set (24,000 events at the defaults): ``predict_all_events`` (the learner's evaluation),
   ``predict_proba`` on the events, and PyTorch's forward of the modules on them, medians of --evaluations.
 
-Run: scripts/ros-env .venv/bin/python bench/training.py; writes bench/out/training.json.
+Run: scripts/ros-env .venv/bin/python bench/training.py [--report-only]; writes results/training/<variant>/.
 """
 
-import argparse
 import copy
 import statistics
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
+from harness import RESULTS, Report, add_report_only, at_least, bench_parser, report_only, save_and_report, variant_name
 from torch import nn
 
 from collision_learner.core.model import CollisionLSTM, scale_events
 from collision_learner.core.self_learning import SelfLearner
 from collision_learner.core.training import Trainer
-from collision_learner.experiment.results import write_json
+from collision_learner.experiment.results import Variant
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.world import World
 
@@ -143,24 +142,53 @@ def evaluations_side_by_side(learner, repeats: int) -> dict:
         "plain_pytorch": median_ms(plain_pytorch, repeats)}}
 
 
+def table(result: dict) -> str:
+    step, phase, evaluation = result["step_us"], result["phase_s"], result["evaluation_ms"]
+    rows = [("a mini-batch step", f"{step['kernel']:g} us", f"{step['plain_pytorch']:g} us"),
+            (f"a training phase ({result['phase_epochs']} epochs)", f"{1e3 * phase['kernel']:.1f} ms",
+             f"{1e3 * phase['plain_pytorch']:.1f} ms"),
+            (f"the {result['test_events']:,}-event evaluation", f"{evaluation['predict_all_events']:g} ms",
+             f"{evaluation['plain_pytorch']:g} ms")]
+    lines = [f"Medians, on the memory after {result['collisions']} collisions ({result['memory_events']:,} events, "
+             f"batches of {result['batch_size']}), torch {result['torch']}:", "",
+             "| work | the C kernel | plain PyTorch | kernel / PyTorch |", "|---|---|---|---|"]
+    for (what, kernel, pytorch), ratio in zip(rows, (step["kernel"] / step["plain_pytorch"],
+                                                     phase["kernel"] / phase["plain_pytorch"],
+                                                     evaluation["predict_all_events"] / evaluation["plain_pytorch"])):
+        lines.append(f"| {what} | {kernel} | {pytorch} | {ratio:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def headline(result: dict) -> str:
+    return (f"a mini-batch step {result['step_us']['kernel']:g} us against {result['step_us']['plain_pytorch']:g} us "
+            f"for plain PyTorch ({result['kernel_over_plain_pytorch']:g}x)")
+
+
+REPORT = Report(table=table, headline=headline)
+MARKED = ("collisions", "blocks", "block", "phases", "evaluations")
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--collisions", type=int, default=30, help="collisions gathered before measuring")
-    parser.add_argument("--blocks", type=int, default=15, help="alternated blocks of epochs")
-    parser.add_argument("--block", type=int, default=30, help="epochs per block")
-    parser.add_argument("--phases", type=int, default=5, help="training phases timed")
-    parser.add_argument("--evaluations", type=int, default=30, help="test-set evaluations timed")
-    parser.add_argument("--out", default=str(Path(__file__).parent / "out" / "training.json"))
+    parser = bench_parser(__doc__)
+    parser.add_argument("--collisions", type=at_least(1), default=30, help="collisions gathered before measuring")
+    parser.add_argument("--blocks", type=at_least(1), default=15, help="alternated blocks of epochs")
+    parser.add_argument("--block", type=at_least(1), default=30, help="epochs per block")
+    parser.add_argument("--phases", type=at_least(1), default=5, help="training phases timed")
+    parser.add_argument("--evaluations", type=at_least(1), default=30, help="test-set evaluations timed")
+    add_report_only(parser)
     arguments = parser.parse_args()
+    variant = Variant(RESULTS, "training", variant_name(arguments, parser, MARKED))
+    if arguments.report_only:
+        report_only(variant, parser, REPORT)
+        return
     torch.set_num_threads(1)        # as the learner runs
     learner = gathered(arguments.collisions)
     result = {"torch": torch.__version__, "collisions": arguments.collisions,
               **steps_side_by_side(learner, arguments.blocks, arguments.block),
               **phases_side_by_side(learner, arguments.phases),
               **evaluations_side_by_side(learner, arguments.evaluations)}
-    Path(arguments.out).parent.mkdir(parents=True, exist_ok=True)
-    write_json(result, Path(arguments.out))
-    print(result)
+    save_and_report(variant, result, REPORT)
+    print(variant.table.read_text())
 
 
 if __name__ == "__main__":

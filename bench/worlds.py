@@ -28,7 +28,6 @@ Writes bench/out/worlds_<study>.json after every trial, then docs/worlds_table.m
 other studies: docs/worlds_<study>.md and .png).
 """
 
-import argparse
 import json
 import statistics
 import time
@@ -38,6 +37,7 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 import torch
+from harness import add_jobs_option, add_map_options, at_least, bench_parser, variant_name
 from tqdm import tqdm
 
 from collision_learner.core import lstm_kernel
@@ -367,24 +367,6 @@ def jobs_for(options) -> tuple:
 MARKED = (RISK, VETO_SCOPE)       # the settings an output's name shows where they are not the default
 
 
-def output_name(name: str, options, parser, settings) -> str:
-    """An output's name, marked by each of ``settings`` whose option is not at the parser's default (``_risk0.25``,
-    ``_veto-all``: a choice by the flag's first word, ``_weight-decay1``, ``_no-warm-start``), so that a run of
-    other settings never writes over the default's."""
-    marks = []
-    for setting in settings:
-        value, flag = getattr(options, setting.name), setting.option.removeprefix("--")
-        if value == parser.get_default(setting.name):
-            continue
-        if isinstance(value, bool):
-            marks.append(flag if value else f"no-{flag}")
-        elif setting.choices:
-            marks.append(f"{flag.split('-')[0]}-{value}")
-        else:
-            marks.append(f"{flag}{value:g}" if isinstance(value, float) else f"{flag}{value}")
-    return "_".join([name, *marks])
-
-
 def others_of(path: Path, worlds: list) -> list:
     """The trials of other worlds in the study's file, which a run of only ``worlds`` adds to."""
     if not path.exists():
@@ -393,18 +375,17 @@ def others_of(path: Path, worlds: list) -> list:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = bench_parser(__doc__.splitlines()[0])
     parser.add_argument("--study", choices=("worlds", "window", "balance", "target", "readings"), default="worlds")
-    parser.add_argument("--maps", type=int, default=3)
-    parser.add_argument("--first-map", type=int, default=0)
-    parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--max-collisions", type=int, default=300)
-    parser.add_argument("--calibration-steps", type=int, default=100_000)
-    parser.add_argument("--calibrate-at", type=int, metavar="COLLISIONS",
+    add_map_options(parser, 0, 3)
+    add_jobs_option(parser)
+    parser.add_argument("--max-collisions", type=at_least(1), default=300)
+    parser.add_argument("--calibration-steps", type=at_least(1), default=100_000)
+    parser.add_argument("--calibrate-at", type=at_least(1), metavar="COLLISIONS",
                         help="also the calibration of the model once learning has gone on to this many training "
                              "collisions (by default only the model first found safe)")
-    parser.add_argument("--study-collisions", type=int, default=90)
-    parser.add_argument("--estimate-steps", type=int, default=100_000,
+    parser.add_argument("--study-collisions", type=at_least(1), default=90)
+    parser.add_argument("--estimate-steps", type=at_least(1), default=100_000,
                         help="readings study: steps from each speed of the walk that estimates the readings' ideal")
     parser.add_argument("--worlds", nargs="+", choices=[w.name for w in WORLDS], metavar="WORLD",
                         help="worlds study: only these (by name, quoted: '4 random, 3 sensors'), added to the "
@@ -412,13 +393,11 @@ def main() -> None:
     add_options(parser, (RISK, VETO_SCOPE, BALANCE_CLASSES))
     parser.set_defaults(balance_classes=False)     # off here, so that the network's probability is calibrated
     options = parser.parse_args()
-    if options.calibrate_at is not None and options.calibrate_at < 1:
-        parser.error(f"--calibrate-at must be at least 1 training collision, got {options.calibrate_at}")
     if options.worlds and options.study != "worlds":
         parser.error(f"--worlds chooses among the worlds study's worlds; --study {options.study} has its own")
     function, jobs = jobs_for(options)
     rows = [None] * len(jobs)
-    path = ROOT / "bench" / "out" / f"{output_name(f'worlds_{options.study}', options, parser, MARKED)}.json"
+    path = ROOT / "bench" / "out" / f"{variant_name(options, parser, MARKED, f'worlds_{options.study}')}.json"
     path.parent.mkdir(exist_ok=True)
     kept = others_of(path, options.worlds) if options.worlds else []
     with tqdm(total=len(jobs), desc=options.study) as bar:
@@ -427,8 +406,8 @@ def main() -> None:
             write_json({"options": vars(options), "rows": kept + rows}, path)     # after every trial: nothing lost
     rows = kept + rows
     table, plot = (study_table, plot_study) if options.study == "window" else (worlds_table, plot_worlds)
-    name = output_name("worlds_table" if options.study == "worlds" else f"worlds_{options.study}", options, parser,
-                       MARKED)
+    name = variant_name(options, parser, MARKED,
+                        "worlds_table" if options.study == "worlds" else f"worlds_{options.study}")
     (ROOT / "docs" / f"{name}.md").write_text(table(rows))
     plot(rows, ROOT / "docs" / f"{name}.png")
     print(table(rows))

@@ -2,8 +2,17 @@ import textwrap
 
 import pytest
 
+import ros_processes
 from ros_processes import join_domain, ros_environment
 from uav_grid_sim.grid import parse_map
+
+
+@pytest.fixture(autouse=True)
+def marked_as_it_runs(request):
+    """Lets ``ros_processes.ros_environment`` refuse a test that reaches DDS without the ``ros`` marker."""
+    ros_processes.running_test = request.node
+    yield
+    ros_processes.running_test = None
 
 
 @pytest.fixture

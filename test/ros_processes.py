@@ -36,8 +36,15 @@ def ros2_cli() -> str:
     return command
 
 
+# The test running now (conftest.py sets it): a test that reaches DDS must be marked ``ros``, so that the fast lane,
+# which leaves those out, never waits on DDS.
+running_test = None
+
+
 def ros_environment(log_dir: Path) -> dict:
     """This process's environment on a domain of its own, logs in ``log_dir``, discovery on loopback."""
+    if running_test is not None and running_test.get_closest_marker("ros") is None:
+        pytest.fail(f"{running_test.nodeid} starts nodes or joins a DDS domain: mark it @pytest.mark.ros")
     if "uav_collision_msgs" not in os.environ.get("AMENT_PREFIX_PATH", ""):
         pytest.fail("run the tests through scripts/ros-env (see the README): the ROS workspace is not sourced")
     # PYTHONFAULTHANDLER: a process aborted (SIGABRT) for hanging prints where each of its threads was

@@ -140,7 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--trials", type=_positive, default=3, help="independent trials (the paper ran 3)")
     add_options(run, (RUN_ITERATIONS,))
     run.add_argument("--seed", type=_seed, default=0, help="base seed; trial k (from 0) uses seed+k")
-    run.add_argument("--out", default="results", help=(
+    run.add_argument("--out", default="experiment_out", help=(
         "output folder; the run is written beside it and moved into place once complete, so a failed run "
         "never mixes with an earlier one"))
     run.add_argument("--force", action="store_true",

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parent.parent
 UNUSED_RISK = "0.37"      # no bench run here uses it, so its files cannot exist
 

@@ -14,10 +14,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from collision_learner.core.classifier import load_classifier
 from collision_learner.core.events import all_events
 from hosts import hosts, in_host, kill_everything_in
+
+pytestmark = pytest.mark.cluster
 
 BIN = Path(sys.executable).parent
 HEAD_PORT = 6379

@@ -20,6 +20,8 @@ from uav_grid_sim.motion import Action, Pose  # noqa: E402
 from uav_grid_sim.wire import message_step  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 WINDOW = 3
 
 

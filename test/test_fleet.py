@@ -90,6 +90,7 @@ def as_dict(memory) -> dict:
     return dict(zip(map(tuple, events.tolist()), labels.tolist()))
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("uavs, maps", [(2, "each"), (3, "same")])
 def test_a_fleet_over_ros_learns_exactly_what_the_in_process_fleet_learns(tmp_path, uavs, maps):
     """Each run of the same seeds learns the same memory, in the same order, and the same model: the one the
@@ -114,6 +115,7 @@ def test_a_fleet_over_ros_learns_exactly_what_the_in_process_fleet_learns(tmp_pa
         tmp_path / "checkpoint" / "memory.npz"))
 
 
+@pytest.mark.ros
 def test_the_launch_file_starts_a_fleet_that_stops_where_its_last_round_left_it(tmp_path):
     """``uavs:=2``: two simulators and two controllers in uav0 and uav1, one learner; at its iterations the fleet
     stops. (The stack's fleets are checked event for event above.)"""

@@ -22,6 +22,8 @@ from uav_grid_sim.sensor import parse_sensors  # noqa: E402
 from uav_grid_sim.wire import Command, fill_twist, message_step, range_limits, range_metres, step_motion  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 MAP = "..#....\n.......\n.......\n.S.....\n.......\n"   # 7 x 5, start (1, 1) facing east, one block at (2, 4)
 LEFT, RIGHT = Command(Action.ROTATE_LEFT), Command(Action.ROTATE_RIGHT)
 

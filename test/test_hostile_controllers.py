@@ -19,6 +19,8 @@ from uav_grid_sim.motion import SPEEDS, Action  # noqa: E402
 from uav_grid_sim.wire import Command, fill_twist, message_step  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 SECONDS = 12.0
 TRAINED_ITERATIONS = 10
 

@@ -4,11 +4,15 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from collision_learner.core.checkpoint import read_checkpoint
 from collision_learner.ros.fleet_layout import namespace_arguments, ros_arguments, uav_node
 from collision_learner.ros.supervision import package_params_file
 from hosts import hosts, in_host, kill_everything_in
 from ros_processes import NodeProcess, assert_nothing_lost, ros_environment
+
+pytestmark = pytest.mark.ros
 
 # Counts the publishers of the stack's range topic its host can discover, for a bounded time.
 PROBE = """

@@ -18,6 +18,8 @@ from collision_learner.core.checkpoint import read_checkpoint  # noqa: E402
 from ros_processes import ROOT, call_service, ros2_cli, spin_until  # noqa: E402
 from uav_collision_common.endpoints import latched_qos  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 NAMESPACES = ("/uav1", "/uav2")
 NODES = ("grid_sim", "learner", "lifecycle_manager", "rerun_viz", "random_walk")
 DYNAMIC = ROOT / "config" / "dynamic.yaml"

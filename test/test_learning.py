@@ -201,6 +201,7 @@ def test_experiment_writes_every_output_and_they_load(tmp_path, capsys):
     assert classifier.predict_proba(np.array([[5, 4, 3, 1]])).shape == (1,)
 
 
+@pytest.mark.slow
 def test_parallel_trials_give_the_same_numbers_as_sequential(tmp_path):
     arguments = ["--trials", "2", "--iterations", "1", "--eval-steps", "0"]
     main(arguments + ["--jobs", "1", "--out", str(tmp_path / "a")])
@@ -249,6 +250,7 @@ def test_map_file_without_start_is_refused(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_a_run_never_mixes_with_an_earlier_one_in_its_out_folder(tmp_path, capsys):
     out = tmp_path / "results"
     arguments = ["--iterations", "1", "--eval-steps", "0", "--jobs", "1", "--out", str(out)]
@@ -304,6 +306,7 @@ def descendants(pid: int) -> set:
     return found
 
 
+@pytest.mark.slow
 def test_sigterm_to_a_parallel_experiment_leaves_no_process_behind(tmp_path):
     run = subprocess.Popen([sys.executable, "-m", "collision_learner.experiment.command", "--trials", "2",
                             "--jobs", "2", "--iterations", "30", "--out", str(tmp_path / "out")],
@@ -329,6 +332,7 @@ def test_sigterm_to_a_parallel_experiment_leaves_no_process_behind(tmp_path):
     assert not [pid for pid in helpers if running(pid)], error
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("delay", [0.5, 1.5, 3.0])
 def test_ctrl_c_in_a_terminal_ends_the_experiment_in_one_line_whenever_it_comes(tmp_path, delay):
     """A terminal's Ctrl-C reaches the whole process group: the pool's workers and its manager in their start-up
@@ -371,6 +375,7 @@ sys.exit(code)
 """
 
 
+@pytest.mark.slow
 def test_a_ctrl_c_during_the_imports_is_held_until_they_are_done(tmp_path):
     """Torch and numpy load C code that a KeyboardInterrupt inside cannot leave cleanly (an abort, or numpy
     half-loaded); the press is held and acted on once they are in. The child starts with SIGINT at its default, as

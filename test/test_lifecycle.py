@@ -18,6 +18,8 @@ from ros_processes import NodeProcess, range_reading, ros2_cli, spin_until  # no
 from uav_grid_sim.motion import Action  # noqa: E402
 from uav_grid_sim.wire import Command, fill_twist  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 WALL_CLOCK_SECONDS = 1_000_000_000      # a stamp past this is wall time (2001 on); the simulated clock starts at 0
 
 

@@ -176,6 +176,7 @@ def test_an_rl_agent_is_judged_against_the_greedy_walker_that_knows_the_truth():
     assert not never.safe and never.forward_kept == 0
 
 
+@pytest.mark.slow
 def test_an_agent_more_careful_than_the_ideal_is_judged_at_the_risk_it_takes():
     """Forward only where a collision is at most 5% likely: no collision where the ideal at risk 0.5 has 15 per
     1,000 steps, yet under 90% of that ideal's forward moves, so one risk level fails it; against the ideal at

@@ -123,6 +123,7 @@ def test_salvage_bag_names_a_bad_path_without_a_traceback(tmp_path, capsys):
     assert not (tmp_path / "bag-salvaged").exists()
 
 
+@pytest.mark.ros
 def test_a_record_node_killed_with_sigkill_leaves_all_but_its_last_second(tmp_path, domain_node):
     environment, node = domain_node
     publisher = node.create_publisher(Range, "range", BACKLOG)
@@ -140,6 +141,7 @@ def test_a_record_node_killed_with_sigkill_leaves_all_but_its_last_second(tmp_pa
         recorder.stop()
 
 
+@pytest.mark.ros
 def test_a_recorder_stopped_far_behind_the_run_takes_in_what_had_arrived_first(tmp_path, domain_node):
     """The stack stops the recorder (and the viewer) last, when nothing more is published: what has arrived by
     then, however far behind the recorder is, goes into the bag before it stops (``SinkNode.drain``). Here the
@@ -166,6 +168,7 @@ def test_a_recorder_stopped_far_behind_the_run_takes_in_what_had_arrived_first(t
     assert [message.child_frame_id for topic, _, message in recorded if topic == "odom"] == list(map(str, range(burst)))
 
 
+@pytest.mark.ros
 def test_a_sink_stopping_takes_what_its_subscriptions_hold_though_no_event_came(domain_node):
     """The viewer and the recorder, at their stop, take every message still queued, in the order it arrived:
     here an executor that never dispatches this node's events stands for one that missed them."""
@@ -191,6 +194,7 @@ def test_a_sink_stopping_takes_what_its_subscriptions_hold_though_no_event_came(
     sink.destroy_node()
 
 
+@pytest.mark.ros
 def test_a_node_s_last_messages_reach_a_recorder_that_lags_behind_when_the_node_stops(tmp_path, domain_node):
     """A recorder frozen (SIGSTOP, as a process starved of CPU) while grid_sim steps and then stops: grid_sim waits
     for the recorder's acknowledgement before it ends (``delivery``), so the bag holds every step. Without that
@@ -236,6 +240,7 @@ def test_a_node_s_last_messages_reach_a_recorder_that_lags_behind_when_the_node_
     assert recorded[-20:] == seen[-20:], (recorded, seen)
 
 
+@pytest.mark.ros
 def test_record_keeps_the_order_of_arrival_while_simulated_time_stands_still(tmp_path, domain_node):
     """Every node is on simulated time, and no /clock ticks here: the bag's times still follow arrival, so it
     reads back in the order the messages came (the learner's replay depends on it)."""

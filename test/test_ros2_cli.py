@@ -12,6 +12,8 @@ rclpy = pytest.importorskip("rclpy")
 
 from ros_processes import NodeProcess, ros2_cli, ros_environment  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 MESSAGES = ("uav_collision_msgs/msg/CollisionEvent", "uav_collision_msgs/msg/SafetyVeto",
             "uav_collision_msgs/msg/LearnerStatus")
 # node: (a parameter it reads only at start, a parameter that takes effect at run time and a value for it)

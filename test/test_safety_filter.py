@@ -18,6 +18,8 @@ from ros_processes import EXECUTABLES, NodeProcess, call_service, range_reading,
 from uav_grid_sim.motion import Action  # noqa: E402
 from uav_grid_sim.wire import Command, fill_twist  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 LEFT, RIGHT = Command(Action.ROTATE_LEFT), Command(Action.ROTATE_RIGHT)
 
 

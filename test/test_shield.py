@@ -182,6 +182,7 @@ def test_shields_in_one_process_can_share_one_learner():
     assert math.isfinite(second.learner.judge(tuple(second.learner.memory.arrays()[0][0].tolist())).probability)
 
 
+@pytest.mark.slow
 def test_ppo_and_dqn_learn_inside_make_vec_env_behind_shields():
     """PPO's two environments share one learner (one process: a DummyVecEnv), DQN's has its own."""
     from stable_baselines3 import DQN, PPO
@@ -308,6 +309,7 @@ def test_the_ideal_shield_vetoes_exactly_the_forward_moves_the_truth_finds_more_
     assert any(collided for _, _, collided in judged) and any(0 < truth < 1 for truth, _, _ in judged)
 
 
+@pytest.mark.slow
 def test_the_readings_ideal_shield_judges_alike_every_state_whose_readings_are_alike():
     """What one forward sensor cannot see (a random mover beside the path), it does not know: the same event gets
     the same decision wherever it is met, where the world's truth tells such states apart."""

@@ -45,6 +45,7 @@ from uav_grid_sim.wire import message_step  # noqa: E402
 from uav_grid_sim.world import World  # noqa: E402
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
 def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path, composed):
     """Its nodes as processes, or (--composed) as nodes of the stack's own process."""
@@ -110,6 +111,7 @@ def in_process_learner_of(params_file: Path) -> SelfLearner:
                        model, seed=learning["seed"])
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
 def test_lockstep_stack_with_movers_three_sensors_and_noise_learns_exactly_what_the_in_process_loop_learns(tmp_path,
                                                                                                             composed):
@@ -139,6 +141,7 @@ def test_lockstep_stack_with_movers_three_sensors_and_noise_learns_exactly_what_
     assert rows["world/movers"] == rows["world/ray"] == rows["world/uav"] >= records[-1].moves
 
 
+@pytest.mark.ros
 def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path, domain_node):
     environment, node = domain_node
     commands, readings = [], []
@@ -169,6 +172,7 @@ def test_controller_never_moves_forward_on_a_stale_or_missing_veto(tmp_path, dom
         sim.stop()
 
 
+@pytest.mark.ros
 def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path, domain_node):
     environment, node = domain_node
     ranges = node.create_publisher(Range, "range", 10)
@@ -236,6 +240,7 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path, d
         learner.stop()
 
 
+@pytest.mark.ros
 def test_a_learner_of_three_sensors_matches_their_readings_by_step_and_refuses_a_step_missing_one(tmp_path,
                                                                                                    domain_node):
     environment, node = domain_node
@@ -279,6 +284,7 @@ def test_a_learner_of_three_sensors_matches_their_readings_by_step_and_refuses_a
         assert learner.stop() == 0, learner.output()
 
 
+@pytest.mark.ros
 def test_the_learner_s_own_topic_and_services_move_with_its_name(tmp_path, domain_node):
     environment, node = domain_node
     statuses = []
@@ -292,6 +298,7 @@ def test_the_learner_s_own_topic_and_services_move_with_its_name(tmp_path, domai
         assert renamed.stop() == 0, renamed.output()
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("executable", ["learner", "stack"])
 def test_ctrl_c_while_a_node_still_imports_ends_it_cleanly(tmp_path, executable):
     """The learner and the stack import torch and rclpy for a second or two: a Ctrl-C then is no traceback."""
@@ -311,6 +318,7 @@ def test_ctrl_c_while_a_node_still_imports_ends_it_cleanly(tmp_path, executable)
     assert "Traceback" not in process.output() and "KeyboardInterrupt" not in process.output(), process.output()
 
 
+@pytest.mark.ros
 def test_learner_refuses_a_corrupted_checkpoint_and_a_fresh_start_moves_it_aside(tmp_path):
     environment = ros_environment(tmp_path / "log")
     folder = tmp_path / "checkpoint"
@@ -330,6 +338,7 @@ def test_learner_refuses_a_corrupted_checkpoint_and_a_fresh_start_moves_it_aside
     assert [p.read_bytes() for p in folder.glob("checkpoint.pt.old-*")] == [b"not a checkpoint"]
 
 
+@pytest.mark.ros
 def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_goes_on(tmp_path, domain_node,
                                                                                           three_nodes):
     environment, node = domain_node
@@ -368,6 +377,7 @@ def test_a_learner_killed_mid_training_resumes_from_its_last_phase_and_the_run_g
         learner.stop()
 
 
+@pytest.mark.ros
 def test_ctrl_c_to_every_node_at_once_mid_training_stops_each_cleanly(tmp_path, domain_node):
     """What ``ros2 launch`` does on Ctrl-C: every node gets SIGINT in the same instant."""
     environment, node = domain_node
@@ -392,6 +402,7 @@ def test_ctrl_c_to_every_node_at_once_mid_training_stops_each_cleanly(tmp_path, 
             process.stop()
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("stop", [
     lambda stack: os.killpg(stack.pid, signal.SIGINT),    # a terminal's Ctrl-C: the stack and every node at once
     lambda stack: stack.send_signal(signal.SIGTERM),      # kill, docker stop, systemd: the stack alone
@@ -422,6 +433,7 @@ def test_a_signalled_stack_stops_its_nodes_and_prints_its_table(tmp_path, stop):
     assert (tmp_path / "checkpoint" / "model.pt").is_file() and (tmp_path / "checkpoint" / "memory.npz").is_file()
 
 
+@pytest.mark.ros
 def test_save_into_a_checkpoint_dir_that_is_a_file_answers_why_and_the_learner_goes_on(tmp_path, domain_node):
     environment, node = domain_node
     blocker = tmp_path / "not_a_folder"
@@ -435,6 +447,7 @@ def test_save_into_a_checkpoint_dir_that_is_a_file_answers_why_and_the_learner_g
         assert learner.stop() == 0 and "Traceback" not in learner.output(), learner.output()
 
 
+@pytest.mark.ros
 def test_a_stack_resumed_past_its_iterations_says_so_in_one_line(tmp_path):
     import torch
     torch.set_num_threads(1)
@@ -450,6 +463,7 @@ def test_a_stack_resumed_past_its_iterations_says_so_in_one_line(tmp_path):
         in run.stderr and "n/a" not in run.stdout and "Traceback" not in run.stderr, run.stdout + run.stderr
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
 @pytest.mark.parametrize("broken", ["a missing map", "not YAML", "a corrupted checkpoint"])
 def test_a_node_that_refuses_its_parameters_stops_the_stack_at_once_with_its_own_line(tmp_path, composed, broken):
@@ -482,6 +496,7 @@ def test_a_node_that_refuses_its_parameters_stops_the_stack_at_once_with_its_own
     assert time.monotonic() - started < 30
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
 def test_a_checkpoint_that_cannot_be_written_stops_the_learner_and_the_stack_with_one_line(tmp_path, composed):
     blocker = tmp_path / "not_a_folder"
@@ -496,6 +511,7 @@ def test_a_checkpoint_that_cannot_be_written_stops_the_learner_and_the_stack_wit
     assert blocker.read_text() == "a file where the checkpoint folder should be"
 
 
+@pytest.mark.ros
 def test_on_an_open_map_the_stack_learns_and_says_what_happens_between_collisions(tmp_path):
     """An open 81 x 81 map: the start sees nothing in any heading, and the untrained network calls that event a
     collision. The walk goes on all the same, and a quiet stretch is reported, not silent."""

@@ -83,8 +83,9 @@ def wall_crossings(package: Path) -> list:
         room = path.relative_to(package).parts[0]
         for node in ast.walk(ast.parse(path.read_text())):
             names = [alias.name for alias in node.names] if isinstance(node, ast.Import) else []
-            if isinstance(node, ast.ImportFrom) and node.module:
-                names = [node.module] + [f"{node.module}.{alias.name}" for alias in node.names]
+            if isinstance(node, ast.ImportFrom) and node.module:      # from collision_learner import core: the alias
+                names = [f"{node.module}.{alias.name}" for alias in node.names] if node.module == package.name \
+                    else [node.module]
             for name in names:
                 parts = name.split(".")
                 if parts[0] == package.name and len(parts) > 1 and parts[1] in ROOMS and \

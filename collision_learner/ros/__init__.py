@@ -1,2 +1,1 @@
-"""ROS 2 adapters of the learning: the learner, controller, viewer and recorder nodes, the ``stack``
-command, and recorded bags."""
+"""The ROS 2 adapters of the learning: the learner, controller, filter, viewer and recorder nodes, `stack`, bags."""

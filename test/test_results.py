@@ -3,6 +3,7 @@ README's headline table are what the variants' runs.json make, and every table i
 
 import importlib
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -49,3 +50,12 @@ def test_a_stray_file_and_a_variant_without_its_table_are_found(tmp_path):
     (tmp_path / INDEX).write_text(index_text(tmp_path))
     assert unindexed(tmp_path) == ["bench/default/old_table.md", "bench/default/table.md"]
     assert "| [bench / default](bench/default/table.md) | a headline | `bench.py` | 0123abcd |" in index_text(tmp_path)
+
+
+def test_every_relative_link_of_the_readme_and_the_guides_finds_its_file():
+    broken = []
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")), RESULTS / INDEX]:
+        for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", page.read_text()):
+            if not target.startswith(("http://", "https://")) and not (page.parent / target).exists():
+                broken.append(f"{page.relative_to(ROOT)}: {target}")
+    assert broken == []

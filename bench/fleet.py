@@ -30,12 +30,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from harness import (RESULTS, Report, add_jobs_option, add_report_only, add_seed_option, at_least, bench_parser,
-                     report_only, save_and_report, variant_name)
+from harness import (Report, add_jobs_option, add_seed_option, at_least, bench_parser, parse_into_variant,
+                     save_and_report)
 from tqdm import tqdm
 
 from collision_learner.core.self_learning import SelfLearner
-from collision_learner.experiment.results import Variant
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.world import World
 
@@ -259,16 +258,11 @@ def main() -> None:
     add_jobs_option(parser)
     parser.add_argument("--latency-sizes", type=at_least(1), nargs="+", default=[1, 4])
     parser.add_argument("--latency-seconds", type=float, default=20.0)
-    add_report_only(parser)
     parser.add_argument("--probe", type=float, help=argparse.SUPPRESS)
     parser.add_argument("--probe-prefix", default="", help=argparse.SUPPRESS)
-    options = parser.parse_args()
+    options, variant = parse_into_variant(parser, "fleet", MARKED, REPORT)
     if options.probe is not None:
         probe_main(options.probe, options.probe_prefix)
-        return
-    variant = Variant(RESULTS, "fleet", variant_name(options, parser, MARKED))
-    if options.report_only:
-        report_only(variant, parser, REPORT)
         return
     for size in options.sizes + options.latency_sizes:
         if not 1 <= size <= 64:

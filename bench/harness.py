@@ -125,6 +125,23 @@ def report_only(variant: Variant, parser, report: Report) -> None:
     report.write(variant, variant.load(parser))
 
 
+def parse_into_variant(parser, bench: str, marked, report: Report, base: str = "") -> tuple:
+    """The options and the variant they name (``variant_name``); with --report-only the variant's table and figure
+    are written again from its committed runs.json and the bench ends there."""
+    add_report_only(parser)
+    options = parser.parse_args()
+    variant = Variant(RESULTS, bench, variant_name(options, parser, marked, base))
+    if options.report_only:
+        report_only(variant, parser, report)
+        raise SystemExit(0)
+    return options, variant
+
+
+def save_progress(variant: Variant, data: dict) -> None:
+    """The runs so far, after each one, so that a crash loses only the runs still going (``--resume`` reads them)."""
+    variant.save(data, the_command(), "(unfinished)", current_commit(ROOT))
+
+
 def write_index() -> None:
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / INDEX).write_text(index_text(RESULTS))

@@ -25,12 +25,10 @@ from dataclasses import replace
 from pathlib import Path
 
 import matplotlib
-from harness import (RESULTS, Report, add_map_options, add_report_only, at_least, bench_parser, report_only,
-                     save_and_report, variant_name)
+from harness import Report, add_map_options, at_least, bench_parser, parse_into_variant, save_and_report
 
 from collision_learner.evaluation.report import first_perfect_iteration
 from collision_learner.experiment.command import build_parser, run_trials, specs_from_arguments
-from collision_learner.experiment.results import Variant
 from collision_learner.experiment.sweep import add_cluster_option
 from uav_grid_sim.grid import MapSpec
 
@@ -189,12 +187,7 @@ def main() -> None:
     add_cluster_option(parser)
     parser.add_argument("--options", default="", help=(
         "experiment options added to the preset's, to measure one change alone, e.g. \"--weight-decay 0.01\""))
-    add_report_only(parser)
-    options = parser.parse_args()
-    variant = Variant(RESULTS, "learning", variant_name(options, parser, MARKED))
-    if options.report_only:
-        report_only(variant, parser, REPORT)
-        return
+    options, variant = parse_into_variant(parser, "learning", MARKED, REPORT)
     plan = map_plan(options.maps, options.first_map, options.large)
     rows = []
     for preset in (PRESETS if options.preset == "both" else [options.preset]):

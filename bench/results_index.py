@@ -18,7 +18,7 @@ BEGIN = "<!-- headline results: written by bench/results_index.py from results/ 
 END = "<!-- end of headline results -->"
 # The README's headline rows: (what, the variant, the guide that says what it means).
 HEADLINES = (
-    ("The paper's Table I, 3 trials x 50 iterations", "table_one/paper", "docs/experiment.md"),
+    ("The paper's Table I, 3 trials x 50 iterations", "table_one/default", "docs/experiment.md"),
     ("On 21 maps it was never tuned on", "learning/large_preset-both", "docs/experiment.md#on-other-maps"),
     ("A fleet learns together", "fleet/default", "docs/nodes.md#a-fleet-several-uavs-one-learner"),
     ("Training in the C kernel against PyTorch", "training/default", "docs/design-notes.md"),

@@ -9,12 +9,11 @@ results/table_one/<variant>/.
 import os
 import tempfile
 
-from harness import RESULTS, Report, add_report_only, at_least, bench_parser, report_only, save_and_report
+from harness import Report, at_least, bench_parser, parse_into_variant, save_and_report
 
 from collision_learner.evaluation.plots import plot_movements
 from collision_learner.evaluation.report import table_one, table_one_markdown
 from collision_learner.experiment.command import build_parser, run_trials, specs_from_arguments
-from collision_learner.experiment.results import Variant
 
 PAPER = {"trials": 3, "iterations": 50}
 
@@ -41,14 +40,7 @@ def main() -> None:
     parser = bench_parser(__doc__)
     parser.add_argument("--trials", type=at_least(1), default=PAPER["trials"], help="trials, seeds 0 to N - 1")
     parser.add_argument("--iterations", type=at_least(1), default=PAPER["iterations"], help="iterations a trial")
-    add_report_only(parser)
-    options = parser.parse_args()
-    name = "paper" if (options.trials, options.iterations) == tuple(PAPER.values()) else \
-        f"trials{options.trials}_iterations{options.iterations}"
-    variant = Variant(RESULTS, "table_one", name)
-    if options.report_only:
-        report_only(variant, parser, REPORT)
-        return
+    options, variant = parse_into_variant(parser, "table_one", ("trials", "iterations"), REPORT)
     with tempfile.TemporaryDirectory() as out:
         arguments = build_parser().parse_args(["--trials", str(options.trials), "--iterations",
                                                str(options.iterations), "--out", out])

@@ -20,13 +20,12 @@ import time
 
 import numpy as np
 import torch
-from harness import RESULTS, Report, add_report_only, at_least, bench_parser, report_only, save_and_report, variant_name
+from harness import Report, at_least, bench_parser, parse_into_variant, save_and_report
 from torch import nn
 
 from collision_learner.core.model import CollisionLSTM, scale_events
 from collision_learner.core.self_learning import SelfLearner
 from collision_learner.core.training import Trainer
-from collision_learner.experiment.results import Variant
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.world import World
 
@@ -175,12 +174,7 @@ def main() -> None:
     parser.add_argument("--block", type=at_least(1), default=30, help="epochs per block")
     parser.add_argument("--phases", type=at_least(1), default=5, help="training phases timed")
     parser.add_argument("--evaluations", type=at_least(1), default=30, help="test-set evaluations timed")
-    add_report_only(parser)
-    arguments = parser.parse_args()
-    variant = Variant(RESULTS, "training", variant_name(arguments, parser, MARKED))
-    if arguments.report_only:
-        report_only(variant, parser, REPORT)
-        return
+    arguments, variant = parse_into_variant(parser, "training", MARKED, REPORT)
     torch.set_num_threads(1)        # as the learner runs
     learner = gathered(arguments.collisions)
     result = {"torch": torch.__version__, "collisions": arguments.collisions,

@@ -18,7 +18,7 @@ ends when all three are reached, or at its budget.
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
 Run: .venv/bin/python bench/peers.py [--seeds 10] [--maps 0 11 12] [--jobs 2 | --cluster ADDRESS]
      [--max-rl-steps 100000]
-Writes bench/out/peers.json after every finished run, then docs/peers_table.md and docs/peers.png.
+Writes results/peers/<variant>/runs.json after every finished run, then its table.md and figure.png.
 """
 
 import math
@@ -27,12 +27,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from harness import add_jobs_option, add_seed_option, at_least, bench_parser, require_stable_baselines3
+from harness import (Report, add_jobs_option, add_seed_option, at_least, bench_parser, parse_into_variant,
+                     require_stable_baselines3, save_and_report, save_progress)
 from tqdm import tqdm
 
 from collision_learner.core.self_learning import SelfLearner, walk
 from collision_learner.evaluation.collision_free import GREEDY, VETOING, CollisionFreeCheck, Walker
-from collision_learner.experiment.results import stored_results, write_json
 from collision_learner.experiment.sweep import add_cluster_option, sweep
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.motion import SPEEDS, Action
@@ -44,7 +44,6 @@ MAX_SELF_LEARNING_COLLISIONS = 300   # 100 iterations
 METHODS = ("self-learning", "Q-table", "DQN", "PPO")
 PEERS = METHODS[1:]
 MILESTONES = ("collision_free", "right_on_map", "right_on_all")
-ROOT = Path(__file__).resolve().parent.parent
 
 
 class Run:
@@ -191,7 +190,7 @@ def ideal_forward_shares(map_seeds, seeds: int) -> dict:
                     report = walk(bar.world, WINDOW_LENGTH, speed, bar.steps, ideal.decider(bar.row_of, set()),
                                   np.random.default_rng([seed, speed]))
                     shares[kind][speed].append(report.forward_share)
-    return {kind: {speed: statistics.median(values) for speed, values in by_speed.items()}
+    return {kind: {str(speed): statistics.median(values) for speed, values in by_speed.items()}
             for kind, by_speed in shares.items()}
 
 
@@ -231,7 +230,7 @@ def summarise(results: dict) -> dict:
     return summary
 
 
-def write_table(results: dict, summary: dict, ideal_shares: dict, path: Path) -> None:
+def table(results: dict, summary: dict, ideal_shares: dict) -> str:
     def cell(entry, milestone):
         m = entry[milestone]
         spread = f" ({m['collisions_min']}-{m['collisions_max']})" if m["reached"] else ""
@@ -275,10 +274,10 @@ def write_table(results: dict, summary: dict, ideal_shares: dict, path: Path) ->
               ", ".join(f"map {m}: {on_map[m]:,}" for m in sorted(on_map)) + ".", "",
               "The ideals' forward share of the check walks at speeds 1 / 2 / 3, median over maps and seeds: "
               "the self-learning walker with the true veto " +
-              " / ".join(f"{100 * ideal_shares[VETOING][s]:.1f} %" for s in SPEEDS) +
+              " / ".join(f"{100 * ideal_shares[VETOING][str(s)]:.1f} %" for s in SPEEDS) +
               "; the greedy walker going forward exactly where it is safe (left turns elsewhere) " +
-              " / ".join(f"{100 * ideal_shares[GREEDY][s]:.1f} %" for s in SPEEDS) + "."]
-    path.write_text("\n".join(lines) + "\n")
+              " / ".join(f"{100 * ideal_shares[GREEDY][str(s)]:.1f} %" for s in SPEEDS) + "."]
+    return "\n".join(lines) + "\n"
 
 
 def ratio_line(own: float, peers_median: dict, peers_spent: dict, bar: str) -> str:
@@ -328,11 +327,16 @@ def plot(results: dict, path: Path) -> None:
     plt.close(figure)
 
 
-def finite(data):
-    """The summary as JSON allows it: a median that was never reached is null, not Infinity."""
-    if isinstance(data, dict):
-        return {key: finite(value) for key, value in data.items()}
-    return None if isinstance(data, float) and math.isinf(data) else data
+def headline(data: dict) -> str:
+    summary = summarise(data["runs"])
+    medians = {method: entry["collision_free"]["collisions_median"] for method, entry in summary.items()}
+    return "training collisions until collision-free, median: " + ", ".join(
+        f"{method} {'not reached' if math.isinf(median) else f'{median:g}'}" for method, median in medians.items())
+
+
+REPORT = Report(table=lambda data: table(data["runs"], summarise(data["runs"]), data["ideal_shares"]),
+                headline=headline, figure=lambda data, path: plot(data["runs"], path))
+MARKED = ("seeds", "maps", "max_rl_steps", "methods")
 
 
 def main() -> None:
@@ -345,28 +349,18 @@ def main() -> None:
     parser.add_argument("--max-rl-steps", type=at_least(1), default=100_000,
                         help="a Q-table or RL run stops here if it has not reached every milestone")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
-    parser.add_argument("--report-only", action="store_true", help="only redo the table and plot from peers.json")
-    options = parser.parse_args()
+    options, variant = parse_into_variant(parser, "peers", MARKED, REPORT)
     require_stable_baselines3(parser, options.methods, instead="--methods self-learning Q-table")
-    out = Path(__file__).parent / "out"
-    out.mkdir(exist_ok=True)
-    results_path = out / "peers.json"
-    if options.report_only:
-        results = stored_results(results_path, parser)["runs"]
-    else:
-        results = {}
-        jobs = [(method, map_seed, seed, options.max_rl_steps) for seed in range(options.seeds)
-                for map_seed in options.maps for method in options.methods]
-        with tqdm(total=len(jobs), desc="runs") as bar:
-            for _, (method, map_seed, seed, result) in sweep(run_job, jobs, options.jobs, options.cluster, bar):
-                results.setdefault(method, {}).setdefault(str(map_seed), {})[str(seed)] = result
-                write_json({"runs": results}, results_path)
-    summary = summarise(results)
-    write_json({"runs": results, "summary": finite(summary)}, results_path)
-    maps = sorted({int(m) for by_map in results.values() for m in by_map})
-    write_table(results, summary, ideal_forward_shares(maps, min(options.seeds, 3)), ROOT / "docs" / "peers_table.md")
-    plot(results, ROOT / "docs" / "peers.png")
-    print((ROOT / "docs" / "peers_table.md").read_text())
+    results = {}
+    jobs = [(method, map_seed, seed, options.max_rl_steps) for seed in range(options.seeds)
+            for map_seed in options.maps for method in options.methods]
+    with tqdm(total=len(jobs), desc="runs") as bar:
+        for _, (method, map_seed, seed, result) in sweep(run_job, jobs, options.jobs, options.cluster, bar):
+            results.setdefault(method, {}).setdefault(str(map_seed), {})[str(seed)] = result
+            save_progress(variant, {"runs": results})
+    shares = ideal_forward_shares(options.maps, min(options.seeds, 3))
+    save_and_report(variant, {"runs": results, "ideal_shares": shares}, REPORT)
+    print(variant.table.read_text())
 
 
 if __name__ == "__main__":

@@ -23,9 +23,9 @@ the window of the events whose means are the readings' ideal.
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
 Run: .venv/bin/python bench/peers_worlds.py [--seeds 3] [--maps 1] [--jobs 2] [--max-rl-steps 100000] [--window 3]
      [--risk 0.5] [--veto-scope trained|known|all] [--weight-decay 0.3] ...   (the self-learner's; where --window or
-     these are not the default, outputs are named by them: _window1, _risk0.25, _veto-all, _weight-decay1)
-Writes bench/out/peers_worlds.json after every finished run (``--resume`` goes on from it), then docs/peers_worlds.md
-and docs/peers_worlds.png.
+     these are not the default, the variant is named by them: window1, risk0.25, veto-all, weight-decay1)
+Writes results/peers_worlds/<variant>/runs.json after every finished run (``--resume`` goes on from it), then its
+table.md and figure.png.
 """
 
 import json
@@ -37,7 +37,8 @@ from pathlib import Path
 import numpy as np
 import torch
 from peers import q_learning, ratio_line, rl_model
-from harness import add_jobs_option, add_seed_option, at_least, bench_parser, require_stable_baselines3, variant_name
+from harness import (Report, add_jobs_option, add_seed_option, at_least, bench_parser, parse_into_variant,
+                     require_stable_baselines3, save_and_report, save_progress)
 from tqdm import tqdm
 from worlds import NOISE, THREE_SENSORS, WorldSpec
 
@@ -56,12 +57,10 @@ from collision_learner.evaluation.truth import (
     true_probability,
     vetoing_decider,
 )
-from collision_learner.experiment.results import stored_results, write_json
 from collision_learner.experiment.sweep import add_cluster_option, sweep
 from uav_grid_sim.motion import Action
 from uav_grid_sim.settings import add_options, config_from_options, settings_of
 
-ROOT = Path(__file__).resolve().parent.parent
 METHODS = ("self-learning", "Q-table", "DQN", "PPO")
 PEERS = METHODS[1:]
 MAX_SELF_LEARNING_COLLISIONS = 300
@@ -260,14 +259,28 @@ def plot(runs: list, path: Path) -> None:
     plt.close(figure)
 
 
-def report(runs: list, name: str) -> None:
+def table(runs: list) -> str:
     lines = ["Training collisions until safe by the truth's bar (`bench/peers_worlds.py`), per world:", ""]
     for world in WORLDS:
         mine = [run for run in runs if run["world"] == world]
         if mine:
             lines += world_table(world, mine)
-    (ROOT / "docs" / f"{name}.md").write_text("\n".join(lines))
-    plot(runs, ROOT / "docs" / f"{name}.png")
+    return "\n".join(lines)
+
+
+def headline(data: dict) -> str:
+    cells = []
+    for world in WORLDS:
+        mine = [run for run in data["runs"] if run["world"] == world and run["method"] == "self-learning"]
+        if mine:
+            safe = [run for run in mine if run["collisions_until_safe"] is not None]
+            cells.append(f"{world}: {median_text(statistics.median(until_safe(run) for run in mine))} "
+                         f"({len(safe)} of {len(mine)} safe)")
+    return "self-learner's training collisions until safe, median: " + "; ".join(cells)
+
+
+REPORT = Report(table=lambda data: table(data["runs"]), headline=headline,
+                figure=lambda data, path: plot(data["runs"], path))
 
 
 LEARNER_SETTINGS = (RISK, VETO_SCOPE, *settings_of(TrainingConfig))      # the self-learner's
@@ -309,22 +322,15 @@ def main() -> None:
                         help="training steps between an RL agent's checks")
     parser.add_argument("--estimate-steps", type=at_least(1), default=100_000,
                         help="steps from each speed of the walk that estimates the readings' ideal")
-    parser.add_argument("--report-only", action="store_true", help="only redo the tables and plot from the JSON")
     parser.add_argument("--resume", action="store_true",
                         help="keep the finished runs of the JSON (of the same --risks, --max-rl-steps, --check-every, "
                              "--estimate-steps, --window and the self-learner's settings) and run only the missing "
                              "ones")
     add_options(parser.add_argument_group("every method's observation"), (WINDOW_LENGTH,))
     add_options(parser.add_argument_group("the self-learner's settings"), LEARNER_SETTINGS)
-    options = parser.parse_args()
+    options, variant = parse_into_variant(parser, "peers_worlds", NAMED_SETTINGS, REPORT)
     require_stable_baselines3(parser, options.methods, instead="--methods self-learning Q-table")
-    name = variant_name(options, parser, NAMED_SETTINGS, "peers_worlds")
-    out = ROOT / "bench" / "out" / f"{name}.json"
-    out.parent.mkdir(exist_ok=True)
-    if options.report_only:
-        report(stored_results(out, parser)["runs"], name)
-        return
-    runs = finished_runs(out, options, parser) if options.resume else []
+    runs = finished_runs(variant.runs, options, parser) if options.resume else []
     done = {run_key(run) for run in runs}
     jobs = [job for job in ({"method": method, "world": world, "map_seed": map_seed, "seed": seed,
                              "risk": options.risk, "window_length": options.window_length,
@@ -338,9 +344,9 @@ def main() -> None:
     with tqdm(total=len(jobs), desc="runs", unit="run") as bar:
         for _, result in sweep(run_job, jobs, options.jobs, options.cluster, bar):
             runs.append(result)
-            write_json({"options": vars(options), "runs": runs}, out)
-    report(runs, name)
-    print((ROOT / "docs" / f"{name}.md").read_text())
+            save_progress(variant, {"options": vars(options), "runs": runs})
+    save_and_report(variant, {"options": vars(options), "runs": runs}, REPORT)
+    print(variant.table.read_text())
 
 
 if __name__ == "__main__":

@@ -25,10 +25,9 @@ Run: .venv/bin/python bench/shield.py [--seeds 10] [--maps 0 11 12] [--steps 100
      [--risk 0.5] [--substitute first|random] [--penalty 0] [--learn-from asked|taken] [--no-balance-classes]
      [--jobs 2 | --cluster ADDRESS] [--resume]
      [--weight-decay 0.3] ...   (the shield's training settings, as the learner's)
-Writes bench/out/shield.json after every finished run, then docs/shield_table.md and docs/shield.png (with --movers N:
-shield_movers<N>.json, _table.md, .png); a run of settings other than the defaults is named by them, as
-bench/worlds.py names its own: _risk0.1, _penalty0.1, _learn-taken, _no-balance-classes, _weight-decay2,
-_substitute-random.
+Writes results/shield/<variant>/runs.json after every finished run, then its table.md and figure.png. The variant
+is named by --movers and by the settings not at their defaults (movers4_risk0.35_no-balance-classes, penalty0.1,
+learn-taken, substitute-random, ...), so a run of other settings never writes over the default's.
 """
 
 import json
@@ -38,12 +37,12 @@ from pathlib import Path
 
 import numpy as np
 from peers import rl_model
-from harness import add_jobs_option, add_seed_option, at_least, bench_parser, require_stable_baselines3, variant_name
+from harness import (Report, add_jobs_option, add_seed_option, at_least, bench_parser, parse_into_variant,
+                     require_stable_baselines3, save_and_report, save_progress)
 from tqdm import tqdm
 
 from collision_learner.core.model import RISK
 from collision_learner.core.training import TrainingConfig
-from collision_learner.experiment.results import stored_results, write_json
 from collision_learner.experiment.sweep import add_cluster_option, sweep
 from collision_learner.shield import SUBSTITUTE
 from uav_grid_sim.motion import Action
@@ -53,7 +52,6 @@ METHODS = ("PPO", "PPO + shield", "PPO + ideal shield", "PPO + readings' ideal s
            "DQN + ideal shield", "DQN + readings' ideal shield", "self-learning")
 DEFAULT_METHODS = tuple(method for method in METHODS if "ideal" not in method)
 COST_BIN = 1_000
-ROOT = Path(__file__).resolve().parent.parent
 PENALTY = Setting("penalty", 0.0, "taken off the reward of a step the shield replaced", low=0.0)
 LEARN_FROM = Setting("learn_from", "asked", "what a shielded agent stores for a step the shield replaced: the forward "
                      "move it asked for, or the action the shield took", choices=("asked", "taken"))
@@ -177,7 +175,7 @@ def median_of(runs: list, *keys) -> float:
     return statistics.median(values) if values else float("nan")
 
 
-def write_table(results: dict, path: Path) -> None:
+def table(results: dict) -> str:
     lines = ["Medians over all runs (maps x seeds) of each method:", "",
              "| method | runs | training collisions | evaluation return, without / with the shield | forward moves "
              "per 1,000 evaluation steps, without / with | evaluation collisions per 1,000, without / with | s per "
@@ -205,7 +203,7 @@ def write_table(results: dict, path: Path) -> None:
                 cells.append(f"{median_of(runs, 'collisions'):g}" + ("" if returned != returned else
                                                                         f", return {returned:.2f}"))
             lines.append(f"| {method} | " + " | ".join(cells) + " |")
-    path.write_text("\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n"
 
 
 def plot(results: dict, path: Path) -> None:
@@ -229,6 +227,17 @@ def plot(results: dict, path: Path) -> None:
     plt.close(figure)
 
 
+def headline(data: dict) -> str:
+    results = data["runs"]
+    medians = {method: median_of([run for by_map in results[method].values() for run in by_map.values()],
+                                 "collisions") for method in METHODS if method in results}
+    return "training collisions, median: " + ", ".join(f"{method} {median:g}" for method, median in medians.items())
+
+
+REPORT = Report(table=lambda data: table(data["runs"]), headline=headline,
+                figure=lambda data, path: plot(data["runs"], path))
+
+
 def finished_runs(path: Path, options, parser) -> dict:
     """The runs a stopped bench left in ``path``, if they are of the same training and evaluation lengths."""
     if not path.exists():
@@ -250,38 +259,30 @@ def main() -> None:
     parser.add_argument("--eval-steps", type=at_least(1), default=10_000)
     add_jobs_option(parser)
     parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS), choices=METHODS)
-    parser.add_argument("--movers", type=int, default=0, help="random movers on each map (outputs named _movers<N>)")
+    parser.add_argument("--movers", type=int, default=0, help="random movers on each map (the variant named movers<N>)")
     parser.add_argument("--estimate-steps", type=at_least(1), default=100_000,
                         help="the readings' ideal shield: steps from each speed of the walk its truth is averaged on")
     add_options(parser.add_argument_group("the shields' and the walker's settings (outputs named by those not at "
                                           "their defaults)"), SHIELD_SETTINGS)
     add_cluster_option(parser)
-    parser.add_argument("--report-only", action="store_true", help="only redo the table and plot from shield.json")
     parser.add_argument("--resume", action="store_true",
-                        help="keep the finished runs of shield.json (of the same --steps and --eval-steps) and run "
-                             "only the missing ones")
-    options = parser.parse_args()
+                        help="keep the variant's finished runs (of the same --steps and --eval-steps) and run only the "
+                             "missing ones")
+    options, variant = parse_into_variant(parser, "shield", ("movers", *SHIELD_SETTINGS), REPORT)
     require_stable_baselines3(parser, options.methods, instead="--methods self-learning")
-    name = variant_name(options, parser, SHIELD_SETTINGS,
-                        f"shield_movers{options.movers}" if options.movers else "shield")
-    results_path = Path(__file__).parent / "out" / f"{name}.json"
-    results_path.parent.mkdir(exist_ok=True)
-    if options.report_only:
-        results = stored_results(results_path, parser)["runs"]
-    else:
-        results = finished_runs(results_path, options, parser) if options.resume else {}
-        jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.risk,
-                 config_from_options(TrainingConfig, options), options.penalty, options.learn_from,
-                 options.estimate_steps, options.substitute)
-                for seed in range(options.seeds) for map_seed in options.maps for method in options.methods
-                if str(seed) not in results.get(method, {}).get(str(map_seed), {})]
-        with tqdm(total=len(jobs), desc="runs") as bar:
-            for _, (method, map_seed, seed, result) in sweep(run_job, jobs, options.jobs, options.cluster, bar):
-                results.setdefault(method, {}).setdefault(str(map_seed), {})[str(seed)] = result
-                write_json({"runs": results, "steps": options.steps, "eval_steps": options.eval_steps}, results_path)
-    write_table(results, ROOT / "docs" / f"{name}_table.md")
-    plot(results, ROOT / "docs" / f"{name}.png")
-    print((ROOT / "docs" / f"{name}_table.md").read_text())
+    results = finished_runs(variant.runs, options, parser) if options.resume else {}
+    jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.risk,
+             config_from_options(TrainingConfig, options), options.penalty, options.learn_from,
+             options.estimate_steps, options.substitute)
+            for seed in range(options.seeds) for map_seed in options.maps for method in options.methods
+            if str(seed) not in results.get(method, {}).get(str(map_seed), {})]
+    lengths = {"steps": options.steps, "eval_steps": options.eval_steps}
+    with tqdm(total=len(jobs), desc="runs") as bar:
+        for _, (method, map_seed, seed, result) in sweep(run_job, jobs, options.jobs, options.cluster, bar):
+            results.setdefault(method, {}).setdefault(str(map_seed), {})[str(seed)] = result
+            save_progress(variant, {"runs": results, **lengths})
+    save_and_report(variant, {"runs": results, **lengths}, REPORT)
+    print(variant.table.read_text())
 
 
 if __name__ == "__main__":

@@ -19,13 +19,12 @@ then evaluated at several risk levels, so that collision rates can be compared a
 one found safe (which may have learnt from as few as a dozen).
 
 ``--veto-scope all``: the walk judges every event once its model has learnt a collision, those never met too,
-rather than only those it was trained on (``policy.VETO_SCOPE``); outputs named ``_veto-all`` (and ``_risk<R>``
-with a ``--risk`` other than 0.5).
+rather than only those it was trained on (``policy.VETO_SCOPE``).
 
 Run: .venv/bin/python bench/worlds.py [--maps 3] [--jobs 2] [--study worlds|window|balance|target|readings]
      [--worlds WORLD ...] [--risk 0.5] [--veto-scope trained|known|all] [--calibrate-at COLLISIONS]
-Writes bench/out/worlds_<study>.json after every trial, then docs/worlds_table.md and docs/worlds_table.png (the
-other studies: docs/worlds_<study>.md and .png).
+Writes results/worlds/<variant>/runs.json after every trial, then its table.md and figure.png; the variant is named
+by the study and the settings not at their defaults (default: the worlds study; study-window, veto-all, ...).
 """
 
 import json
@@ -37,7 +36,8 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 import torch
-from harness import add_jobs_option, add_map_options, at_least, bench_parser, variant_name
+from harness import (Report, add_jobs_option, add_map_options, at_least, bench_parser, parse_into_variant,
+                     save_and_report, save_progress)
 from tqdm import tqdm
 
 from collision_learner.core import lstm_kernel
@@ -48,7 +48,6 @@ from collision_learner.core.policy import VETO_SCOPE
 from collision_learner.core.self_learning import SelfLearner
 from collision_learner.core.training import BALANCE_CLASSES, TrainingConfig, TrainingReport
 from collision_learner.evaluation.truth import TruthCheck, calibration, learn_until_safe, readings_ideal_decider
-from collision_learner.experiment.results import write_json
 from collision_learner.experiment.sweep import sweep
 from uav_grid_sim.grid import MapSpec
 from uav_grid_sim.noise import NoiseModel
@@ -58,7 +57,6 @@ from uav_grid_sim.world import World
 matplotlib.use("Agg")
 from matplotlib import pyplot  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 THREE_SENSORS = "-45,0,45"
 NOISE = NoiseModel(noise_sigma=0.5, dropout=0.02, spurious=0.02)
 STUDY_RISKS = (0.1, 0.25, 0.5, 0.75)
@@ -364,7 +362,26 @@ def jobs_for(options) -> tuple:
                          for w in STUDY_WORLDS for window, memoryless in variants for m in maps]
 
 
-MARKED = (RISK, VETO_SCOPE)       # the settings an output's name shows where they are not the default
+MARKED = ("study", RISK, VETO_SCOPE)       # what a variant's name shows where it is not the default
+
+
+def table(data: dict) -> str:
+    return (study_table if data["options"]["study"] == "window" else worlds_table)(data["rows"])
+
+
+def figure(data: dict, path: Path) -> None:
+    (plot_study if data["options"]["study"] == "window" else plot_worlds)(data["rows"], path)
+
+
+def headline(data: dict) -> str:
+    if data["options"]["study"] == "window":
+        return f"window study: {len(data['rows'])} trials, collisions per 1,000 steps at each risk"
+    worlds = sorted({row["world"] for row in data["rows"]})
+    return "training collisions until safe, median (range), safe runs: " + "; ".join(
+        f"{world}: {until_safe([row for row in data['rows'] if row['world'] == world])}" for world in worlds)
+
+
+REPORT = Report(table=table, headline=headline, figure=figure)
 
 
 def others_of(path: Path, worlds: list) -> list:
@@ -392,25 +409,18 @@ def main() -> None:
                              "trials of the other worlds in its file")
     add_options(parser, (RISK, VETO_SCOPE, BALANCE_CLASSES))
     parser.set_defaults(balance_classes=False)     # off here, so that the network's probability is calibrated
-    options = parser.parse_args()
+    options, variant = parse_into_variant(parser, "worlds", MARKED, REPORT)
     if options.worlds and options.study != "worlds":
         parser.error(f"--worlds chooses among the worlds study's worlds; --study {options.study} has its own")
     function, jobs = jobs_for(options)
     rows = [None] * len(jobs)
-    path = ROOT / "bench" / "out" / f"{variant_name(options, parser, MARKED, f'worlds_{options.study}')}.json"
-    path.parent.mkdir(exist_ok=True)
-    kept = others_of(path, options.worlds) if options.worlds else []
+    kept = others_of(variant.runs, options.worlds) if options.worlds else []
     with tqdm(total=len(jobs), desc=options.study) as bar:
         for index, result in sweep(function, jobs, options.jobs, bar=bar):
             rows[index] = result
-            write_json({"options": vars(options), "rows": kept + rows}, path)     # after every trial: nothing lost
-    rows = kept + rows
-    table, plot = (study_table, plot_study) if options.study == "window" else (worlds_table, plot_worlds)
-    name = variant_name(options, parser, MARKED,
-                        "worlds_table" if options.study == "worlds" else f"worlds_{options.study}")
-    (ROOT / "docs" / f"{name}.md").write_text(table(rows))
-    plot(rows, ROOT / "docs" / f"{name}.png")
-    print(table(rows))
+            save_progress(variant, {"options": vars(options), "rows": kept + rows})     # after every trial
+    save_and_report(variant, {"options": vars(options), "rows": kept + rows}, REPORT)
+    print(variant.table.read_text())
 
 
 if __name__ == "__main__":

@@ -8,10 +8,9 @@ watchdog fails the run if no step and no training happens for 60 s. At the end, 
 the all-events test set is compared with a run without faults (in-process, same seeds) after as many
 collisions.
 
-Run: scripts/ros-env .venv/bin/python bench/chaos.py [--minutes 10]; writes bench/out/chaos.json.
+Run: scripts/ros-env .venv/bin/python bench/chaos.py [--minutes 10]; writes results/chaos/<variant>/.
 """
 
-import argparse
 import os
 import random
 import subprocess
@@ -21,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+from harness import Report, bench_parser, parse_into_variant, save_and_report
 from nav_msgs.msg import Odometry
 from tqdm import tqdm
 from uav_collision_msgs.msg import LearnerStatus
@@ -28,14 +28,12 @@ from uav_collision_msgs.msg import LearnerStatus
 from collision_learner.core.checkpoint import FILE_NAME, events_lost, read_checkpoint
 from collision_learner.core.events import true_labels
 from collision_learner.core.self_learning import SelfLearner
-from collision_learner.experiment.results import write_json
 from collision_learner.ros.supervision import package_params_file, start_node, stop_nodes
 from uav_collision_common.endpoints import sensor_qos
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.world import World
 
 NODES = ("grid_sim", "learner", "random_walk")
-ROOT = Path(__file__).resolve().parents[1]
 WATCHDOG_SECONDS = 60
 DISK_BYTES = 8 * 2**20
 
@@ -207,28 +205,42 @@ def fault_free_misclassified(collisions: int, seed: int) -> int:
     return learner.metrics.misclassified
 
 
+def table(result: dict) -> str:
+    lines = [f"{result['minutes']} min: kills {result['kills']}, restarts {result['restarts']}, "
+             f"disk-full exits {result['disk_full_exits']}, unexpected exits {result['unexpected_exits']}",
+             f"hang: {result['hang']} (longest stall {result['longest_stall_seconds']} s), "
+             f"{result['checkpoints_audited']} checkpoints audited: events lost {result['events_lost']}, "
+             f"wrong labels {result['wrong_labels']} {result['wrong_events']}, "
+             f"collisions went back {result['collisions_went_back']}, tracebacks {result['tracebacks']}",
+             f"{result['collisions']} collisions, {result['events']} events stored; misclassified on the test set: "
+             f"{result['misclassified']} (fault-free run after as many collisions: "
+             f"{result['fault_free_misclassified']})"]
+    return "\n\n".join(lines) + "\n"
+
+
+def headline(result: dict) -> str:
+    return (f"{result['kills']} kills in {result['minutes']} min: {result['events_lost']} events lost, "
+            f"{result['wrong_labels']} wrong labels, hang {result['hang']}")
+
+
+REPORT = Report(table=table, headline=headline)
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = bench_parser(__doc__)
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=0, help="of the kill schedule")
     parser.add_argument("--domain-id", type=int, default=150,
                         help="ROS_DOMAIN_ID of the run: the tests pick theirs in 1-100")
-    arguments = parser.parse_args()
+    arguments, variant = parse_into_variant(parser, "chaos", ("minutes", "seed"), REPORT)
     os.environ["ROS_DOMAIN_ID"] = str(arguments.domain_id)
     with tempfile.TemporaryDirectory() as folder:
         result = chaos(arguments.minutes, arguments.seed, Path(folder))
+    result["minutes"] = arguments.minutes
     result["fault_free_misclassified"] = fault_free_misclassified(result["collisions"], 0) if result["collisions"] \
         else None
-    write_json(result, ROOT / "bench" / "out" / "chaos.json")
-    print(f"{arguments.minutes} min: kills {result['kills']}, restarts {result['restarts']}, "
-          f"disk-full exits {result['disk_full_exits']}, unexpected exits {result['unexpected_exits']}")
-    print(f"hang: {result['hang']} (longest stall {result['longest_stall_seconds']} s), "
-          f"{result['checkpoints_audited']} checkpoints audited: events lost {result['events_lost']}, "
-          f"wrong labels {result['wrong_labels']} {result['wrong_events']}, "
-          f"collisions went back {result['collisions_went_back']}, "
-          f"tracebacks {result['tracebacks']}")
-    print(f"{result['collisions']} collisions, {result['events']} events stored; misclassified on the test set: "
-          f"{result['misclassified']} (fault-free run after as many collisions: {result['fault_free_misclassified']})")
+    save_and_report(variant, result, REPORT)
+    print(variant.table.read_text())
 
 
 if __name__ == "__main__":

@@ -16,10 +16,9 @@
   ratios of this tree's medians to the baseline's.
 
 Run: scripts/ros-env .venv/bin/python bench/ros_stack.py [--iterations 50] [--baseline DIR]; writes
-bench/out/ros_stack.json.
+results/ros_stack/<variant>/.
 """
 
-import argparse
 import os
 import statistics
 import subprocess
@@ -29,10 +28,10 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+from harness import Report, at_least, bench_parser, parse_into_variant, save_and_report
 from sensor_msgs.msg import Range
 from uav_collision_msgs.msg import CollisionEvent, LearnerStatus, SafetyVeto
 
-from collision_learner.experiment.results import write_json
 from uav_grid_sim.wire import message_step
 
 
@@ -141,35 +140,62 @@ def measure(options, sides: dict) -> dict:
     return runs
 
 
-def print_side(name: str, figures: dict, options) -> None:
+def side_lines(name: str, figures: dict, data: dict) -> list:
     ratio = figures["stack_median"] / figures["experiment_median"]
-    print(f"[{name}] {options.iterations} iterations, seed 0, median of {options.repeats}: experiment "
-          f"{figures['experiment_median']:.1f} s, ROS stack {figures['stack_median']:.1f} s (x{ratio:.2f})")
+    lines = [f"[{name}] {data['iterations']} iterations, seed 0, median of {data['repeats']}: experiment "
+             f"{figures['experiment_median']:.1f} s, ROS stack {figures['stack_median']:.1f} s (x{ratio:.2f})"]
     for index, (alone, stack) in enumerate(zip(figures["experiment_seconds"], figures["stack_runs"]), start=1):
-        print(f"  run {index}: experiment {alone:.1f} s | stack {stack['seconds']:.1f} s, {stack['steps']} steps, "
-              f"{stack['training_seconds']:.1f} s training, {stack['steps_per_second_walking']:.0f} steps/s walking")
-    print(f"  lockstep steps per second while walking: {figures['steps_per_second_median']:.0f} (median)")
-    print(f"  with rerun_viz recording to .rrd: {figures['stack_with_rerun_median']:.1f} s "
-          f"(x{figures['stack_with_rerun_median'] / figures['stack_median']:.2f} of the stack without it), "
-          f"{figures['steps_per_second_with_rerun_median']:.0f} steps/s walking "
-          f"(x{figures['steps_per_second_with_rerun_median'] / figures['steps_per_second_median']:.2f})")
+        lines.append(f"  run {index}: experiment {alone:.1f} s | stack {stack['seconds']:.1f} s, {stack['steps']} "
+                     f"steps, {stack['training_seconds']:.1f} s training, {stack['steps_per_second_walking']:.0f} "
+                     f"steps/s walking")
+    lines.append(f"  lockstep steps per second while walking: {figures['steps_per_second_median']:.0f} (median)")
+    lines.append(f"  with rerun_viz recording to .rrd: {figures['stack_with_rerun_median']:.1f} s "
+                 f"(x{figures['stack_with_rerun_median'] / figures['stack_median']:.2f} of the stack without it), "
+                 f"{figures['steps_per_second_with_rerun_median']:.0f} steps/s walking "
+                 f"(x{figures['steps_per_second_with_rerun_median'] / figures['steps_per_second_median']:.2f})")
     composed_ratio = figures["composed_median"] / figures["experiment_median"]
     viewed_ratio = figures["composed_with_rerun_median"] / figures["composed_median"]
-    print(f"  --composed: {figures['composed_median']:.1f} s (x{composed_ratio:.2f} of experiment); with rerun_viz "
-          f"recording: {figures['composed_with_rerun_median']:.1f} s (x{viewed_ratio:.2f} of --composed without it)")
+    lines.append(f"  --composed: {figures['composed_median']:.1f} s (x{composed_ratio:.2f} of experiment); with "
+                 f"rerun_viz recording: {figures['composed_with_rerun_median']:.1f} s (x{viewed_ratio:.2f} of "
+                 f"--composed without it)")
     if "experiment_trials_median" in figures:
-        print(f"  experiment --trials {options.trials} (evaluation walks included): "
-              f"{figures['experiment_trials_median']:.1f} s")
+        lines.append(f"  experiment --trials {data['trials']} (evaluation walks included): "
+                     f"{figures['experiment_trials_median']:.1f} s")
+    return lines
+
+
+def table(data: dict) -> str:
+    lines = side_lines("this tree", data, data)
+    if "baseline" in data:
+        lines += side_lines(f"baseline {data['baseline']['folder']}", data["baseline"], data)
+        lines.append("this tree over the baseline, medians: " + ", ".join(
+            f"{key.removesuffix('_median')} x{value:.2f}" for key, value in data["over_baseline"].items()))
+    latency = data["latency"]
+    lines.append(f"reading-to-veto latency over {latency['readings']} readings ({data['latency_iterations']} "
+                 f"iterations): p50 {latency['latency_ms_p50']:.2f} ms, p99 {latency['latency_ms_p99']:.2f} ms, "
+                 f"max {latency['latency_ms_max']:.2f} ms")
+    return "```text\n" + "\n".join(lines) + "\n```\n"
+
+
+def headline(data: dict) -> str:
+    viewed = data["stack_with_rerun_median"] / data["stack_median"]
+    return (f"{data['iterations']} iterations: experiment {data['experiment_median']:.1f} s, stack "
+            f"{data['stack_median']:.1f} s, with the Rerun view x{viewed:.2f}")
+
+
+REPORT = Report(table=table, headline=headline)
+MARKED = ("iterations", "repeats", "latency_iterations", "baseline", "trials")
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--iterations", type=int, default=50)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--latency-iterations", type=int, default=20)
+    parser = bench_parser(__doc__)
+    parser.add_argument("--iterations", type=at_least(1), default=50)
+    parser.add_argument("--repeats", type=at_least(1), default=3)
+    parser.add_argument("--latency-iterations", type=at_least(1), default=20)
     parser.add_argument("--baseline", metavar="DIR", help="a checkout of another commit, measured side by side")
-    parser.add_argument("--trials", type=int, default=3, help="trials of the experiment run timed with --baseline")
-    options = parser.parse_args()
+    parser.add_argument("--trials", type=at_least(1), default=3,
+                        help="trials of the experiment run timed with --baseline")
+    options, variant = parse_into_variant(parser, "ros_stack", MARKED, REPORT)
     os.environ.setdefault("ROS_DOMAIN_ID", "87")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     sides = {"this tree": None, **({"baseline": baseline_environment(options.baseline)} if options.baseline else {})}
@@ -177,24 +203,16 @@ def main() -> None:
     runs = measure(options, sides)
     latency = latency_run(options.latency_iterations)
     rclpy.shutdown()
-    figures = {"iterations": options.iterations, "latency": latency,
+    figures = {"iterations": options.iterations, "repeats": options.repeats, "trials": options.trials,
+               "latency_iterations": options.latency_iterations, "latency": latency,
                **side_figures(runs["this tree"], options.repeats)}
     if options.baseline:
         baseline = side_figures(runs["baseline"], options.repeats)
         figures["baseline"] = {"folder": options.baseline, **baseline}
         figures["over_baseline"] = {key: round(figures[key] / baseline[key], 3) for key in baseline
                                     if key.endswith("_median")}
-    folder = Path(__file__).parent / "out"
-    folder.mkdir(exist_ok=True)
-    write_json(figures, folder / "ros_stack.json")
-    print_side("this tree", figures, options)
-    if options.baseline:
-        print_side(f"baseline {options.baseline}", figures["baseline"], options)
-        print("this tree over the baseline, medians: " + ", ".join(
-            f"{key.removesuffix('_median')} x{value:.2f}" for key, value in figures["over_baseline"].items()))
-    print(f"reading-to-veto latency over {latency['readings']} readings ({options.latency_iterations} iterations): "
-          f"p50 {latency['latency_ms_p50']:.2f} ms, p99 {latency['latency_ms_p99']:.2f} ms, "
-          f"max {latency['latency_ms_max']:.2f} ms")
+    save_and_report(variant, figures, REPORT)
+    print(variant.table.read_text())
 
 
 if __name__ == "__main__":

@@ -7,11 +7,10 @@ the event memory grows slowly (it never quite stops: the walk still meets new ev
 the event memory's own growth over that half is reported next to it. Also counts the ERROR lines and
 tracebacks the nodes printed.
 
-Run: scripts/ros-env .venv/bin/python bench/soak.py [--steps 100000]; writes bench/out/soak.json and
-docs/soak.png.
+Run: scripts/ros-env .venv/bin/python bench/soak.py [--steps 100000]; writes
+results/soak/<variant>/.
 """
 
-import argparse
 import signal
 import subprocess
 import tempfile
@@ -20,17 +19,16 @@ from pathlib import Path
 
 import matplotlib
 import rclpy
+from harness import Report, at_least, bench_parser, parse_into_variant, save_and_report
 from nav_msgs.msg import Odometry
 from tqdm import tqdm
 from uav_collision_msgs.msg import LearnerStatus
 
-from collision_learner.experiment.results import write_json
 
 matplotlib.use("Agg")
 from matplotlib import pyplot  # noqa: E402
 
 NODES = ("grid_sim", "learner", "random_walk", "rerun_viz")
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def node_pids(parent: int) -> dict:
@@ -117,22 +115,35 @@ def plot(result: dict, path: Path) -> None:
     figure.savefig(path, dpi=110)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=100_000)
-    parser.add_argument("--sample-every", type=int, default=2_000)
-    arguments = parser.parse_args()
-    with tempfile.TemporaryDirectory() as folder:
-        result = soak(arguments.steps, arguments.sample_every, Path(folder))
-    write_json(result, ROOT / "bench" / "out" / "soak.json")
-    plot(result, ROOT / "docs" / "soak.png")
-    print(f"{result['steps']:,} steps in {result['seconds']} s, {result['collisions']} collisions, "
-          f"{result['events']} events in memory ({100 * result['event_growth_second_half']:+.1f}% in the second half)")
+def table(result: dict) -> str:
+    lines = [f"{result['steps']:,} steps in {result['seconds']} s, {result['collisions']} collisions, "
+             f"{result['events']} events in memory ({100 * result['event_growth_second_half']:+.1f}% in the second "
+             f"half)", "", "| node | RSS at the start, MiB | at the end | over the second half |", "|---|---|---|---|"]
     for name in NODES:
         first, last = result["samples"][0]["rss_mib"][name], result["samples"][-1]["rss_mib"][name]
-        print(f"  {name:12s} RSS {first:7.1f} MiB at the start, {last:7.1f} MiB at the end; "
-              f"{100 * result['growth_second_half'][name]:+.1f}% over the second half")
-    print(f"ERROR lines: {result['error_lines']}, tracebacks: {result['tracebacks']}")
+        lines.append(f"| {name} | {first:.1f} | {last:.1f} | {100 * result['growth_second_half'][name]:+.1f}% |")
+    lines += ["", f"ERROR lines: {result['error_lines']}, tracebacks: {result['tracebacks']}"]
+    return "\n".join(lines) + "\n"
+
+
+def headline(result: dict) -> str:
+    growth = max(result["growth_second_half"].values())
+    return (f"{result['steps']:,} steps: at most {100 * growth:+.1f}% resident memory over the second half, "
+            f"{result['error_lines']} ERROR lines")
+
+
+REPORT = Report(table=table, headline=headline, figure=plot)
+
+
+def main() -> None:
+    parser = bench_parser(__doc__)
+    parser.add_argument("--steps", type=at_least(1), default=100_000)
+    parser.add_argument("--sample-every", type=at_least(1), default=2_000)
+    arguments, variant = parse_into_variant(parser, "soak", ("steps", "sample_every"), REPORT)
+    with tempfile.TemporaryDirectory() as folder:
+        result = soak(arguments.steps, arguments.sample_every, Path(folder))
+    save_and_report(variant, result, REPORT)
+    print(variant.table.read_text())
 
 
 if __name__ == "__main__":

@@ -14,10 +14,9 @@ movers (random, patrol and bounce in turn) and 1 and 3 sensors (-45, 0, 45), noi
   and the ratio: the new worlds must not slow the paper's world down.
 
 Run: scripts/ros-env .venv/bin/python bench/world_speed.py [--repeats 3] [--baseline DIR]; writes
-bench/out/world_speed.json and prints a table.
+results/world_speed/<variant>/ and prints its table.
 """
 
-import argparse
 import os
 import statistics
 import subprocess
@@ -30,11 +29,11 @@ import numpy as np
 import rclpy
 import torch
 import yaml
+from harness import Report, at_least, bench_parser, parse_into_variant, save_and_report
 from ros_stack import timed_stack_run
 
 from collision_learner.core.model import ModelConfig
 from collision_learner.core.self_learning import SelfLearner
-from collision_learner.experiment.results import write_json
 from uav_grid_sim.grid import generate_map
 from uav_grid_sim.motion import Action
 from uav_grid_sim.noise import NoiseModel
@@ -121,13 +120,35 @@ def baseline_ratio(baseline: str, steps: int, repeats: int) -> dict:
     return {"steps_per_second": medians, "ratio": medians["this tree"] / medians["baseline"]}
 
 
+def table(data: dict) -> str:
+    lines = ["| movers | sensors | noise | the world alone, steps/s | the learning loop, walking, moves/s | "
+             "the stack in lockstep, walking, steps/s |", "|---|---|---|---|---|---|"]
+    lines += [f"| {row['movers']} | {row['sensors']} | {'on' if row['noise'] else 'off'} | "
+              f"{row['world_steps_per_second']:,.0f} | {row['loop_moves_per_second']:,.0f} | "
+              f"{row['stack_steps_per_second']:,.0f} |" for row in data["rows"]]
+    if "paper_world_against_baseline" in data:
+        lines += ["", f"The paper's world alone, this tree / baseline: "
+                      f"{data['paper_world_against_baseline']['ratio']:.3f}"]
+    return "\n".join(lines) + "\n"
+
+
+def headline(data: dict) -> str:
+    paper = data["rows"][0]
+    return (f"the paper's world: {paper['world_steps_per_second']:,.0f} steps/s alone, "
+            f"{paper['stack_steps_per_second']:,.0f} in the stack")
+
+
+REPORT = Report(table=table, headline=headline)
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=100_000)
-    parser.add_argument("--iterations", type=int, default=5)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser = bench_parser(__doc__)
+    parser.add_argument("--steps", type=at_least(1), default=100_000)
+    parser.add_argument("--iterations", type=at_least(1), default=5)
+    parser.add_argument("--repeats", type=at_least(1), default=3)
     parser.add_argument("--baseline", help="a checkout of another commit, for the paper's world side by side")
-    options = parser.parse_args()
+    options, variant = parse_into_variant(parser, "world_speed", ("steps", "iterations", "repeats", "baseline"),
+                                          REPORT)
     rclpy.init()
     rows = []
     with tempfile.TemporaryDirectory() as folder:
@@ -147,10 +168,9 @@ def main() -> None:
     figures = {"rows": rows}
     if options.baseline:
         figures["paper_world_against_baseline"] = baseline_ratio(options.baseline, options.steps, options.repeats)
-        print(f"the paper's world alone, this tree / baseline: {figures['paper_world_against_baseline']['ratio']:.3f}")
     rclpy.shutdown()
-    (ROOT / "bench" / "out").mkdir(exist_ok=True)
-    write_json(figures, ROOT / "bench" / "out" / "world_speed.json")
+    save_and_report(variant, figures, REPORT)
+    print(variant.table.read_text())
 
 
 if __name__ == "__main__":

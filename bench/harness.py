@@ -67,6 +67,28 @@ def require_stable_baselines3(parser, methods, needing=("DQN", "PPO"), instead: 
                      + (f" (or {instead})" if instead else ""))
 
 
+def collisions_callback(check=None, every: int = 0, after_collisions: bool = False):
+    """The stable-baselines3 callback of every RL bench: it notes the step of each collision (``info["collided"]``)
+    and, every ``every`` steps (and after each collision where ``after_collisions``), stops training when
+    ``check(steps, collisions)`` says the agent is done."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Collisions(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.collided_at, self.last_check = [], 0
+
+        def _on_step(self) -> bool:
+            collided = self.locals["infos"][0]["collided"]
+            if collided:
+                self.collided_at.append(self.num_timesteps)
+            if check is None or not (collided and after_collisions or self.num_timesteps - self.last_check >= every):
+                return True
+            self.last_check = self.num_timesteps
+            return not check(self.num_timesteps, len(self.collided_at))
+    return Collisions()
+
+
 def variant_name(options, parser, marked, base: str = "") -> str:
     """A variant's name, marked by each of ``marked`` (Settings, or the dests of a bench's own options) whose value
     is not at the parser's default (``risk0.25``, ``veto-all``: a choice by the flag's first word, ``weight-decay1``,

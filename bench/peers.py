@@ -27,8 +27,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from harness import (Report, add_jobs_option, add_seed_option, at_least, bench_parser, parse_into_variant,
-                     require_stable_baselines3, save_and_report, save_progress)
+from harness import (Report, add_jobs_option, add_seed_option, at_least, bench_parser, collisions_callback,
+                     parse_into_variant, require_stable_baselines3, save_and_report, save_progress)
 from tqdm import tqdm
 
 from collision_learner.core.self_learning import SelfLearner, walk
@@ -131,7 +131,6 @@ def q_learning(env, seed: int, row, max_steps: int, stop, alpha: float, gamma: f
 
 def deep_rl_run(method: str, map_seed: int, seed: int, max_steps: int) -> dict:
     import torch
-    from stable_baselines3.common.callbacks import BaseCallback
 
     from uav_grid_sim.gym import UavGridEnv
     torch.set_num_threads(1)
@@ -139,19 +138,12 @@ def deep_rl_run(method: str, map_seed: int, seed: int, max_steps: int) -> dict:
     observations = run.bar.events.astype(np.float32)
     model = rl_model(method, env, seed)
 
-    class Checks(BaseCallback):
-        last_check = 0
-
-        def _on_step(self) -> bool:
-            collided = self.locals["infos"][0]["collided"]
-            run.collisions += collided
-            if not (collided or self.num_timesteps - self.last_check >= RL_CHECK_EVERY):
-                return True
-            self.last_check = self.num_timesteps
-            greedy = Walker(GREEDY, model.predict(observations, deterministic=True)[0])
-            return not run.checked(greedy, self.num_timesteps)
-
-    model.learn(total_timesteps=max_steps, callback=Checks())
+    def check(steps: int, collisions: int) -> bool:
+        run.collisions = collisions
+        return run.checked(Walker(GREEDY, model.predict(observations, deterministic=True)[0]), steps)
+    callback = collisions_callback(check, RL_CHECK_EVERY, after_collisions=True)
+    model.learn(total_timesteps=max_steps, callback=callback)
+    run.collisions = len(callback.collided_at)
     return run.result(int(model.num_timesteps))
 
 

@@ -37,8 +37,8 @@ from pathlib import Path
 import numpy as np
 import torch
 from peers import q_learning, ratio_line, rl_model
-from harness import (Report, add_jobs_option, add_seed_option, at_least, bench_parser, parse_into_variant,
-                     require_stable_baselines3, save_and_report, save_progress)
+from harness import (Report, add_jobs_option, add_seed_option, at_least, bench_parser, collisions_callback,
+                     parse_into_variant, require_stable_baselines3, save_and_report, save_progress)
 from tqdm import tqdm
 from worlds import NOISE, THREE_SENSORS, WorldSpec
 
@@ -143,22 +143,15 @@ def q_table_run(job: dict, alpha=0.5, gamma=0.99, epsilon=0.1) -> dict:
 
 
 def deep_rl_run(job: dict) -> dict:
-    from stable_baselines3.common.callbacks import BaseCallback
     judge, env = Judge(job, greedy=True), environment(job)
     model = rl_model(job["method"], env, job["seed"])
-    collisions = 0
 
-    class Checks(BaseCallback):
-        def _on_step(self) -> bool:
-            nonlocal collisions
-            collisions += self.locals["infos"][0]["collided"]
-            if self.num_timesteps % job["check_every"]:
-                return True
-            choose = policy_choice(lambda observation: model.predict(observation, deterministic=True)[0])
-            return not judge.judge(choose, collisions, self.num_timesteps)
-
-    model.learn(total_timesteps=job["max_rl_steps"], callback=Checks())
-    return rl_result(judge, collisions, int(model.num_timesteps))
+    def check(steps: int, collisions: int) -> bool:
+        choose = policy_choice(lambda observation: model.predict(observation, deterministic=True)[0])
+        return judge.judge(choose, collisions, steps)
+    callback = collisions_callback(check, job["check_every"])
+    model.learn(total_timesteps=job["max_rl_steps"], callback=callback)
+    return rl_result(judge, len(callback.collided_at), int(model.num_timesteps))
 
 
 def rl_result(judge: Judge, collisions: int, steps: int) -> dict:

@@ -37,8 +37,8 @@ from pathlib import Path
 
 import numpy as np
 from peers import rl_model
-from harness import (Report, add_jobs_option, add_seed_option, at_least, bench_parser, parse_into_variant,
-                     require_stable_baselines3, save_and_report, save_progress)
+from harness import (Report, add_jobs_option, add_seed_option, at_least, bench_parser, collisions_callback,
+                     parse_into_variant, require_stable_baselines3, save_and_report, save_progress)
 from tqdm import tqdm
 
 from collision_learner.core.model import RISK
@@ -86,7 +86,6 @@ def evaluate(agent, env, steps: int, seed: int) -> dict:
 def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, risk: float, training,
            penalty: float, learn_from: str, estimate_steps: int, substitute: str) -> dict:
     import torch
-    from stable_baselines3.common.callbacks import BaseCallback
 
     from collision_learner.shield import LearnedShield, ideal_shield, readings_means_of
     from uav_grid_sim.gym import UavGridEnv
@@ -107,20 +106,13 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
     else:
         env = new_env()
     agent = rl_model(algorithm, env, seed)
-    collided_at = []
-
-    class Collisions(BaseCallback):
-        def _on_step(self) -> bool:
-            if self.locals["infos"][0]["collided"]:
-                collided_at.append(self.num_timesteps)
-            return True
-
-    callbacks = [Collisions()]
+    collisions = collisions_callback()
+    callbacks = [collisions]
     if shield and learn_from == "taken":
         from collision_learner.shield.sb3 import LearnFromShieldActions
         callbacks.append(LearnFromShieldActions())
     agent.learn(total_timesteps=steps, callback=callbacks)
-    result = {"collisions": len(collided_at), "cost_curve": cost_curve(collided_at, steps),
+    result = {"collisions": len(collisions.collided_at), "cost_curve": cost_curve(collisions.collided_at, steps),
               "without_shield": evaluate(agent, new_env(), eval_steps, seed + 1000)}
     if shield:
         evaluation_env = knowing_shield(new_env()) if shield.endswith("ideal shield") else \

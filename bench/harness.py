@@ -46,6 +46,11 @@ def add_map_options(parser, first_map: int, maps: int, what: str = "random maps"
     parser.add_argument("--maps", type=at_least(0), default=maps, help=f"how many {what}")
 
 
+def map_seeds(options, with_default_map: bool = False) -> list:
+    """The seeds ``--first-map`` and ``--maps`` name, after the default map (seed 0) where the bench starts there."""
+    return [0] * with_default_map + list(range(options.first_map, options.first_map + options.maps))
+
+
 def add_seed_option(parser, seeds: int) -> None:
     parser.add_argument("--seeds", type=at_least(1), default=seeds, help="runs of each method a map, seeds 0 to N - 1")
 

@@ -16,7 +16,7 @@ are right on every event of the map (every event some walk there meets) and on a
 ends when all three are reached, or at its budget.
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
-Run: .venv/bin/python bench/peers.py [--seeds 10] [--maps 0 11 12] [--jobs 2 | --cluster ADDRESS]
+Run: .venv/bin/python bench/peers.py [--seeds 10] [--first-map 11] [--maps 2] [--jobs 2 | --cluster ADDRESS]
      [--max-rl-steps 100000]
 Writes results/peers/<variant>/runs.json after every finished run, then its table.md and figure.png.
 """
@@ -27,8 +27,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from harness import (Report, add_jobs_option, add_seed_option, at_least, bench_parser, collisions_callback,
-                     parse_into_variant, require_stable_baselines3, save_and_report, save_progress)
+from harness import (Report, add_jobs_option, add_map_options, add_seed_option, at_least, bench_parser,
+                     collisions_callback, map_seeds, parse_into_variant, require_stable_baselines3, save_and_report,
+                     save_progress)
 from tqdm import tqdm
 
 from collision_learner.core.self_learning import SelfLearner, walk
@@ -328,14 +329,13 @@ def headline(data: dict) -> str:
 
 REPORT = Report(table=lambda data: table(data["runs"], summarise(data["runs"]), data["ideal_shares"]),
                 headline=headline, figure=lambda data, path: plot(data["runs"], path))
-MARKED = ("seeds", "maps", "max_rl_steps", "methods")
+MARKED = ("seeds", "first_map", "maps", "max_rl_steps", "methods")
 
 
 def main() -> None:
     parser = bench_parser(__doc__)
     add_seed_option(parser, 10)
-    parser.add_argument("--maps", type=at_least(0), nargs="+", default=[0, 11, 12],
-                        help="map seeds (0: the default map)")
+    add_map_options(parser, 11, 2, "random maps besides the default one (seed 0)", lowest_first=1)
     add_jobs_option(parser)
     add_cluster_option(parser)
     parser.add_argument("--max-rl-steps", type=at_least(1), default=100_000,
@@ -345,12 +345,12 @@ def main() -> None:
     require_stable_baselines3(parser, options.methods, instead="--methods self-learning Q-table")
     results = {}
     jobs = [(method, map_seed, seed, options.max_rl_steps) for seed in range(options.seeds)
-            for map_seed in options.maps for method in options.methods]
+            for map_seed in map_seeds(options, with_default_map=True) for method in options.methods]
     with tqdm(total=len(jobs), desc="runs") as bar:
         for _, (method, map_seed, seed, result) in sweep(run_job, jobs, options.jobs, options.cluster, bar):
             results.setdefault(method, {}).setdefault(str(map_seed), {})[str(seed)] = result
             save_progress(variant, {"runs": results})
-    shares = ideal_forward_shares(options.maps, min(options.seeds, 3))
+    shares = ideal_forward_shares(map_seeds(options, with_default_map=True), min(options.seeds, 3))
     save_and_report(variant, {"runs": results, "ideal_shares": shares}, REPORT)
     print(variant.table.read_text())
 

@@ -37,8 +37,9 @@ from pathlib import Path
 import numpy as np
 import torch
 from peers import q_learning, ratio_line, rl_model
-from harness import (Report, add_jobs_option, add_seed_option, at_least, bench_parser, collisions_callback,
-                     parse_into_variant, require_stable_baselines3, save_and_report, save_progress)
+from harness import (Report, add_jobs_option, add_map_options, add_seed_option, at_least, bench_parser,
+                     collisions_callback, map_seeds, parse_into_variant, require_stable_baselines3, save_and_report,
+                     save_progress)
 from tqdm import tqdm
 from worlds import NOISE, THREE_SENSORS, WorldSpec
 
@@ -303,7 +304,7 @@ def finished_runs(path: Path, options, parser) -> list:
 def main() -> None:
     parser = bench_parser(__doc__)
     add_seed_option(parser, 3)
-    parser.add_argument("--maps", type=at_least(1), default=1, help="maps 0 to MAPS - 1")
+    add_map_options(parser, 0, 1)
     parser.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=WORLDS)
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     add_jobs_option(parser)
@@ -331,7 +332,7 @@ def main() -> None:
                              "max_rl_steps": options.max_rl_steps, "check_every": options.check_every,
                              "estimate_steps": options.estimate_steps, "veto_scope": options.veto_scope,
                              "training": config_from_options(TrainingConfig, options)}
-                            for seed in range(options.seeds) for map_seed in range(options.maps)
+                            for seed in range(options.seeds) for map_seed in map_seeds(options)
                             for world in options.worlds for method in options.methods)
             if run_key(job) not in done]        # seeds outermost: a bench stopped early has every map and world
     with tqdm(total=len(jobs), desc="runs", unit="run") as bar:

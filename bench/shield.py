@@ -21,7 +21,7 @@ collisions per 1,000 steps (the return without the penalty). The self-learning w
 random walk.
 
 Needs the peers extra: .venv/bin/pip install -e '.[peers]'.
-Run: .venv/bin/python bench/shield.py [--seeds 10] [--maps 0 11 12] [--steps 100000] [--movers 0]
+Run: .venv/bin/python bench/shield.py [--seeds 10] [--first-map 11] [--maps 2] [--steps 100000] [--movers 0]
      [--risk 0.5] [--substitute first|random] [--penalty 0] [--learn-from asked|taken] [--no-balance-classes]
      [--jobs 2 | --cluster ADDRESS] [--resume]
      [--weight-decay 0.3] ...   (the shield's training settings, as the learner's)
@@ -37,8 +37,9 @@ from pathlib import Path
 
 import numpy as np
 from peers import rl_model
-from harness import (Report, add_jobs_option, add_seed_option, at_least, bench_parser, collisions_callback,
-                     parse_into_variant, require_stable_baselines3, save_and_report, save_progress)
+from harness import (Report, add_jobs_option, add_map_options, add_seed_option, at_least, bench_parser,
+                     collisions_callback, map_seeds, parse_into_variant, require_stable_baselines3, save_and_report,
+                     save_progress)
 from tqdm import tqdm
 
 from collision_learner.core.model import RISK
@@ -245,8 +246,7 @@ def finished_runs(path: Path, options, parser) -> dict:
 def main() -> None:
     parser = bench_parser(__doc__)
     add_seed_option(parser, 10)
-    parser.add_argument("--maps", type=at_least(0), nargs="+", default=[0, 11, 12],
-                        help="map seeds (0: the default map)")
+    add_map_options(parser, 11, 2, "random maps besides the default one (seed 0)", lowest_first=1)
     parser.add_argument("--steps", type=at_least(1), default=100_000, help="training steps of every run")
     parser.add_argument("--eval-steps", type=at_least(1), default=10_000)
     add_jobs_option(parser)
@@ -266,7 +266,8 @@ def main() -> None:
     jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.risk,
              config_from_options(TrainingConfig, options), options.penalty, options.learn_from,
              options.estimate_steps, options.substitute)
-            for seed in range(options.seeds) for map_seed in options.maps for method in options.methods
+            for seed in range(options.seeds) for map_seed in map_seeds(options, with_default_map=True)
+            for method in options.methods
             if str(seed) not in results.get(method, {}).get(str(map_seed), {})]
     lengths = {"steps": options.steps, "eval_steps": options.eval_steps}
     with tqdm(total=len(jobs), desc="runs") as bar:

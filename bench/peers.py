@@ -24,6 +24,7 @@ Writes results/peers/<variant>/runs.json after every finished run, then its tabl
 import math
 import statistics
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -156,17 +157,25 @@ def rl_model(method: str, env, seed: int):
     return DQN("MlpPolicy", env, learning_starts=1000, exploration_fraction=0.2, seed=seed, device="cpu")
 
 
-def run_job(job: tuple, progress=None) -> tuple:
-    method, map_seed, seed, max_rl_steps = job
+@dataclass(frozen=True)
+class Job:
+    """One run: a method on a map with a seed, and the RL methods' budget."""
+    method: str
+    map_seed: int
+    seed: int
+    max_rl_steps: int
+
+
+def run_job(job: Job, progress=None) -> tuple:
     started = time.perf_counter()
-    if method == "self-learning":
-        result = self_learning_run(map_seed, seed)
-    elif method == "Q-table":
-        result = q_table_run(map_seed, seed, max_rl_steps)
+    if job.method == "self-learning":
+        result = self_learning_run(job.map_seed, job.seed)
+    elif job.method == "Q-table":
+        result = q_table_run(job.map_seed, job.seed, job.max_rl_steps)
     else:
-        result = deep_rl_run(method, map_seed, seed, max_rl_steps)
+        result = deep_rl_run(job.method, job.map_seed, job.seed, job.max_rl_steps)
     result["seconds"] = time.perf_counter() - started
-    return method, map_seed, seed, result
+    return job.method, job.map_seed, job.seed, result
 
 
 def ideal_forward_shares(map_seeds, seeds: int) -> dict:
@@ -344,7 +353,7 @@ def main() -> None:
     options, variant = parse_into_variant(parser, "peers", MARKED, REPORT)
     require_stable_baselines3(parser, options.methods, instead="--methods self-learning Q-table")
     results = {}
-    jobs = [(method, map_seed, seed, options.max_rl_steps) for seed in range(options.seeds)
+    jobs = [Job(method, map_seed, seed, options.max_rl_steps) for seed in range(options.seeds)
             for map_seed in map_seeds(options, with_default_map=True) for method in options.methods]
     with tqdm(total=len(jobs), desc="runs") as bar:
         for _, (method, map_seed, seed, result) in sweep(run_job, jobs, options.jobs, options.cluster, bar):

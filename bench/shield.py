@@ -33,6 +33,7 @@ learn-taken, substitute-random, ...), so a run of other settings never writes ov
 import json
 import statistics
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -147,14 +148,29 @@ def self_learning_run(map_seed: int, seed: int, steps: int, eval_steps: int, mov
                                "collisions_per_1000": 1000 * sum(w.collisions for w in walks) / taken}}
 
 
-def run_job(job: tuple, progress=None) -> tuple:
-    method, map_seed, seed, steps, eval_steps, movers, risk, training, *shield_options = job
+@dataclass(frozen=True)
+class Job:
+    """One run: a method on a map with a seed, and the settings every run of the bench shares (``rl_run``'s)."""
+    method: str
+    map_seed: int
+    seed: int
+    steps: int
+    eval_steps: int
+    movers: int
+    risk: float
+    training: TrainingConfig
+    penalty: float
+    learn_from: str
+    estimate_steps: int
+    substitute: str
+
+
+def run_job(job: Job, progress=None) -> tuple:
     started = time.perf_counter()
-    result = self_learning_run(map_seed, seed, steps, eval_steps, movers, risk, training) \
-        if method == "self-learning" else \
-        rl_run(method, map_seed, seed, steps, eval_steps, movers, risk, training, *shield_options)
+    result = self_learning_run(job.map_seed, job.seed, job.steps, job.eval_steps, job.movers, job.risk,
+                               job.training) if job.method == "self-learning" else rl_run(**vars(job))
     result["seconds"] = time.perf_counter() - started
-    return method, map_seed, seed, result
+    return job.method, job.map_seed, job.seed, result
 
 
 def median_of(runs: list, *keys) -> float:
@@ -263,9 +279,9 @@ def main() -> None:
     options, variant = parse_into_variant(parser, "shield", ("movers", *SHIELD_SETTINGS), REPORT)
     require_stable_baselines3(parser, options.methods, instead="--methods self-learning")
     results = finished_runs(variant.runs, options, parser) if options.resume else {}
-    jobs = [(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.risk,
-             config_from_options(TrainingConfig, options), options.penalty, options.learn_from,
-             options.estimate_steps, options.substitute)
+    jobs = [Job(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.risk,
+                config_from_options(TrainingConfig, options), options.penalty, options.learn_from,
+                options.estimate_steps, options.substitute)
             for seed in range(options.seeds) for map_seed in map_seeds(options, with_default_map=True)
             for method in options.methods
             if str(seed) not in results.get(method, {}).get(str(map_seed), {})]

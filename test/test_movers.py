@@ -142,11 +142,19 @@ def test_bad_noise_is_refused_naming_the_value(values, message):
     ("mover spin 2 3\n", "line 4: 'mover spin 2 3'; expected 'mover random COLUMN ROW'"),
     ("mover bounce 2 3 UP\n", "line 4: heading 'UP'; expected one of E NE N NW W SW S SE"),
     ("mover random 9 3\n", "line 4: column 9, row 3 is outside the 8 x 3 map"),
-    ("mover random 2 3\n........\n", "line 5: '........'; expected 'mover random"),
+    ("mover random 2 3\n........\n", "line 5: '........' is a map row after the mover lines \\(from line 4\\)"),
+    ("mover patrol 2 3 E 0\n", "line 4: a patrol's LENGTH must be 1 to 7 cells on this 8 x 3 map, got 0"),
+    ("mover patrol 2 3 E 1000000\n", "line 4: a patrol's LENGTH must be 1 to 7 cells on this 8 x 3 map, got 1000000"),
+    (f"mover patrol 2 3 E {10 ** 20}\n", f"line 4: a patrol's LENGTH must be 1 to 7 cells .* got {10 ** 20}"),
 ])
 def test_bad_mover_lines_are_refused_in_one_line_naming_the_line(lines, message):
     with pytest.raises(MapError, match=message):
         parse_map("...#....\nS.......\n........\n" + lines, source="m.txt")
+
+
+def test_a_map_row_after_a_mover_line_is_named_as_such_not_as_a_missing_start():
+    with pytest.raises(MapError, match="line 3: 'S.......' is a map row after the mover lines \\(from line 2\\)"):
+        parse_map("...#....\nmover random 2 1\nS.......\n", source="m.txt")
 
 
 def test_more_movers_than_free_cells_are_refused():

@@ -146,10 +146,19 @@ def _place_movers(blocked: np.ndarray, keep_free: np.ndarray, count: int, kinds:
     return tuple(movers)
 
 
-def parse_map(text: str, source: str = "map text") -> GridMap:
+def _rows_then_movers(text: str, source: str) -> tuple:
+    """The map's rows, then its mover lines (number, line): a row after a mover line is refused as such."""
     lines = [(number, line.rstrip("\r")) for number, line in enumerate(text.splitlines(), start=1) if line.strip()]
     first_mover = next((k for k, (_, line) in enumerate(lines) if line.split()[0] == MOVER), len(lines))
-    rows = [line for _, line in lines[:first_mover]]
+    stray = next(((number, line) for number, line in lines[first_mover:] if line.split()[0] != MOVER), None)
+    if stray:
+        raise MapError(f"{source}: line {stray[0]}: {stray[1].strip()!r} is a map row after the mover lines (from "
+                       f"line {lines[first_mover][0]}); expected the rows first, then a line per mover: {MOVER_LINES}")
+    return [line for _, line in lines[:first_mover]], lines[first_mover:]
+
+
+def parse_map(text: str, source: str = "map text") -> GridMap:
+    rows, mover_lines = _rows_then_movers(text, source)
     if not rows:
         raise MapError(f"{source}: no rows; expected lines of '#', '.' and one 'S'")
     longest = max(len(row) for row in rows)
@@ -173,7 +182,7 @@ def parse_map(text: str, source: str = "map text") -> GridMap:
                                f"expected '{OBSTACLE}', '{FREE}' or '{START}'")
     if len(starts) != 1:
         raise MapError(f"{source}: found {len(starts)} start cells 'S', expected exactly one")
-    return GridMap(blocked, starts[0], _parse_movers(lines[first_mover:], blocked, starts[0], source))
+    return GridMap(blocked, starts[0], _parse_movers(mover_lines, blocked, starts[0], source))
 
 
 def _parse_movers(lines: list, blocked: np.ndarray, start: Pose, source: str) -> tuple:
@@ -210,8 +219,10 @@ def _parse_mover(line: str, blocked: np.ndarray, start: Pose, where: str) -> Mov
     if len(words) > 4 and words[4] not in HEADING_NAMES:
         raise MapError(f"{where}: heading {words[4]!r}; expected one of {' '.join(HEADING_NAMES)}")
     heading = HEADING_NAMES.index(words[4]) if len(words) > 4 else 0
-    if kind == "patrol" and length < 1:
-        raise MapError(f"{where}: a patrol's LENGTH must be at least 1 cell, got {length}")
+    longest = max(width, height) - 1         # checked before the path is built: a segment lies inside the map
+    if kind == "patrol" and not 1 <= length <= longest:
+        raise MapError(f"{where}: a patrol's LENGTH must be 1 to {longest} cells on this {width} x {height} map, got "
+                       f"{length}")
     mover = MoverSpec(kind, column - 1, height - row, heading, length)
     for x, y in mover.path():
         if not (0 <= x < width and 0 <= y < height) or blocked[y, x]:

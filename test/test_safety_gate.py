@@ -116,3 +116,16 @@ def test_before_any_reading_commands_wait_for_one_and_a_turn_goes_on_the_reading
     released = filter_.reading(0, now=0.1)
     assert actions(released) == [PASSED] and released[0].command == "r" and released[0].step == 0
     assert actions(filter_.command("l", LEFT, None, "", now=0.1)) == [HELD]             # one per reading
+
+
+def test_a_veto_the_learner_stopped_repeating_passes_no_forward_move_though_the_reading_is_repeated():
+    """grid_sim repeats an idle step's reading and a live learner its veto; a silent learner's veto grows old."""
+    filter_ = gate()
+    filter_.reading(5, now=0.0)
+    filter_.answer(veto(5), now=0.0)
+    filter_.reading(5, now=2 * TIMEOUT)                    # repeated: the learner answered no more
+    verdicts = filter_.command("f", FORWARD, 1, "", now=2 * TIMEOUT)
+    assert actions(verdicts) == [DROPPED] and "the veto of step 5 is older than veto_timeout" in verdicts[0].reason
+    filter_.reading(5, now=3 * TIMEOUT)
+    filter_.answer(veto(5), now=3 * TIMEOUT)               # the learner repeats its answer again
+    assert actions(filter_.command("g", FORWARD, 1, "", now=3 * TIMEOUT)) == [PASSED]

@@ -4,9 +4,11 @@ commands against the learner's veto of the reading each command will act on, at 
 - One command per reading: once a command has passed for a reading, the next one waits (held, the latest
   replacing an older one) until the world has stepped and the new reading's veto is in; so a burst of commands
   never passes on one judgement.
-- A forward move passes only on a fresh veto (its reading at most ``veto_timeout`` old) of the latest reading
-  that allows forward at the move's speed, while only the given learner publishes vetoes. A forward move that
-  arrives before its reading's veto waits for it; one that waits longer than ``veto_timeout`` is dropped.
+- A forward move passes only on a fresh veto (it and its reading at most ``veto_timeout`` old, in the filter's clock:
+  grid_sim repeats an idle step's reading, and a live learner its answer, so an old veto means a silent learner)
+  of the latest reading that allows forward at the move's speed, while only the given learner publishes vetoes. A
+  forward move that arrives before its reading's veto waits for it; one that waits longer than ``veto_timeout`` is
+  dropped.
 - A command it cannot decode is dropped: it fails closed. A stop (an all-zero Twist) always passes.
 - Disabled, it passes every command; in monitor-only mode it passes every command and says what it would have
   done. Either way its state says so.
@@ -34,7 +36,7 @@ class SafetyGate:
         self.veto_timeout, self.obeyed, self.obeyed_reason = veto_timeout, obeyed, obeyed_reason
         self.enabled, self.monitor_only = True, False
         self.latest_step = self.reading_time = None
-        self.veto = None                 # the latest reading's veto, once it came
+        self.veto = self.veto_time = None  # the latest reading's veto, once it came, and when it last came
         self.passed_step = None          # the reading the last passed command acted on
         self.held = None                 # (message, action, speed, since): waiting for a fresh judgement
         self.passed = self.dropped = 0
@@ -51,7 +53,7 @@ class SafetyGate:
         """The learner's SafetyVeto; the verdicts of a command that waited for it."""
         if veto.step != self.latest_step:
             return []                    # for a reading that is not the latest: stale
-        self.veto = veto
+        self.veto, self.veto_time = veto, now
         return self._release(now)
 
     def command(self, message, action: Optional[Action], speed: Optional[int], error: str, now: float) -> list:
@@ -128,6 +130,9 @@ class SafetyGate:
         veto = self.veto
         if veto is None:
             return "waiting"
+        if now - self.veto_time > self.veto_timeout:
+            return f"the veto of step {veto.step} is older than veto_timeout ({self.veto_timeout} s): the learner " \
+                   f"has not answered the reading since"
         if not self.obeyed():
             return self.obeyed_reason()
         if len(veto.veto_at_speed) != 3:

@@ -64,10 +64,14 @@ class SafetyFilterNode(ManagedNode):
 
     def _diagnostics(self) -> tuple:
         gate = self.gate
-        age = None if gate.reading_time is None else time.monotonic() - gate.reading_time
+        now = time.monotonic()
+        age = None if gate.reading_time is None else now - gate.reading_time
+        veto_age = None if gate.veto_time is None else now - gate.veto_time
         values = {"passed": gate.passed, "dropped": gate.dropped, "enabled": gate.enabled,
                   "monitor only": gate.monitor_only, "latest reading": gate.latest_step,
-                  "reading age (s)": "none yet" if age is None else f"{age:.2f}", "cell size (m)": self.cell_size}
+                  "reading age (s)": "none yet" if age is None else f"{age:.2f}",
+                  "veto age (s)": "none yet" if veto_age is None else f"{veto_age:.2f}",
+                  "cell size (m)": self.cell_size}
         if not gate.enabled or gate.monitor_only:
             return WARN, "not filtering: " + ("disabled" if not gate.enabled else "monitor only"), values
         if age is None or age > gate.veto_timeout:

@@ -13,6 +13,7 @@ Every argument is read as text and checked here (never evaluated): a bad one sto
 before any node starts. The learner is a managed node: the launch starts it unconfigured, and a
 ``lifecycle_manager`` beside it brings it up, configure and then activate, as Nav2's does."""
 
+import argparse
 import os
 
 from ament_index_python.packages import get_package_share_directory
@@ -20,6 +21,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch_ros.actions import Node
 
+from collision_learner.core.run_settings import ITERATIONS
 from collision_learner.ros.fleet_layout import fleet_clock, uav_node
 from uav_collision_common.interface import UAVS
 from uav_collision_common.simulated_time import WHY
@@ -46,11 +48,11 @@ def arguments() -> dict:
 def checked(context) -> dict:
     """The launch arguments' text, the numbers and flags among them checked; ValueError names a bad one."""
     given = {name: context.launch_configurations[name] for name in arguments()}
-    for name in ("uavs", "iterations"):
-        if not given[name].isdigit():
-            raise ValueError(f"{name}:={given[name]!r}: expected a whole number")
-    if not 1 <= int(given["uavs"]) <= UAVS.high:
-        raise ValueError(f"uavs:={given['uavs']}: expected 1 to {UAVS.high}")
+    for setting in (UAVS, ITERATIONS):         # as strictly as the nodes check them, so no node refuses it later
+        try:
+            setting.parse(given[setting.name])
+        except argparse.ArgumentTypeError as error:
+            raise ValueError(f"{setting.name}:={given[setting.name]!r}: {error}") from None
     if given["use_sim_time"] != "true":
         raise ValueError(f"use_sim_time:={given['use_sim_time']!r}: {WHY}")
     if given["maps"] not in ("same", "each"):

@@ -108,7 +108,7 @@ def test_launch_arguments_are_never_run_as_python_and_a_bad_one_is_one_line_with
     finally:
         os.killpg(process.pid, signal.SIGINT)
         process.wait(timeout=60)
-    for argument, said in (("uavs:=two", "uavs:='two': expected a whole number"),
+    for argument, said in (("uavs:=two", "uavs:='two': expected an integer from 1 to 64, got 'two'"),
                            ("use_sim_time:=false", "use_sim_time:='false': expected true: the stack has one clock")):
         bad = launch(environment, tmp_path / "bad", argument, f"checkpoint_dir:={tmp_path / 'bad_checkpoint'}")
         printed, _ = bad.communicate(timeout=60)

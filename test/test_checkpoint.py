@@ -66,6 +66,15 @@ def test_a_damaged_foreign_or_newer_checkpoint_is_refused_and_left_alone(tmp_pat
     assert str(path) in str(refused.value) and path.read_bytes() == before
 
 
+def test_a_checkpoint_folder_that_is_a_file_or_behind_one_is_refused_before_any_run(tmp_path):
+    (tmp_path / "a_file").write_text("")
+    for folder in (tmp_path / "a_file", tmp_path / "a_file" / "below"):
+        with pytest.raises(CheckpointError, match=f"the checkpoint folder {folder} cannot be made: "
+                                                  f"{tmp_path / 'a_file'} is a file, not a folder"):
+            read_checkpoint(folder)
+    assert read_checkpoint(tmp_path / "not_yet" / "made") is None
+
+
 def test_a_checkpoint_that_cannot_be_written_leaves_the_previous_one_and_no_temporary_file(tmp_path, monkeypatch):
     first = write_checkpoint(tmp_path, learner().trainer, EventMemory(), {"collisions": 1})
     before = first.read_bytes()

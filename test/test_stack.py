@@ -434,17 +434,17 @@ def test_a_signalled_stack_stops_its_nodes_and_prints_its_table(tmp_path, stop):
 
 
 @pytest.mark.ros
-def test_save_into_a_checkpoint_dir_that_is_a_file_answers_why_and_the_learner_goes_on(tmp_path, domain_node):
-    environment, node = domain_node
+@pytest.mark.parametrize("fresh", [False, True], ids=["resuming", "fresh"])
+def test_a_checkpoint_dir_that_is_a_file_is_refused_at_configure_in_one_line(tmp_path, fresh):
+    """Found before the run learns anything, not at its first save."""
     blocker = tmp_path / "not_a_folder"
     blocker.write_text("")
-    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={blocker}")
-    try:
-        reply = call_service(node, node.create_client(Trigger, "learner/save"), Trigger.Request())
-        assert not reply.success and f"cannot save model.pt and memory.npz in {blocker}" in reply.message, reply
-        assert learner.process.poll() is None, learner.output()
-    finally:
-        assert learner.stop() == 0 and "Traceback" not in learner.output(), learner.output()
+    learner = NodeProcess("learner", ros_environment(tmp_path / "log"), "-p", f"checkpoint_dir:={blocker / 'inside'}",
+                          "-p", f"fresh:={str(fresh).lower()}")
+    assert learner.wait(timeout=30) == 2, learner.output()
+    assert f"the checkpoint folder {blocker / 'inside'} cannot be made: {blocker} is a file, not a folder" \
+        in learner.output() and "Traceback" not in learner.output(), learner.output()
+    assert blocker.read_text() == ""
 
 
 @pytest.mark.ros

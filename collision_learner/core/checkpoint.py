@@ -53,8 +53,21 @@ def write_checkpoint(folder, trainer: Trainer, memory: EventMemory, run: dict) -
     return path
 
 
+def check_folder(folder) -> None:
+    """A CheckpointError where ``folder`` cannot hold a checkpoint (a file in its place or on its way, or a folder
+    that cannot be written), found before a run learns anything, not at its first save."""
+    folder = Path(folder)
+    place = next(place for place in (folder, *folder.absolute().parents) if place.exists())
+    if not place.is_dir():
+        raise CheckpointError(f"the checkpoint folder {folder} cannot be made: {place} is a file, not a folder")
+    if not os.access(place, os.W_OK | os.X_OK):
+        raise CheckpointError(f"the checkpoint folder {folder} cannot be written: no write access to {place}")
+
+
 def read_checkpoint(folder):
-    """The saved state as a dict, or None when the folder holds no checkpoint."""
+    """The saved state as a dict, or None when the folder holds no checkpoint; a folder that could hold none is a
+    CheckpointError (``check_folder``)."""
+    check_folder(folder)
     path = Path(folder) / FILE_NAME
     if not path.exists():
         return None

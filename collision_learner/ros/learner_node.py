@@ -26,7 +26,7 @@ import torch
 from uav_collision_msgs.msg import LearnerStatus, SafetyVeto
 from uav_collision_msgs.srv import Reset
 
-from collision_learner.core.checkpoint import FILE_NAME, move_aside
+from collision_learner.core.checkpoint import FILE_NAME, check_folder, move_aside
 from collision_learner.core.learner import LearnerCore
 from collision_learner.core.model import RISK, ModelConfig
 from collision_learner.core.policy import VETO_SCOPE
@@ -199,6 +199,7 @@ class LearnerNode(ManagedNode):
     def _resume(self, fresh: bool) -> bool:
         """Before any ROS entity exists: a checkpoint that cannot be read stops the node, never half-loaded."""
         if fresh:
+            check_folder(self.checkpoint_dir)
             aside = move_aside(self.checkpoint_dir)
             if aside is not None:
                 self.get_logger().info(f"fresh start: the previous checkpoint is now {aside}")

@@ -1,5 +1,6 @@
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -319,7 +320,9 @@ def test_sigterm_to_a_parallel_experiment_leaves_no_process_behind(tmp_path):
     assert len(helpers) >= 3, helpers
     run.send_signal(signal.SIGTERM)
     _, error = run.communicate(timeout=60)
-    assert "interrupted; finished trials are in" in error and "Traceback" not in error, error
+    assert "interrupted" in error and "Traceback" not in error, error
+    assert_what_was_kept_is_there(error, tmp_path)
+
     def running(pid):          # a zombie has ended; only its parent's reaping is left
         try:
             return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
@@ -355,6 +358,16 @@ def test_ctrl_c_in_a_terminal_ends_the_experiment_in_one_line_whenever_it_comes(
         printed, _ = run.communicate(timeout=60)
     assert run.returncode == 130 and "interrupted" in printed, printed
     assert "Traceback" not in printed and "Error" not in printed, printed
+    assert_what_was_kept_is_there(printed, tmp_path)
+
+
+def assert_what_was_kept_is_there(printed: str, folder: Path) -> None:
+    """An interrupted run names a results.json that is there, or leaves no partial folder behind."""
+    named = re.search(r"finished trials are in (\S+)", printed)
+    if named:
+        assert Path(named[1]).is_file(), printed
+    else:
+        assert not list(folder.glob(".out.partial-*")), printed
 
 
 PRESS_DURING_NUMPY_START = """

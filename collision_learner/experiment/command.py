@@ -203,6 +203,14 @@ def run_trials(specs: list, jobs: int, on_trial_done=lambda trials: None, show_p
     return finished
 
 
+def _what_was_kept(work: Path) -> str:
+    """Where the finished trials of a run that stopped midway are; with none finished its folder goes."""
+    if (work / "results.json").exists():
+        return f"; finished trials are in {work / 'results.json'}"
+    shutil.rmtree(work, ignore_errors=True)
+    return " before any trial finished: nothing was written"
+
+
 def _interrupt(*_) -> None:
     raise KeyboardInterrupt
 
@@ -267,13 +275,10 @@ def main(argv=None) -> int:
         trials = run_trials(specs, arguments.jobs or min(len(specs), 2 * (os.cpu_count() or 1)), save,
                             cluster=arguments.cluster)
     except KeyboardInterrupt:
-        print(f"\ninterrupted; finished trials are in {work / 'results.json'}", file=sys.stderr)
+        print(f"\ninterrupted{_what_was_kept(work)}", file=sys.stderr)
         return 130
     except SweepError as error:
-        kept = f"; finished trials are in {work / 'results.json'}" if (work / "results.json").exists() else ""
-        print(f"experiment: {error}{kept}", file=sys.stderr)
-        if not kept:
-            shutil.rmtree(work)
+        print(f"experiment: {error}{_what_was_kept(work)}", file=sys.stderr)
         return 1
     table = table_one(trials, min(arguments.iterations, 50))
     markdown = table_one_markdown(table, min(arguments.iterations, 50))

@@ -18,7 +18,8 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessExit
 from launch_ros.actions import Node
 
 from collision_learner.core.run_settings import ITERATIONS
@@ -60,15 +61,33 @@ def checked(context) -> dict:
     return given
 
 
+WATCHERS = ("rerun_viz", "record")     # they only listen: the run goes on without them
+
+
+def ends_the_run(node: Node) -> RegisterEventHandler:
+    """A node the run needs that exits with an error ends the launch, non-zero, in one line naming it; without it
+    the launch waited for ever (the lifecycle manager for a learner that was gone)."""
+    def on_exit(event, context):
+        if event.returncode and not context.is_shutdown:
+            raise RuntimeError(f"{node.node_name} exited with code {event.returncode}, and the run cannot go on "
+                               f"without it (its own line above says why)")
+    return RegisterEventHandler(OnProcessExit(target_action=node, on_exit=on_exit))
+
+
 def stack_nodes(context) -> list:
     """Every node: how many there are, and what each is told, depends on the arguments, so they are read here."""
-    given = checked(context)
+    nodes = launched_nodes(checked(context))
+    return [node for _, node in nodes] + [ends_the_run(node) for name, node in nodes if name not in WATCHERS]
+
+
+def launched_nodes(given: dict) -> list:
+    """(name, Node) of every node the arguments ask for."""
     uavs, namespace, params_file = int(given["uavs"]), given["namespace"], given["params_file"]
     clock = [("/clock", fleet_clock(uavs))]
 
     def node(name, *parameters, node_namespace=namespace, remappings=clock):
-        return Node(package=PACKAGE, executable=name, name=name, namespace=node_namespace, output="screen",
-                    parameters=[params_file, *parameters], remappings=remappings)
+        return name, Node(package=PACKAGE, executable=name, name=name, namespace=node_namespace, output="screen",
+                          parameters=[params_file, *parameters], remappings=remappings)
 
     fleet = {"uavs": uavs}
     nodes = [node("learner", {"iterations": int(given["iterations"]), "checkpoint_dir": given["checkpoint_dir"],

@@ -117,6 +117,25 @@ def test_launch_arguments_are_never_run_as_python_and_a_bad_one_is_one_line_with
         assert not subprocess.run(["pgrep", "-f", str(tmp_path / "bad_checkpoint")], capture_output=True).stdout
 
 
+@pytest.mark.parametrize("params, node", [
+    ("/**/grid_sim:\n  ros__parameters:\n    obstacle_count: \"many\"\n", "/grid_sim"),
+    ("this: is: not yaml: [\n", "/"),
+], ids=["an ill-typed parameter", "not YAML"])
+def test_a_launch_whose_needed_node_dies_at_start_ends_non_zero_naming_it(tmp_path, domain_node, params, node):
+    environment, _ = domain_node
+    (tmp_path / "params.yaml").write_text(params)
+    process = launch(environment, tmp_path / "run", f"params_file:={tmp_path / 'params.yaml'}",
+                     f"checkpoint_dir:={tmp_path / 'checkpoint'}")
+    try:
+        printed, _ = process.communicate(timeout=90)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    assert process.returncode != 0, printed
+    assert f"{node}" in printed and "exited with code 2, and the run cannot go on without it" in printed, printed
+    assert not subprocess.run(["pgrep", "-f", str(tmp_path / "params.yaml")], capture_output=True).stdout
+
+
 def test_a_namespaced_launch_prefixes_its_frames_with_the_namespace(tmp_path, domain_node):
     from tf2_msgs.msg import TFMessage
     environment, node = domain_node

@@ -33,6 +33,7 @@ from ros_processes import (  # noqa: E402
     assert_nothing_lost,
     call_service,
     range_reading,
+    ros2_cli,
     ros_environment,
     spin_until,
 )
@@ -557,3 +558,41 @@ def test_a_bag_that_is_not_one_is_named(tmp_path):
     (tmp_path / "bag").mkdir()
     with pytest.raises(RecordingError, match=f"cannot read the bag {tmp_path / 'bag'}"):
         list(read_bag(tmp_path / "bag"))
+
+
+def pid_of(*words: str) -> int:
+    """The one process whose command line holds every word (a test's own paths make it unique)."""
+    found = subprocess.run(["pgrep", "-f", ".*".join(words)], capture_output=True, text=True).stdout.split()
+    assert len(found) == 1, found
+    return int(found[0])
+
+
+@pytest.mark.ros
+def test_a_watcher_that_dies_is_said_once_and_the_run_goes_on_to_its_table(tmp_path):
+    recording = tmp_path / "run.rrd"
+    stack = NodeProcess("stack", ros_environment(tmp_path / "log"), options=[
+        "--iterations", "3", "--checkpoint-dir", str(tmp_path / "checkpoint"), "--rerun-save", str(recording)])
+    try:
+        stack.wait_for_output("iteration   1", timeout=60)
+        os.kill(pid_of("rerun_viz", str(recording)), signal.SIGKILL)
+        assert stack.wait(timeout=120) == 0, stack.output()
+    finally:
+        stack.stop()
+    assert stack.output().count("rerun_viz exited with code -9; the run goes on without it") == 1, stack.output()
+    assert "| Accuracy (iter #) |" in stack.output() and "Traceback" not in stack.output(), stack.output()
+
+
+@pytest.mark.ros
+def test_a_learner_shut_down_ends_the_stack_with_its_table_and_a_non_zero_code(tmp_path):
+    environment = ros_environment(tmp_path / "log")
+    stack = NodeProcess("stack", environment, options=["--iterations", "1000", "--no-rerun", "--checkpoint-dir",
+                                                       str(tmp_path / "checkpoint")])
+    try:
+        stack.wait_for_output("iteration   1", timeout=60)
+        subprocess.run([ros2_cli(), "lifecycle", "set", "/learner", "shutdown"], env=environment,
+                       capture_output=True, text=True, timeout=60)
+        assert stack.wait(timeout=60) == 1, stack.output()
+    finally:
+        stack.stop()
+    assert "stack: the learner publishes no status any more (shut down or cleaned up); stopping" in stack.output()
+    assert "| Accuracy (iter #) |" in stack.output() and "Traceback" not in stack.output(), stack.output()

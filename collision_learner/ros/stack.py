@@ -120,6 +120,7 @@ class Stack:
             self.composition = Composition(executor)
         self.groups = [[], [], []]
         self.learner_bring_up = BringUp(monitor.node, "learner", ANSWER_TIMEOUT.default)
+        self.status_seen = False
 
     def start(self, name: str, namespace: str, *parameters: str, clock: str = "clock", composed: bool = False):
         process = start_node(name, self.options.params_file, namespace, *parameters, clock=clock,
@@ -170,7 +171,19 @@ class Stack:
             print("stack: a node of the stack's process stopped for a fault (its line above says which)",
                   file=sys.stderr)
             return self.composition.exit_code()
-        return 0 if self.interrupted.is_set() else exited([process for group in self.groups for process in group])
+        if self.interrupted.is_set():
+            return 0
+        return exited(self.groups) or self.learner_gone()
+
+    def learner_gone(self) -> int:
+        """1, once said, where the learner that was up publishes its status no more: shut down (``ros2 lifecycle
+        set /learner shutdown``) or cleaned up, it answers nothing, and the run would go on in silence."""
+        publishing = self.monitor.node.count_publishers(self.monitor.status_topic)
+        self.status_seen = self.status_seen or (self.learner_bring_up.done and publishing > 0)
+        if not self.status_seen or publishing:         # its publisher discovered once (not at once after bring-up)
+            return 0
+        print("stack: the learner publishes no status any more (shut down or cleaned up); stopping", file=sys.stderr)
+        return 1
 
     def spin_while(self, waiting, seconds: float) -> int:
         """Spins until ``waiting()`` is false or a stop is asked for; the exit code of a node that failed."""
@@ -307,6 +320,7 @@ def main(argv=None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     if code:
+        monitor.print_summary(options.iterations)       # what the run learnt before it stopped, if anything
         return code
     monitor.print_summary(options.iterations)
     if options.sink is not None and options.sink.save is not None:

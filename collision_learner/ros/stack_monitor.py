@@ -21,7 +21,7 @@ class StackMonitor:
         self.records = []                 # one per training phase: iteration, collisions, metrics
         self.learnt = self.safe_events = 0
         self.status = None
-        subscription(node, "learner/status", self.on_status)
+        self.status_topic = subscription(node, "learner/status", self.on_status).topic_name
         self.save_client = client(node, "learner/save")
 
     def on_status(self, status: LearnerStatus) -> None:

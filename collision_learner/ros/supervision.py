@@ -9,6 +9,7 @@ from pathlib import Path
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
 from collision_learner.ros.fleet_layout import namespace_arguments
+from uav_collision_common.interface import WATCHERS
 
 PACKAGE = "uav_collision_learning"
 STOP_TIMEOUT_SECONDS = 10
@@ -37,13 +38,20 @@ def start_node(name: str, params_file: str, namespace: str, *parameters: str, lo
                             stdout=log, stderr=subprocess.STDOUT if log is not None else None)
 
 
-def exited(processes: list) -> int:
-    """0 while every node runs; else, once it has said so on stderr, the stack's exit code: 2 when a node
-    refused its input (its own line above says which), 1 otherwise."""
-    for process in processes:
-        code = process.poll()
-        if code is not None:
+def exited(groups: list) -> int:
+    """0 while every node the run needs runs; else, once it has said so on stderr, the stack's exit code: 2 when
+    a node refused its input (its own line above says which), 1 otherwise. A watcher (the viewer, the recorder)
+    that exits is said once and taken out of ``groups``: the run goes on without it, as a launch's would."""
+    for group in groups:
+        for process in list(group):
+            code = process.poll()
+            if code is None:
+                continue
             name = Path(process.args[0]).name
+            if name in WATCHERS:
+                print(f"stack: {name} exited with code {code}; the run goes on without it", file=sys.stderr)
+                group.remove(process)
+                continue
             print(f"stack: {name} exited with code {code}; stopping the others", file=sys.stderr)
             return 2 if code == 2 else 1
     return 0

@@ -596,3 +596,14 @@ def test_a_learner_shut_down_ends_the_stack_with_its_table_and_a_non_zero_code(t
         stack.stop()
     assert "stack: the learner publishes no status any more (shut down or cleaned up); stopping" in stack.output()
     assert "| Accuracy (iter #) |" in stack.output() and "Traceback" not in stack.output(), stack.output()
+
+
+@pytest.mark.ros
+def test_an_early_ctrl_c_names_no_recording_that_was_not_written(tmp_path):
+    recording = tmp_path / "run.rrd"
+    stack = NodeProcess("stack", ros_environment(tmp_path / "log"), options=[
+        "--iterations", "3", "--checkpoint-dir", str(tmp_path / "checkpoint"), "--rerun-save", str(recording)])
+    time.sleep(1.0)
+    code = stack.stop()
+    assert code in (0, 130) and "Traceback" not in stack.output(), stack.output()
+    assert ("the run in Rerun" in stack.output()) == recording.is_file(), stack.output()

@@ -323,9 +323,9 @@ def main(argv=None) -> int:
         monitor.print_summary(options.iterations)       # what the run learnt before it stopped, if anything
         return code
     monitor.print_summary(options.iterations)
-    if options.sink is not None and options.sink.save is not None:
+    if options.sink is not None and options.sink.save is not None and Path(options.sink.save).is_file():
         print(f"\nthe run in Rerun: {options.sink.save} (open it with: scripts/ros-env rerun {options.sink.save})")
-    if options.record:
+    if options.record and Path(options.record).is_dir():
         print(f"every topic of the run: the rosbag2 MCAP bag {options.record}")
     return 0
 

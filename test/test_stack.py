@@ -286,6 +286,26 @@ def test_a_learner_of_three_sensors_matches_their_readings_by_step_and_refuses_a
 
 
 @pytest.mark.ros
+def test_a_learner_waiting_for_a_sensor_no_simulator_has_says_which_in_its_log_and_diagnostics(tmp_path, domain_node):
+    """grid_sim with the forward sensor only, the learner with three: no step is ever complete, and it says why."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    environment, node = domain_node
+    learnings = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", lambda array: learnings.extend(
+        status for status in array.status if status.hardware_id == "learner"), 10)
+    sim = NodeProcess("grid_sim", environment)
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}",
+                          "-p", "sensors:=-45,0,45")
+    try:
+        learner.wait_for_output("waiting for /range_right_45, /range_left_45: no node publishes it, though /odom "
+                                "is published", timeout=30)
+        assert spin_until(node, lambda: any("waiting for /range_right_45" in status.message for status in learnings),
+                          timeout=10), [status.message for status in learnings]
+    finally:
+        assert learner.stop() == 0 and sim.stop() == 0, learner.output()
+
+
+@pytest.mark.ros
 def test_the_learner_s_own_topic_and_services_move_with_its_name(tmp_path, domain_node):
     environment, node = domain_node
     statuses = []

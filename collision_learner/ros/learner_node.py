@@ -35,7 +35,7 @@ from collision_learner.core.run_settings import CHECKPOINT_DIR, FRESH, ITERATION
 from collision_learner.core.training import TrainingConfig
 from collision_learner.ros.publisher_watch import publishers_of
 from collision_learner.ros.step_pairing import StepParts
-from uav_collision_common.diagnostics import ERROR, OK, report_diagnostics
+from uav_collision_common.diagnostics import ERROR, OK, WARN, report_diagnostics
 from uav_collision_common.endpoints import client, publisher, service, steady_timer, subscription
 from uav_collision_common.interface import UAVS, uav_prefix
 from uav_collision_common.managed import ManagedNode
@@ -46,6 +46,7 @@ from uav_grid_sim.wire import CELL_SIZE, cells_of, message_step, pose_of
 
 RESET_RETRY_SECONDS = 2.0
 LOST_STEPS = 10       # a collision this many steps after the last reading may be real: readings were lost
+MISSING_SENSOR_SECONDS = 5.0     # a sensor topic nobody publishes while the odometry is: said after this long
 
 
 class UavLink:
@@ -63,18 +64,40 @@ class UavLink:
             subscription(node, "range", node.when_active(functools.partial(self._on_range, index)), best_effort=True,
                          uav=prefix, suffix=sensor.suffix)
         self.range_topic = prefix + "range"
+        self.sensor_topics = [self.range_topic + sensor.suffix for sensor in sensors]
+        self.odom_topic = prefix + "odom"
+        self._unpublished_since = {}      # sensor topic: since when no node publishes it, while odom is published
+        self.missing = []                 # the sensor topics waited for longer than MISSING_SENSOR_SECONDS
         subscription(node, "collision", node.when_active(lambda collision: node.deliver(self, collision)), uav=prefix)
         self.reset_client = client(node, "reset", prefix)
         self._reset_wanted, self._reset_sent = False, None      # sent: monotonic time, None if not yet
         self.last_answer = None           # the SafetyVeto last published, for a repeat of its step
 
     def check_senders(self) -> None:
-        """Readings from two simulators in the same topics would be glued into nonsense events: say so."""
+        """Readings from two simulators in the same topics would be glued into nonsense events, and a sensor that
+        no simulator has (grid_sim's sensors not the learner's) leaves every step incomplete: say so."""
+        self._check_sensors_published(time.monotonic())
         topic = self.node.resolve_topic_name(self.range_topic)
         senders = sorted(publishers_of(self.node, self.range_topic))
         if len(senders) > 1:
             self.node.get_logger().error(f"{len(senders)} nodes publish {topic}: {', '.join(senders)}; one simulator "
                                          f"a UAV, or its readings and steps mix", throttle_duration_sec=10.0)
+
+    def _check_sensors_published(self, now: float) -> None:
+        simulated = self.node.count_publishers(self.odom_topic) > 0
+        for topic in self.sensor_topics:
+            if simulated and not self.node.count_publishers(topic):
+                self._unpublished_since.setdefault(topic, now)
+            else:
+                self._unpublished_since.pop(topic, None)
+        self.missing = [self.node.resolve_topic_name(topic) for topic, since in self._unpublished_since.items()
+                        if now - since >= MISSING_SENSOR_SECONDS]
+        if self.missing:
+            self.node.get_logger().warning(
+                f"waiting for {', '.join(self.missing)}: no node publishes it, though "
+                f"{self.node.resolve_topic_name(self.odom_topic)} is published; no step is complete without it, so "
+                f"no veto comes (the simulator's sensors must be the learner's: "
+                f"sensors {self.node.model_config.sensors})", throttle_duration_sec=10.0)
 
     def _on_odom(self, odom) -> None:
         step = message_step(odom)
@@ -194,6 +217,9 @@ class LearnerNode(ManagedNode):
                       "misclassified": metrics.misclassified if metrics else "none yet"}
         if getattr(self, "exit_code", 0):
             return ERROR, "stopping: the checkpoint cannot be written", values
+        missing = [topic for link in self.links for topic in link.missing]
+        if missing:
+            return WARN, f"waiting for {', '.join(missing)}: no node publishes it", values
         return OK, "finished its iterations" if self._finished() else values["phase"], values
 
     def _resume(self, fresh: bool) -> bool:

@@ -320,6 +320,14 @@ def test_with_use_stamped_the_commands_are_twist_stamped_end_to_end(domain_node,
     assert nodes.stop() == [0, 0, 0]
 
 
+def test_a_use_stamped_set_on_one_side_only_is_named_as_such(domain_node, three_nodes):
+    """grid_sim takes TwistStamped, random_walk sends Twist: DDS never matches them, and the walker says why."""
+    nodes = three_nodes(sim=("-p", "use_stamped:=true"))
+    nodes.walker.wait_for_output("a subscriber of /cmd_vel takes geometry_msgs/msg/TwistStamped where this node "
+                                 "publishes geometry_msgs/msg/Twist: set use_stamped alike on both sides", timeout=60)
+    assert nodes.stop() == [0, 0, 0]
+
+
 def test_every_node_reports_its_state_on_diagnostics(domain_node, three_nodes):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     environment, node = domain_node

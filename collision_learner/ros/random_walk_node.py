@@ -25,7 +25,7 @@ from collision_learner.ros.commands import command_message
 from collision_learner.ros.publisher_watch import PublisherWatch
 from uav_collision_common.diagnostics import OK, WARN, report_diagnostics
 from uav_collision_common.endpoints import client, publisher, steady_timer, subscription
-from uav_collision_common.matching import MatchedOutbox
+from uav_collision_common.matching import MatchedOutbox, other_types
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare, on_change
 from uav_grid_sim.settings import Setting
@@ -131,7 +131,11 @@ class RandomWalkNode(Node):
             ("the learner on range", self.count_subscribers("range") >= 2),
             ("the learner on odom", self.count_subscribers("odom") >= 1)) if not ready]
         if missing:
-            if time.monotonic() - self._waiting_since > THROTTLE_SECONDS:
+            mismatch = other_types(self, self.commands)
+            if mismatch:
+                self.get_logger().warning(f"waiting for cmd_vel's subscribers: {mismatch}",
+                                          throttle_duration_sec=THROTTLE_SECONDS)
+            elif time.monotonic() - self._waiting_since > THROTTLE_SECONDS:
                 self.get_logger().info(f"waiting for {', '.join(missing)}", throttle_duration_sec=THROTTLE_SECONDS)
             return
         self._start_timer.cancel()

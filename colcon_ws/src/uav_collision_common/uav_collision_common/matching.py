@@ -15,6 +15,17 @@ RETRY_SECONDS = 0.01
 CHECK_SECONDS = 0.02
 
 
+def other_types(node, publisher) -> str:
+    """The subscribers of ``publisher``'s topic that take another message type, which DDS never matches with it (a
+    ``use_stamped`` set on one side only), named; "" where there are none."""
+    ours = f"{publisher.msg_type.__module__.split('.')[0]}/msg/{publisher.msg_type.__name__}"
+    theirs = {info.topic_type for info in node.get_subscriptions_info_by_topic(publisher.topic_name)} - {ours}
+    if not theirs:
+        return ""
+    return (f"a subscriber of {publisher.topic_name} takes {', '.join(sorted(theirs))} where this node publishes "
+            f"{ours}: set use_stamped alike on both sides")
+
+
 class MatchedOutbox:
     def __init__(self, node, publishers: list, patience: float = MATCH_PATIENCE_SECONDS):
         self.node, self.publishers, self.patience = node, publishers, patience
@@ -69,9 +80,13 @@ class MatchedOutbox:
             self._given_up.update(unmatched)
             self.node.get_logger().warning(
                 f"publishing though a subscriber of {', '.join(unmatched)} shown in the ROS graph has not matched "
-                f"within {self.patience} s (it may ask a QoS these publishers cannot give); it is not waited for "
-                f"again")
+                f"within {self.patience} s ({self._why_unmatched(unmatched)}); it is not waited for again")
         self.release()
+
+    def _why_unmatched(self, topics) -> str:
+        return next((why for why in (other_types(self.node, publisher) for publisher in self.publishers
+                                     if publisher.topic_name in topics) if why),
+                    "it may ask a QoS these publishers cannot give")
 
     def release(self) -> None:
         """What is held, published now: once every subscriber has matched, after ``patience``, or at the stop."""

@@ -143,13 +143,14 @@ def test_teleop_key_in_a_terminal_sends_one_action_per_key(domain_node):
     sent = []
     node.create_subscription(Twist, "cmd_vel_in", sent.append, 10)
     vetoes = node.create_publisher(SafetyVeto, "veto", 10)
+    verdicts = node.create_publisher(SafetyFilterState, "safety_filter/state", 10)
     socket = f"teleop-{uuid.uuid4().hex[:8]}"        # a tmux server of this test's own, with its environment
     tmux(socket, "new-session", "-d", "-x", "120", "-y", "20",
          f"{EXECUTABLES / 'teleop_key'}; echo teleop_key exited $?; sleep 60", environment=environment)
     try:
         assert spin_until(node, lambda: node.count_subscribers("veto") >= 1 and node.count_publishers("cmd_vel_in"),
                           timeout=20), tmux(socket, "capture-pane", "-p")
-        vetoes.publish(SafetyVeto(step=1, veto=False, speed=2))       # the run's speed: forward goes at 2
+        vetoes.publish(allowed(1, speed=2))       # the run's speed: forward goes at 2; a full window, so no turn
         spin_until(node, lambda: False, timeout=0.5)
         for key in ("Left", "Up", "d", "3", "w"):
             tmux(socket, "send-keys", key)
@@ -157,12 +158,16 @@ def test_teleop_key_in_a_terminal_sends_one_action_per_key(domain_node):
         assert spin_until(node, lambda: len(sent) >= 4, timeout=5), tmux(socket, "capture-pane", "-p")
         assert [(t.linear.x, round(t.angular.z, 4)) for t in sent] == [
             (0.0, round(math.pi / 4, 4)), (2.0, 0.0), (0.0, round(-math.pi / 4, 4)), (3.0, 0.0)]
+        assert spin_until(node, lambda: node.count_subscribers("safety_filter/state") >= 1, timeout=10)
+        verdicts.publish(SafetyFilterState(action=SafetyFilterState.DROPPED, reason="the learner vetoes forward"))
+        spin_until(node, lambda: False, timeout=0.5)
         tmux(socket, "send-keys", "q")
         deadline = time.monotonic() + 15
         while "teleop_key exited" not in tmux(socket, "capture-pane", "-p") and time.monotonic() < deadline:
             time.sleep(0.2)
         screen = tmux(socket, "capture-pane", "-p")
         assert "arrows (or a, w, d)" in screen and "forward at speed 2" in screen, screen
+        assert "safety_filter dropped it: the learner vetoes forward" in screen, screen
         assert "teleop_key exited 0" in screen and "Traceback" not in screen, screen
     finally:
         subprocess.run(["tmux", "-L", socket, "kill-server"], capture_output=True, timeout=10)
@@ -190,3 +195,30 @@ def test_a_stamped_filter_takes_and_passes_twist_stamped(domain_node):
         assert passed and passed[0].header.frame_id == "base_link" and passed[0].twist.angular.z > 0
     finally:
         assert safety.stop() == 0, safety.output()
+
+
+def test_teleop_behind_the_filter_moves_forward_from_its_first_keys_without_a_reset_by_anyone(domain_node, three_nodes,
+                                                                                              tmp_path):
+    """teleop_key resets the world itself and turns until the learner's window is full: a forward key then passes."""
+    require(shutil.which("tmux") is not None, "tmux is not installed (bash scripts/setup.sh installs it as root)")
+    environment, node = domain_node
+    passed = []
+    node.create_subscription(Twist, "cmd_vel", passed.append, 100)
+    sim = NodeProcess("grid_sim", environment)
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}")
+    safety = NodeProcess("safety_filter", environment)
+    socket = f"teleop-{uuid.uuid4().hex[:8]}"
+    tmux(socket, "new-session", "-d", "-x", "120", "-y", "20",
+         f"{EXECUTABLES / 'teleop_key'}; echo teleop_key exited $?; sleep 60", environment=environment)
+    try:
+        assert spin_until(node, lambda: len(passed) >= 2, timeout=40), tmux(socket, "capture-pane", "-p")
+        assert all(twist.linear.x == 0 and twist.angular.z > 0 for twist in passed), passed    # its filling turns
+        spin_until(node, lambda: False, timeout=1.0)
+        tmux(socket, "send-keys", "w")
+        assert spin_until(node, lambda: any(twist.linear.x > 0 for twist in passed), timeout=10), \
+            tmux(socket, "capture-pane", "-p") + safety.output()
+        assert "safety_filter dropped it" not in tmux(socket, "capture-pane", "-p")
+    finally:
+        subprocess.run(["tmux", "-L", socket, "kill-server"], capture_output=True, timeout=10)
+        for process in (safety, learner, sim):
+            assert process.stop() == 0, process.output()

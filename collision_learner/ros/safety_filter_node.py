@@ -27,7 +27,9 @@ from uav_grid_sim.wire import CELL_SIZE, USE_STAMPED, CommandError, command_part
 
 LOG_EVERY_SECONDS = 2.0
 TICK_SECONDS = 0.05
-FILTER_VETO_TIMEOUT = Setting("veto_timeout", 0.5, "seconds a reading's veto stays fresh: a forward move on an older "
+# Longer than grid_sim's repeat_after (0.5 s), after which an idle step's reading, and a live learner's veto of it,
+# come again: at 0.5 a forward key pressed just before a repeat was dropped as stale.
+FILTER_VETO_TIMEOUT = Setting("veto_timeout", 1.0, "seconds a reading's veto stays fresh: a forward move on an older "
                               "one, or one that waited longer for its veto, is dropped", low=0.001, high=3600.0,
                               runtime=True)
 MONITOR_ONLY = Setting("monitor_only", False, "pass every command, and say in ~/state and the log what would have "

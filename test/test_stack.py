@@ -462,7 +462,10 @@ def test_a_checkpoint_dir_that_is_a_file_is_refused_at_configure_in_one_line(tmp
     blocker.write_text("")
     learner = NodeProcess("learner", ros_environment(tmp_path / "log"), "-p", f"checkpoint_dir:={blocker / 'inside'}",
                           "-p", f"fresh:={str(fresh).lower()}")
-    assert learner.wait(timeout=30) == 2, learner.output()
+    try:
+        assert learner.wait(timeout=30) == 2, learner.output()
+    finally:
+        learner.stop()             # one that did not refuse is not left running on the domain
     assert f"the checkpoint folder {blocker / 'inside'} cannot be made: {blocker} is a file, not a folder" \
         in learner.output() and "Traceback" not in learner.output(), learner.output()
     assert blocker.read_text() == ""

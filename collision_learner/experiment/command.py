@@ -204,11 +204,11 @@ def run_trials(specs: list, jobs: int, on_trial_done=lambda trials: None, show_p
 
 
 def _what_was_kept(work: Path) -> str:
-    """Where the finished trials of a run that stopped midway are; with none finished its folder goes."""
+    """Where the finished trials of a run that stopped midway are; with none finished, "" and its folder goes."""
     if (work / "results.json").exists():
         return f"; finished trials are in {work / 'results.json'}"
     shutil.rmtree(work, ignore_errors=True)
-    return " before any trial finished: nothing was written"
+    return ""
 
 
 def _interrupt(*_) -> None:
@@ -275,7 +275,8 @@ def main(argv=None) -> int:
         trials = run_trials(specs, arguments.jobs or min(len(specs), 2 * (os.cpu_count() or 1)), save,
                             cluster=arguments.cluster)
     except KeyboardInterrupt:
-        print(f"\ninterrupted{_what_was_kept(work)}", file=sys.stderr)
+        print(f"\ninterrupted{_what_was_kept(work) or ' before any trial finished: nothing was written'}",
+              file=sys.stderr)
         return 130
     except SweepError as error:
         print(f"experiment: {error}{_what_was_kept(work)}", file=sys.stderr)

@@ -203,8 +203,10 @@ def run_trials(specs: list, jobs: int, on_trial_done=lambda trials: None, show_p
     return finished
 
 
-def _what_was_kept(work: Path) -> str:
+def _what_was_kept(work: Path, out: Path) -> str:
     """Where the finished trials of a run that stopped midway are; with none finished, "" and its folder goes."""
+    if not work.exists() and (out / "results.json").exists():
+        return f"; the run is complete in {out}"           # stopped while it printed its summary
     if (work / "results.json").exists():
         return f"; finished trials are in {work / 'results.json'}"
     shutil.rmtree(work, ignore_errors=True)
@@ -261,6 +263,16 @@ def main(argv=None) -> int:
     parser = build_parser()
     arguments = parser.parse_args(argv)
     out, work, specs = _planned(parser, arguments)
+    signal.signal(signal.SIGTERM, _interrupt)      # kill, docker stop: its pool and manager end with it
+    try:
+        return _run(arguments, out, work, specs)
+    except KeyboardInterrupt:                      # from the partial folder's first file on: named, or gone
+        print(f"\ninterrupted{_what_was_kept(work, out) or ' before any trial finished: nothing was written'}",
+              file=sys.stderr)
+        return 130
+
+
+def _run(arguments, out: Path, work: Path, specs: list) -> int:
     grid = specs[0].map.build(specs[0].map_seed)
     (work / "map.txt").write_text(grid.to_text())
     config = {"arguments": vars(arguments), "model": specs[0].model.to_dict(), "training": specs[0].training.to_dict(),
@@ -270,16 +282,11 @@ def main(argv=None) -> int:
         write_json({"config": config, "trials": trials}, work / "results.json")
 
     started = time.perf_counter()
-    signal.signal(signal.SIGTERM, _interrupt)      # kill, docker stop: its pool and manager end with it
     try:
         trials = run_trials(specs, arguments.jobs or min(len(specs), 2 * (os.cpu_count() or 1)), save,
                             cluster=arguments.cluster)
-    except KeyboardInterrupt:
-        print(f"\ninterrupted{_what_was_kept(work) or ' before any trial finished: nothing was written'}",
-              file=sys.stderr)
-        return 130
     except SweepError as error:
-        print(f"experiment: {error}{_what_was_kept(work)}", file=sys.stderr)
+        print(f"experiment: {error}{_what_was_kept(work, out)}", file=sys.stderr)
         return 1
     table = table_one(trials, min(arguments.iterations, 50))
     markdown = table_one_markdown(table, min(arguments.iterations, 50))

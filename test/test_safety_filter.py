@@ -195,30 +195,3 @@ def test_a_stamped_filter_takes_and_passes_twist_stamped(domain_node):
         assert passed and passed[0].header.frame_id == "base_link" and passed[0].twist.angular.z > 0
     finally:
         assert safety.stop() == 0, safety.output()
-
-
-def test_teleop_behind_the_filter_moves_forward_from_its_first_keys_without_a_reset_by_anyone(domain_node, three_nodes,
-                                                                                              tmp_path):
-    """teleop_key resets the world itself and turns until the learner's window is full: a forward key then passes."""
-    require(shutil.which("tmux") is not None, "tmux is not installed (bash scripts/setup.sh installs it as root)")
-    environment, node = domain_node
-    passed = []
-    node.create_subscription(Twist, "cmd_vel", passed.append, 100)
-    sim = NodeProcess("grid_sim", environment)
-    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}")
-    safety = NodeProcess("safety_filter", environment)
-    socket = f"teleop-{uuid.uuid4().hex[:8]}"
-    tmux(socket, "new-session", "-d", "-x", "120", "-y", "20",
-         f"{EXECUTABLES / 'teleop_key'}; echo teleop_key exited $?; sleep 60", environment=environment)
-    try:
-        assert spin_until(node, lambda: len(passed) >= 2, timeout=40), tmux(socket, "capture-pane", "-p")
-        assert all(twist.linear.x == 0 and twist.angular.z > 0 for twist in passed), passed    # its filling turns
-        spin_until(node, lambda: False, timeout=1.0)
-        tmux(socket, "send-keys", "w")
-        assert spin_until(node, lambda: any(twist.linear.x > 0 for twist in passed), timeout=10), \
-            tmux(socket, "capture-pane", "-p") + safety.output()
-        assert "safety_filter dropped it" not in tmux(socket, "capture-pane", "-p")
-    finally:
-        subprocess.run(["tmux", "-L", socket, "kill-server"], capture_output=True, timeout=10)
-        for process in (safety, learner, sim):
-            assert process.stop() == 0, process.output()

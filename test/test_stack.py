@@ -302,7 +302,8 @@ def test_a_learner_waiting_for_a_sensor_no_simulator_has_says_which_in_its_log_a
         assert spin_until(node, lambda: any("waiting for /range_right_45" in status.message for status in learnings),
                           timeout=10), [status.message for status in learnings]
     finally:
-        assert learner.stop() == 0 and sim.stop() == 0, learner.output()
+        codes = [learner.stop(), sim.stop()]          # both stopped before either is judged
+    assert codes == [0, 0], learner.output()
 
 
 @pytest.mark.ros
@@ -523,16 +524,17 @@ def test_a_node_that_refuses_its_parameters_stops_the_stack_at_once_with_its_own
 @pytest.mark.ros
 @pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
 def test_a_checkpoint_that_cannot_be_written_stops_the_learner_and_the_stack_with_one_line(tmp_path, composed):
-    blocker = tmp_path / "not_a_folder"
-    blocker.write_text("a file where the checkpoint folder should be")
+    """A folder where the checkpoint's temporary file goes: configure finds the folder fine, the first save fails."""
+    folder = tmp_path / "checkpoint"
+    (folder / ".checkpoint.pt.tmp").mkdir(parents=True)
     run = subprocess.run([str(EXECUTABLES / "stack"), "--no-rerun", "--iterations", "2",
-                          "--checkpoint-dir", str(blocker), *(["--composed"] * composed)],
+                          "--checkpoint-dir", str(folder), *(["--composed"] * composed)],
                          env=ros_environment(tmp_path / "log"), capture_output=True, text=True, timeout=120)
     assert run.returncode == 1, run.stdout + run.stderr
-    assert f"cannot write the checkpoint in {blocker}" in run.stderr, run.stderr
+    assert f"cannot write the checkpoint in {folder}" in run.stderr, run.stderr
     assert ("a node of the stack's process stopped for a fault" if composed else "stack: learner exited with code 1") \
         in run.stderr and "Traceback" not in run.stderr, run.stderr
-    assert blocker.read_text() == "a file where the checkpoint folder should be"
+    assert sorted(path.name for path in folder.iterdir()) == [".checkpoint.pt.tmp"]
 
 
 @pytest.mark.ros
@@ -612,8 +614,13 @@ def test_a_learner_shut_down_ends_the_stack_with_its_table_and_a_non_zero_code(t
                                                        str(tmp_path / "checkpoint")])
     try:
         stack.wait_for_output("iteration   1", timeout=60)
-        subprocess.run([ros2_cli(), "lifecycle", "set", "/learner", "shutdown"], env=environment,
-                       capture_output=True, text=True, timeout=60)
+        for _ in range(20):         # the ros2 command line may not have discovered the learner yet
+            said = subprocess.run([ros2_cli(), "lifecycle", "set", "/learner", "shutdown"], env=environment,
+                                  capture_output=True, text=True, timeout=60)
+            if "Transitioning successful" in said.stdout:
+                break
+            time.sleep(0.5)
+        assert "Transitioning successful" in said.stdout, said.stdout + said.stderr
         assert stack.wait(timeout=60) == 1, stack.output()
     finally:
         stack.stop()

@@ -35,6 +35,7 @@ from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.settings import Setting, add_options
 
 LISTEN_TIMEOUT_SECONDS = 60
+LEARNER_GONE_SECONDS = 2.0     # a learner without its status publisher this long is gone; a dying one exits sooner
 PROGRESS_EVERY = Setting("progress_every", 30.0, "with no collision learnt for this many seconds, a line says what "
                          "the learner is doing (training, exploring, or meeting nothing new)",
                          low=0.0, high=86_400.0, above_low=True)
@@ -120,7 +121,7 @@ class Stack:
             self.composition = Composition(executor)
         self.groups = [[], [], []]
         self.learner_bring_up = BringUp(monitor.node, "learner", ANSWER_TIMEOUT.default)
-        self.status_seen = False
+        self.status_seen, self.status_gone_at = False, None
 
     def start(self, name: str, namespace: str, *parameters: str, clock: str = "clock", composed: bool = False):
         process = start_node(name, self.options.params_file, namespace, *parameters, clock=clock,
@@ -181,6 +182,10 @@ class Stack:
         publishing = self.monitor.node.count_publishers(self.monitor.status_topic)
         self.status_seen = self.status_seen or (self.learner_bring_up.done and publishing > 0)
         if not self.status_seen or publishing:         # its publisher discovered once (not at once after bring-up)
+            self.status_gone_at = None
+            return 0
+        self.status_gone_at = self.status_gone_at or time.monotonic()
+        if time.monotonic() - self.status_gone_at < LEARNER_GONE_SECONDS:     # a learner that exits: said as such
             return 0
         print("stack: the learner publishes no status any more (shut down or cleaned up); stopping", file=sys.stderr)
         return 1
@@ -320,7 +325,8 @@ def main(argv=None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     if code:
-        monitor.print_summary(options.iterations)       # what the run learnt before it stopped, if anything
+        if code == 1:      # a fault mid-run: what it learnt until then (a refusal, 2, has said all there is)
+            monitor.print_summary(options.iterations)
         return code
     monitor.print_summary(options.iterations)
     if options.sink is not None and options.sink.save is not None and Path(options.sink.save).is_file():

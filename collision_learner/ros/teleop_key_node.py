@@ -6,10 +6,7 @@ Keys: left arrow or a: turn left; right arrow or d: turn right; up arrow or w: f
 at that speed from now on (until one is pressed, at the run's speed: the speed of the learner's latest veto, 1
 before any); r: reset the world; q: quit.
 
-It resets the world once its reset service is there, so that a run starts and the learner follows it from the first
-key; while the learner's window still fills (after every reset, its own or the learner's), it turns left once a
-reading, as the paper's UAV turns before it moves, so that a forward key is judged, not dropped. What the safety
-filter did with a command it did not pass, and why, it prints from the filter's ``~/state``.
+What the safety filter did with a command it did not pass, and why, it prints from the filter's ``~/state``.
 """
 
 import os
@@ -21,15 +18,15 @@ import threading
 import tty
 
 from rclpy.node import Node
-from uav_collision_msgs.msg import LearnerStatus, SafetyFilterState
+from uav_collision_msgs.msg import SafetyFilterState
 from uav_collision_msgs.srv import Reset
 
 from collision_learner.ros.commands import command_message
 from uav_collision_common.diagnostics import OK, report_diagnostics
-from uav_collision_common.endpoints import client, publisher, steady_timer, subscription
+from uav_collision_common.endpoints import client, publisher, subscription
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare
-from uav_grid_sim.motion import SPEEDS, Action
+from uav_grid_sim.motion import Action
 from uav_grid_sim.wire import CELL_SIZE, USE_STAMPED, Command
 
 KEYS = {"\x1b[D": "left", "a": "left", "\x1b[C": "right", "d": "right", "\x1b[A": "forward", "w": "forward",
@@ -47,11 +44,8 @@ class TeleopKeyNode(Node):
         self.speed, self.chosen = 1, False       # chosen: a number key set the speed; else the run's
         self.commands = publisher(self, "cmd_vel_in", stamped=self.stamped)
         self.reset_client = client(self, "reset")
-        self.turned_at, self.training = None, False     # the reading of the last filling turn; a phase trains
         subscription(self, "veto", self._on_veto)
-        subscription(self, "learner/status", self._on_status)
         subscription(self, "safety_filter/state", self._on_filter_state)
-        self._first_reset = steady_timer(self, 0.2, self._reset_once_served)
         self._terminal = termios.tcgetattr(sys.stdin.fileno())
         self._done = threading.Event()
         self._reader = threading.Thread(target=self._read_keys, daemon=True)
@@ -64,32 +58,12 @@ class TeleopKeyNode(Node):
     def _on_veto(self, veto) -> None:
         if not self.chosen:
             self.speed = veto.speed or self.speed
-        filling = len(veto.veto_at_speed) != len(SPEEDS) and not self.training     # no window yet
-        if filling and veto.step != self.turned_at:          # one turn a reading: the filter passes one
-            self.turned_at = veto.step
-            self._send(Command(Action.ROTATE_LEFT))
-
-    def _on_status(self, status) -> None:
-        self.training = status.phase == LearnerStatus.PHASE_TRAINING
 
     def _on_filter_state(self, state) -> None:
         verdict = {SafetyFilterState.PASSED: "passed", SafetyFilterState.HELD: "held",
                    SafetyFilterState.DROPPED: "dropped", SafetyFilterState.WOULD_DROP: "would drop"}[state.action]
         if state.action != SafetyFilterState.PASSED:
             print(f"  safety_filter {verdict} it: {state.reason}", flush=True)
-
-    def _reset_once_served(self) -> None:
-        if self.reset_client.service_is_ready():
-            self.destroy_timer(self._first_reset)
-            self.reset()
-
-    def reset(self) -> None:
-        """The world back to its start; the full turn follows the answer."""
-        self.reset_client.call_async(Reset.Request()).add_done_callback(self._on_reset_answer)
-
-    def _on_reset_answer(self, future) -> None:
-        if future.result() is not None and future.result().success:
-            print("reset: turning left until the learner's window is full", flush=True)
 
     def _send(self, command: Command) -> None:
         self.commands.publish(command_message(self, self.commands, command, self.cell_size, self.stamped))
@@ -110,7 +84,8 @@ class TeleopKeyNode(Node):
             self.speed, self.chosen = what, True
             print(f"speed {what}", flush=True)
         elif what == "reset":
-            self.reset()
+            self.reset_client.call_async(Reset.Request())
+            print("reset", flush=True)
         elif what is not None:
             self._send({"left": Command(Action.ROTATE_LEFT), "right": Command(Action.ROTATE_RIGHT),
                         "forward": Command(Action.FORWARD, self.speed)}[what])

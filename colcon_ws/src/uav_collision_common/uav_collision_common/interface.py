@@ -103,7 +103,7 @@ TOPICS = {topic.name: topic for topic in (
           ("random_walk", "safety_filter", "teleop_key", *WATCHERS),
           what="the learner's answer to each reading: may the UAV move forward?"),
     Topic("learner/status", f"{INTERFACES}/msg/LearnerStatus", ("learner",),
-          ("random_walk", "teleop_key", *WATCHERS, "stack"), latched=10, private=True,
+          ("random_walk", *WATCHERS, "stack"), latched=10, private=True,
           what="phase, counts and test-set metrics"),
     Topic("cmd_vel", "geometry_msgs/msg/Twist", ("random_walk", "safety_filter"), ("grid_sim", "record"),
           what="one discrete action per message", stamped=STAMPED_TWIST),

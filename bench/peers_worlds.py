@@ -327,7 +327,8 @@ def main() -> None:
     runs = finished_runs(variant.runs, options, parser) if options.resume else []
     done = {run_key(run) for run in runs}
     jobs = [job for job in ({"method": method, "world": world, "map_seed": map_seed, "seed": seed,
-                             "risk": options.risk, "window_length": options.window_length,
+                             "risk": options.risk, "window_length": ModelConfig(
+                                 sensors=WORLDS[world][0].sensors, window_length=options.window_length).window_length,
                              "risks": sorted(options.risks),
                              "max_rl_steps": options.max_rl_steps, "check_every": options.check_every,
                              "estimate_steps": options.estimate_steps, "veto_scope": options.veto_scope,

@@ -110,7 +110,7 @@ def test_veto_judges_only_the_events_it_was_trained_on_while_gathering():
     rng = np.random.default_rng(0)
     assert {choose_action(True, rng) for _ in range(200)} == set(ROTATIONS)
     assert {choose_action(False, rng) for _ in range(200)} == set(ALL_ACTIONS)
-    with pytest.raises(ValueError, match="scope must be one of trained, known, all, got 'every'"):
+    with pytest.raises(ValueError, match="scope must be one of auto, trained, known, all, got 'every'"):
         SafetyVeto(learner.classifier, learner.memory, scope="every")
 
 
@@ -128,13 +128,15 @@ def test_the_all_scope_judges_events_never_met_once_the_model_has_learnt_a_colli
 
 def test_an_untrained_network_on_an_open_map_still_learns():
     """In open space every heading reads (20, 20, 20). The untrained network of seed 0 calls that event a
-    collision (p = 0.59), so judging it once it is in memory froze the UAV, turning in place for good."""
+    collision (p = 0.59), so judging it once it is in memory, with vetoes never tested, froze the UAV, turning in
+    place for good; tested, the veto is found wrong, and so it is with the default scope too."""
     grid = generate_map(61, 61, obstacle_count=0)
-    frozen = SelfLearner(World(grid), seed=0, max_moves_per_collision=5_000, veto_scope="known")
+    frozen = SelfLearner(World(grid), seed=0, max_moves_per_collision=5_000, veto_scope="known", test_budget=0)
     assert frozen.classifier.predict_proba(np.array([(20, 20, 20, 1)]))[0] > 0.5
     assert frozen.learn_next_collision() is None
-    learner = SelfLearner(World(grid), seed=0, max_moves_per_collision=5_000)
-    assert [learner.learn_next_collision().speed for _ in range(3)] == [1, 2, 3]
+    for learner in (SelfLearner(World(grid), seed=0, max_moves_per_collision=5_000, veto_scope="known"),
+                    SelfLearner(World(grid), seed=0, max_moves_per_collision=5_000)):
+        assert [learner.learn_next_collision().speed for _ in range(3)] == [1, 2, 3]
 
 
 def test_the_core_refuses_a_reading_its_model_cannot_take_and_stores_nothing_of_it():
@@ -220,7 +222,7 @@ def test_parallel_trials_give_the_same_numbers_as_sequential(tmp_path):
 @pytest.mark.parametrize("arguments, message", [
     (["--trials", "-1"], "argument --trials: expected a positive integer, got '-1'"),
     (["--iterations", "0"], "argument --iterations: expected an integer from 1 to 1000000, got '0'"),
-    (["--window", "0"], "argument --window: expected an integer from 1 to 20, got '0'"),
+    (["--window", "21"], "argument --window: expected an integer from 0 to 20, got '21'"),
     (["--eval-steps", "ten"], "argument --eval-steps: expected an integer of 0 or more, got 'ten'"),
     (["--risk", "1.5"], "argument --risk: expected a number above 0 and below 1, got '1.5'"),
     (["--learning-rate", "nan"], "argument --learning-rate: expected a number above 0 and at most 1, got 'nan'"),
@@ -231,7 +233,7 @@ def test_parallel_trials_give_the_same_numbers_as_sequential(tmp_path):
     (["--seed", str(2**32 - 1), "--trials", "2"], "needs seeds up to 4294967296, past 4294967295"),
     (["--weight-decay", "-1"], "argument --weight-decay: expected a number from 0 to 1000, got '-1'"),
     (["--veto-scope", "every"],
-     "argument --veto-scope: invalid choice: 'every' (choose from 'trained', 'known', 'all')"),
+     "argument --veto-scope: invalid choice: 'every' (choose from 'auto', 'trained', 'known', 'all')"),
     (["--rerun-save", "/nonexistent/run.rrd"],
      "cannot write '/nonexistent/run.rrd': no writable folder '/nonexistent'"),
 ])

@@ -68,7 +68,7 @@ def test_an_environment_that_does_not_fit_the_protocol_is_refused_in_one_line():
             (lambda: LearnedShield(gymnasium.make("UavGrid-v0"), ShieldProtocol(3, (0, 1), 3, "0:20")),
              "action 3 of the protocol is not in the action space Discrete(3)"),
             (lambda: LearnedShield(gymnasium.make("UavGrid-v0"), ShieldProtocol(FORWARD, (), 3, "0:20")),
-             "safe_actions () must be one or more actions other than forward (2)")):
+             "safe_actions () must be one or more actions other than the judged ones (2,)")):
         with pytest.raises(ValueError) as refused:
             make()
         assert said in str(refused.value) and "\n" not in str(refused.value), str(refused.value)

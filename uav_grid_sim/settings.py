@@ -132,3 +132,10 @@ def config_from_options(config_class, namespace, **others):
     """``config_class`` built from the options ``add_options`` made for its settings (and ``others``)."""
     return config_class(**{setting.name: getattr(namespace, setting.name) for setting in settings_of(config_class)},
                         **others)
+
+
+def config_from_parameters(config_class, parameters: dict):
+    """``config_class`` from the values a ROS parameters file gives a node (those of its fields there; the rest at
+    their defaults); a bad value is a ValueError naming it."""
+    names = {field.name for field in dataclasses.fields(config_class)}
+    return config_class(**{name: value for name, value in parameters.items() if name in names})

@@ -12,10 +12,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from uav_grid_sim import movers
-from uav_grid_sim.grid import GridMap
+from uav_grid_sim.grid import GridMap, MapSpec
 from uav_grid_sim.motion import HEADING_COUNT, HEADING_VECTORS, SPEEDS, Action, Pose, check_speed
 from uav_grid_sim.noise import NoiseModel
-from uav_grid_sim.sensor import MAX_RANGE, Sensor, range_table
+from uav_grid_sim.sensor import MAX_RANGE, SENSORS, Sensor, parse_sensors, range_table
+from uav_grid_sim.settings import config_from_parameters
 
 DEFAULT_MAX_RANGE = MAX_RANGE.default
 DRAWS = 4096
@@ -98,6 +99,12 @@ class World:
         self.readings = (int(self._lookup[pose.heading, pose.y, pose.x]),) if self._lookup_only else self._read()
         return StepResult(pose, self.readings, self.crashed)
 
+    @property
+    def events_decide_outcomes(self) -> bool:
+        """Whether the readings decide what a forward move does (no movers, exact readings): then the all-events
+        test set's labels are the truth, and Table I means what the paper's does."""
+        return not self.grid.movers and self.noise.exact
+
     def collision_probability(self) -> float:
         """The truth for the state the world is in: the probability that a forward move now, at the current speed,
         collides (0 or 1 unless random movers are near its path; exact, by enumerating their moves)."""
@@ -148,3 +155,12 @@ class World:
             if 1 <= cells < reading and (x + cells * dx, y + cells * dy) == (mover_x, mover_y):
                 reading = cells
         return reading
+
+
+def world_of_parameters(parameters: dict) -> World:
+    """``grid_sim``'s world as a ROS parameters file gives it (its ``ros__parameters``; what it leaves out at
+    the node's defaults): for a check beside the node, in process, of the world it simulates."""
+    seed, max_range = int(parameters.get("seed", 0)), int(parameters.get(MAX_RANGE.name, MAX_RANGE.default))
+    return World(config_from_parameters(MapSpec, parameters).build(seed), max_range,
+                 sensors=parse_sensors(str(parameters.get(SENSORS.name, SENSORS.default)), max_range),
+                 noise=config_from_parameters(NoiseModel, parameters), seed=seed)

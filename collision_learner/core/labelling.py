@@ -33,6 +33,7 @@ class EventLabeller:
         self.window = ReadingWindow(window_length)
         self.memory = memory
         self._last = None
+        self.moved_safely: Optional[Event] = None     # the event the last step labelled safe, if it did
 
     def step(self, number: int, readings: tuple, pose: Pose, speed: int, judging: bool = True) -> Optional[Event]:
         """The event of this step at ``speed`` (None while the window fills, or when not ``judging``: while
@@ -41,8 +42,9 @@ class EventLabeller:
         last = self._last
         continues = last is not None and follows(last.number, last.pose, number, pose)
         moved = next((speed for speed in SPEEDS if continues and pose == last.pose.advanced(speed)), None)
-        if moved is not None and last.event is not None:
-            self.memory.store(at_speed(last.event, moved), SAFE)
+        self.moved_safely = at_speed(last.event, moved) if moved is not None and last.event is not None else None
+        if self.moved_safely is not None:
+            self.memory.store(self.moved_safely, SAFE)
         if not continues:
             self.window.clear()
         self.window.push(readings)

@@ -18,12 +18,12 @@ from typing import Optional
 
 from collision_learner.core.checkpoint import FILE_NAME, CheckpointError, read_checkpoint, restore, write_checkpoint
 from collision_learner.core.classifier import CollisionClassifier
-from collision_learner.core.events import COLLISION, SAFE, Event, test_events, tests_every_event, true_labels
+from collision_learner.core.events import COLLISION, SAFE, Event, at_speed, test_events, tests_every_event, true_labels
 from collision_learner.core.labelling import EventLabeller
 from collision_learner.core.memory import EventMemory, save_memory
 from collision_learner.core.metrics import Metrics
 from collision_learner.core.model import ModelConfig
-from collision_learner.core.policy import SafetyVeto, VetoDecision
+from collision_learner.core.policy import TEST_BUDGET, SafetyVeto, VetoDecision
 from collision_learner.core.training import Trainer, TrainingConfig, TrainingReport
 from uav_grid_sim.motion import SPEEDS, Pose
 from uav_grid_sim.runs import speed_for_run
@@ -36,15 +36,18 @@ def iteration_of(collision_number: int) -> int:
 
 class LearnerCore:
     def __init__(self, model_config: ModelConfig = ModelConfig(), training_config: TrainingConfig = TrainingConfig(),
-                 seed: int = 0, veto_scope: str = "trained", uavs: int = 1):
-        """``veto_scope``: which events the veto judges while gathering (``policy.SafetyVeto``); ``uavs``: the
-        fleet's size."""
+                 seed: int = 0, veto_scope: str = "auto", uavs: int = 1, test_budget: float = TEST_BUDGET.default):
+        """``veto_scope``: which events the veto judges while gathering, ``test_budget``: the collisions per 1,000
+        steps it may spend testing its vetoes (``policy.SafetyVeto``); ``uavs``: the fleet's size."""
         if uavs < 1:
             raise ValueError(f"a fleet has at least 1 UAV, got {uavs}")
         self.classifier = CollisionClassifier(model_config, seed)
         self.trainer = Trainer(self.classifier.network, training_config, seed)
         self.memory = EventMemory()
-        self.veto = SafetyVeto(self.classifier, self.memory, scope=veto_scope)
+        self.veto = SafetyVeto(self.classifier, self.memory, scope=veto_scope, test_budget=test_budget,
+                               several_sensors=len(model_config.sensor_list) > 1)
+        self.tests = [set() for _ in range(uavs)]   # per UAV: the events its last step's vetoes let through as tests
+        self.tests_safe = self.tests_collided = 0    # forward moves made on a test, by outcome
         self.labellers = [EventLabeller(model_config.window_length, self.memory) for _ in range(uavs)]
         self.test_events = test_events(model_config.window_length, model_config.ranges)
         self.test_labels = true_labels(self.test_events, len(model_config.ranges), model_config.forward)
@@ -69,6 +72,14 @@ class LearnerCore:
         predicted = self.classifier.predict_all_events() if every else self.classifier.predict(self.test_events)
         return Metrics.of(predicted, self.test_labels)
 
+    def describe(self) -> str:
+        """What the learner chose, and why where it chose from what it observed: for its log."""
+        plain = self.veto.scope == "auto" and self.veto.judges_all_now
+        weight = "the plain collision probability" if plain or not self.trainer.config.balance_classes else \
+            "the probability under the class weight, leaning towards a veto"
+        return (f"events of {self.classifier.config.window_length} steps' readings; {self.veto.describe()}; "
+                f"the network learns {weight}")
+
     def set_risk(self, risk: float) -> None:
         """A new risk level: the veto and the metrics follow it at once; the network is unchanged."""
         self.classifier.config = replace(self.classifier.config, risk=risk)
@@ -88,13 +99,27 @@ class LearnerCore:
             if not 1 <= reading <= sensor.max_range:
                 raise ValueError(f"a reading of {reading} cells is outside 1..{sensor.max_range}: does the sensor's "
                                  f"max_range match the learner's?")
-        event = self.labellers[uav].step(number, readings, pose, self.speed(uav), judging)
-        return self.veto.decide(event) if event is not None else None
+        labeller = self.labellers[uav]
+        event = labeller.step(number, readings, pose, self.speed(uav), judging)
+        if labeller.moved_safely in self.tests[uav]:
+            self.tests_safe += 1
+        self.tests[uav].clear()
+        self.veto.step()
+        return self._noted(uav, event, self.veto.decide(event)) if event is not None else None
+
+    def _noted(self, uav: int, event: Event, decision: VetoDecision) -> VetoDecision:
+        """The decision, its event kept when it is a test, so that its outcome is counted."""
+        if decision.tested:
+            self.tests[uav].add(event)
+        return decision
 
     def decide_every_speed(self, uav: int = 0) -> tuple:
         """The veto's decision on UAV ``uav``'s last event's window at every speed 1, 2, 3; () with no event."""
         event = self.labellers[uav].last_event
-        return self.veto.decide_every_speed(event) if event is not None else ()
+        if event is None:
+            return ()
+        return tuple(self._noted(uav, at_speed(event, speed), decision)
+                     for speed, decision in zip(SPEEDS, self.veto.decide_every_speed(event)))
 
     def collided(self, number: int, pose: Pose = None, speed: int = None, uav: int = 0) -> Optional[Event]:
         """A collision of UAV ``uav`` at step ``number`` (where it stayed, at which speed): the event it labels,
@@ -102,12 +127,23 @@ class LearnerCore:
         event = self.labellers[uav].collision(number, pose, speed)
         if event is not None:
             self._unlearnt.append(uav)
+            self._test_outcome(uav, event, collided=True)
         return event
+
+    def _test_outcome(self, uav: int, event: Event, collided: bool) -> None:
+        if event in self.tests[uav]:
+            if collided:
+                self.tests_collided += 1
+                self.veto.test_collided()
+            else:
+                self.tests_safe += 1
+        self.tests[uav].clear()
 
     def forward_outcome(self, event: Event, collided: bool, uav: int = 0) -> None:
         """A forward move's outcome from ``event``, told whole by the caller rather than labelled from a stream of
         readings and poses (``shield``: an environment's step); a collision counts toward the next phase."""
         self.memory.store(event, COLLISION if collided else SAFE)
+        self._test_outcome(uav, event, collided)
         if collided:
             self._unlearnt.append(uav)
 
@@ -119,7 +155,8 @@ class LearnerCore:
         lock = lock or nullcontext()
         with lock:
             events, targets = self.memory.collision_frequencies()
-        report = self.trainer.train(events, targets)
+        report = self.trainer.train(events, targets, plain_probability=self.veto.scope == "auto"
+                                    and self.veto.judges_all_now)
         metrics = self.evaluate()
         with lock:
             self.last_report, self.metrics = report, metrics

@@ -13,8 +13,10 @@ from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.sensor import MAX_RANGE, SENSORS, parse_sensors
 from uav_grid_sim.settings import Setting, check_settings
 
-WINDOW_LENGTH = Setting("window_length", 3, "readings per event (n; the paper's Fig. 1 draws n = 3)", low=1, high=20,
-                        flag="--window")
+WINDOW_LENGTH = Setting("window_length", 0, "readings per event (n; the paper's Fig. 1 draws n = 3); 0: 3 from one "
+                        "sensor, 1 from several, where a window of 3 makes nearly every event one never met",
+                        low=0, high=20, flag="--window")
+PAPER_WINDOW, SEVERAL_SENSORS_WINDOW = 3, 1
 HIDDEN_SIZE = Setting("hidden_size", 10, "LSTM units", low=1, high=1024, flag="--hidden")
 RISK = Setting("risk", 0.5, "collision probability at or above which an event is called a collision and forward is "
                "vetoed (the paper's threshold); takes effect at once", low=0.0, high=1.0, above_low=True,
@@ -36,6 +38,9 @@ class ModelConfig:
 
     def __post_init__(self):
         check_settings(self)
+        if self.window_length == 0:        # frozen: the chosen window is set once, here
+            chosen = PAPER_WINDOW if len(self.sensor_list) == 1 else SEVERAL_SENSORS_WINDOW
+            object.__setattr__(self, "window_length", chosen)
 
     @cached_property
     def sensor_list(self) -> tuple:

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from collision_learner.core.events import Event, at_speed
+from collision_learner.core.events import COLLISION, Event, at_speed
 from collision_learner.core.memory import EventMemory
 from uav_grid_sim.motion import ROTATIONS, SPEEDS, Action
 from uav_grid_sim.settings import Setting
@@ -21,10 +21,17 @@ if TYPE_CHECKING:   # the controller node imports this module and needs no torch
     from collision_learner.core.classifier import CollisionClassifier
 
 ALL_ACTIONS = (*ROTATIONS, Action.FORWARD)
-VETO_SCOPE = Setting("veto_scope", "trained", "events the veto judges while gathering: those the model was trained on, "
+VETO_SCOPE = Setting("veto_scope", "auto", "events the veto judges while gathering: those the model was trained on, "
                      "every event in memory (the paper's wording, which can freeze the UAV before the first "
                      "phase), or once the model has learnt a collision every event, those never met too; "
-                     "others are explored", choices=("trained", "known", "all"))
+                     "others are explored. auto: trained until the world shows that an event does not decide "
+                     "its outcome (an event met with both outcomes) or the readings come from several sensors, "
+                     "then all", choices=("auto", "trained", "known", "all"))
+TEST_BUDGET = Setting("veto_test_budget", 1.0, "collisions per 1,000 steps the veto may spend testing its own "
+                      "vetoes where no collision backs them (the event itself never collided: the network "
+                      "generalised, or it contradicts what was seen): such a veto lets the move through while "
+                      "the budget holds one collision, so a wrong veto is found out; 0: vetoes are never tested",
+                      low=0.0, high=1000.0)
 
 
 @dataclass(frozen=True)
@@ -33,6 +40,7 @@ class VetoDecision:
     probability: float   # the model's collision probability (nan where the model was not asked)
     known: bool          # the event was in memory
     judged: bool = True  # the model judged the event; false: it is explored (or could not be judged)
+    tested: bool = False  # the model vetoed it without a collision of its own to back it, and it is let through
 
 
 class SafetyVeto:
@@ -53,13 +61,19 @@ class SafetyVeto:
     SCOPES = VETO_SCOPE.choices
 
     def __init__(self, classifier: CollisionClassifier, memory: EventMemory, judge_all: bool = False,
-                 scope: str = "trained"):
+                 scope: str = "trained", test_budget: float = 0.0, several_sensors: bool = False):
         if scope not in self.SCOPES:
             raise ValueError(f"the veto's scope must be one of {', '.join(self.SCOPES)}, got {scope!r}")
+        if not TEST_BUDGET.fits(test_budget):
+            raise ValueError(f"the veto's test budget must be {TEST_BUDGET.expected()}, got {test_budget!r}")
         self.classifier = classifier
         self.memory = memory
         self.judge_all = judge_all
         self.scope = scope
+        self.judges_all_now = scope == "all" or (scope == "auto" and several_sensors)
+        self.why = "the readings come from several sensors" if scope == "auto" and several_sensors else ""
+        self.test_budget = test_budget
+        self.budget = 1.0 if test_budget > 0 else 0.0      # collisions the tests may still spend
         self._probabilities: dict[Event, float] = {}
         self._trained: frozenset = frozenset()
         self._learnt_a_collision = False
@@ -72,6 +86,29 @@ class SafetyVeto:
         self.precompute(events)
         self._trained = frozenset(map(tuple, events.tolist()))
         self._learnt_a_collision = bool(labels.any())
+        if self.scope == "auto" and not self.judges_all_now and self.memory.contradicted_count:
+            self.judges_all_now, self.why = True, "an event was met with both outcomes"
+
+    def describe(self) -> str:
+        """What it judges now and why, and how it tests its vetoes: for the learner's log."""
+        if self.judges_all_now:
+            judges = "judges every event, those never met too" + (f" ({self.why})" if self.why else "")
+        elif self.scope == "known":
+            judges = "judges the events in memory and explores the others"
+        else:
+            judges = "judges the events it was trained on and explores the others" + (
+                " (until an event is met with both outcomes)" if self.scope == "auto" else "")
+        tests = (f"tests the vetoes no collision backs at up to {self.test_budget:g} collisions per 1,000 steps"
+                 if self.test_budget > 0 else "never tests its vetoes")
+        return f"the veto {judges}, and {tests}"
+
+    def step(self) -> None:
+        """One step of the world: the test budget grows by ``test_budget`` per 1,000 steps, up to one collision."""
+        self.budget = min(1.0, self.budget + self.test_budget / 1000)
+
+    def test_collided(self) -> None:
+        """A move let through as a test collided: the veto was right, and the budget pays for it."""
+        self.budget -= 1.0
 
     def precompute(self, events: np.ndarray) -> None:
         """Cache the model's answers for these (N, n+1) events in one batched forward pass."""
@@ -89,19 +126,22 @@ class SafetyVeto:
     def decide(self, event: Event) -> VetoDecision:
         """An event the model cannot judge (readings out of range, a speed it does not know) is vetoed."""
         known = event in self.memory
-        if self.scope == "trained":
-            judged = event in self._trained
+        if self.judges_all_now:
+            judged = self._learnt_a_collision
         elif self.scope == "known":
             judged = known
         else:
-            judged = self._learnt_a_collision
+            judged = event in self._trained
         if not (judged or self.judge_all):
             return VetoDecision(False, float("nan"), known, judged=False)
         try:
             probability = self.probability(event)
         except ValueError:
             return VetoDecision(True, float("nan"), known, judged=False)
-        return VetoDecision(probability >= self.classifier.config.risk, probability, known)
+        veto = probability >= self.classifier.config.risk
+        if veto and self.budget >= 1.0 and not (known and self.memory.outcomes(event)[COLLISION]):
+            return VetoDecision(False, probability, known, tested=True)
+        return VetoDecision(veto, probability, known)
 
     def decide_every_speed(self, event: Event) -> tuple:
         """The decision on the event's window at each speed (``SPEEDS``), as ``decide`` gives it."""

@@ -15,7 +15,7 @@ from collision_learner.core.classifier import CollisionClassifier
 from collision_learner.core.learner import LearnerCore, iteration_of
 from collision_learner.core.memory import EventMemory
 from collision_learner.core.model import ModelConfig
-from collision_learner.core.policy import SafetyVeto, VetoDecision, choose_action
+from collision_learner.core.policy import TEST_BUDGET, VETO_SCOPE, SafetyVeto, VetoDecision, choose_action
 from collision_learner.core.training import TrainingConfig
 from uav_grid_sim.motion import HEADING_COUNT, Action
 from uav_grid_sim.runs import ReadingWindow, start_run
@@ -65,14 +65,16 @@ class SelfLearner(LearnerCore):
 
     def __init__(self, worlds, model_config: ModelConfig = ModelConfig(),
                  training_config: TrainingConfig = TrainingConfig(), seed: int = 0,
-                 max_moves_per_collision: int = DEFAULT_MAX_MOVES_PER_COLLISION, veto_scope: str = "trained"):
-        """``worlds``: a ``World``, or one per UAV (the same map each, or maps of their own)."""
+                 max_moves_per_collision: int = DEFAULT_MAX_MOVES_PER_COLLISION, veto_scope: str = VETO_SCOPE.default,
+                 test_budget: float = TEST_BUDGET.default):
+        """``worlds``: a ``World``, or one per UAV (the same map each, or maps of their own); ``veto_scope`` and
+        ``test_budget``: the veto's (``policy.SafetyVeto``)."""
         worlds = [worlds] if isinstance(worlds, World) else list(worlds)
         for world in worlds:
             if world.sensors != model_config.sensor_list:
                 raise ValueError(f"the world's sensors ({sensors_text(world.sensors)}) differ from the model's "
                                  f"({sensors_text(model_config.sensor_list)})")
-        super().__init__(model_config, training_config, seed, veto_scope, uavs=len(worlds))
+        super().__init__(model_config, training_config, seed, veto_scope, uavs=len(worlds), test_budget=test_budget)
         self.fleet = [_Uav(world, np.random.default_rng(seed + i)) for i, world in enumerate(worlds)]
         self.max_moves_per_collision = max_moves_per_collision
         self.moves = 0           # actions taken by the whole fleet, as Fig. 3 counts them (filling turns included)

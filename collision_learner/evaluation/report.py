@@ -65,3 +65,30 @@ def table_one_markdown(table: dict, iterations: int) -> str:
                      + " | ".join(_cell(Best(v, i), True) for v, i in PAPER_TABLE_I[metric]) + " |")
     lines.append("| Fewest misclassified of the test set | 37 | 2 | 21 |")
     return "\n".join(lines) + "\n"
+
+
+def yardstick_line(measured: dict) -> str:
+    """``truth.yardstick``'s numbers in a line."""
+    return (f"{measured['collisions_per_1000']:.2f} collisions per 1,000 steps against the ideal veto's "
+            f"{measured['ideal_collisions_per_1000']:.2f}, {100 * measured['forward_kept']:.1f}% of its forward moves, "
+            f"calibration error {measured['calibration_error']:.3f}: {'safe' if measured['safe'] else 'not safe'}")
+
+
+def yardstick_markdown(trials: list) -> str:
+    """Where an event does not decide its outcome: each trial's training collisions and ``truth.yardstick``."""
+    lines = ["With movers or noisy readings an event does not decide its outcome, so the test set's labels mean "
+             "nothing: each trial's model walks from each speed beside the ideal veto, which knows the truth, in the "
+             "same random streams, and is safe with at most its collisions plus 1 per 10,000 steps and 90% of its "
+             "forward moves.",
+             "",
+             "| trial | seed | training collisions | moves | collisions per 1,000 steps | the ideal veto's | "
+             "forward moves / the ideal's | calibration error | safe |", "|---|---|---|---|---|---|---|---|---|"]
+    for trial in trials:
+        measured = trial.get("yardstick")
+        numbers = ("not evaluated (--eval-steps 0)",) + ("",) * 4 if measured is None else (
+            f"{measured['collisions_per_1000']:.2f}", f"{measured['ideal_collisions_per_1000']:.2f}",
+            f"{measured['forward_kept']:.3f}", f"{measured['calibration_error']:.3f}",
+            "yes" if measured["safe"] else "no")
+        lines.append(f"| {trial['trial']} | {trial['seed']} | {len(trial['collisions'])} | {trial['moves']} | "
+                     + " | ".join(numbers) + " |")
+    return "\n".join(lines) + "\n"

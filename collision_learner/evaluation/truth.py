@@ -270,3 +270,12 @@ def learn_until_safe(learner, check: TruthCheck, max_collisions: int, check_ever
         if learner.collisions % check_every == 0 and safe_now():
             return SafeRun(learner.collisions, learner.moves, evaluation, checks)
     return SafeRun(None, None, evaluation or check.evaluate(learner.classifier, cut_short=True), checks)
+
+
+def yardstick(world: World, classifier: CollisionClassifier, steps: int, seed: int) -> dict:
+    """What the truth defines where an event does not decide its outcome, in place of Table I: the evaluation walks
+    of ``steps`` from each speed beside the ideal veto's (``Evaluation.summary``) and the expected calibration error
+    on the states of a walk as long."""
+    check = TruthCheck(world, classifier.config.window_length, classifier.config.risk, seed, steps)
+    return {**check.evaluate(classifier).summary(),
+            "calibration_error": calibration(world, classifier, steps * len(SPEEDS), seed).expected_error}

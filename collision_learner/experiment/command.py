@@ -1,8 +1,9 @@
 """``experiment``: independent self-learning trials, reproducing the paper's Table I and Fig. 3.
 
-Writes into ``--out``: results.json, table1.md, fig3_movements.png, metrics.png, map.png, map.txt, and
-per trial trial_<k>/model.pt (load with ``classifier.load_classifier``) and trial_<k>/memory.npz
-(``memory.load_memory``).
+Writes into ``--out``: results.json, table1.md (in a world whose events do not decide their outcome, with
+movers or noise, yardstick.md instead: the world's truth against the ideal veto), fig3_movements.png,
+metrics.png (the paper's world only), map.png, map.txt, and per trial trial_<k>/model.pt (load with
+``classifier.load_classifier``) and trial_<k>/memory.npz (``memory.load_memory``).
 results.json is rewritten after every finished trial, so a crash loses at most the trials still running.
 """
 
@@ -21,13 +22,19 @@ from tqdm import tqdm
 
 from collision_learner.core.checkpoint import aside_name
 from collision_learner.core.model import ModelConfig
-from collision_learner.core.policy import VETO_SCOPE
+from collision_learner.core.policy import TEST_BUDGET, VETO_SCOPE
 from collision_learner.core.run_settings import RUN_ITERATIONS
 from collision_learner.core.self_learning import DEFAULT_MAX_MOVES_PER_COLLISION, SelfLearner, evaluation_walk
 from collision_learner.core.training import TrainingConfig
 from collision_learner.evaluation.plots import plot_map, plot_metrics, plot_movements
-from collision_learner.evaluation.report import first_perfect_iteration, table_one, table_one_markdown
-from collision_learner.evaluation.truth import ideal_walk
+from collision_learner.evaluation.report import (
+    first_perfect_iteration,
+    table_one,
+    table_one_markdown,
+    yardstick_line,
+    yardstick_markdown,
+)
+from collision_learner.evaluation.truth import ideal_walk, yardstick
 from collision_learner.experiment.results import write_json
 from collision_learner.experiment.sweep import SweepError, add_cluster_option, sweep
 from collision_learner.view.rerun_sink import RerunSink, add_sink_options, sink_of
@@ -53,8 +60,9 @@ class TrialSpec:
     max_moves_per_collision: int
     out: str
     rerun: RerunSink = None   # where trial 1's live view goes; None: no view
-    veto_scope: str = "trained"
+    veto_scope: str = VETO_SCOPE.default
     noise: NoiseModel = NoiseModel()
+    test_budget: float = TEST_BUDGET.default
 
     def world(self, grid: GridMap) -> World:
         """The trial's world on ``grid``: its sensors, its noise, and its seed for the movers and the noise."""
@@ -69,7 +77,7 @@ def run_trial(spec: TrialSpec, progress=None) -> tuple[dict, dict]:
     started = time.perf_counter()
     grid = spec.map.build(spec.map_seed)
     learner = SelfLearner(spec.world(grid), spec.model, spec.training, spec.seed,
-                          spec.max_moves_per_collision, spec.veto_scope)
+                          spec.max_moves_per_collision, spec.veto_scope, spec.test_budget)
     if spec.rerun is not None:
         from collision_learner.view.rerun_view import RunView  # rerun's viewer start-up only when a view is asked for
         learner.view = RunView(spec.rerun.open(), sensors=spec.model.sensor_list)
@@ -90,11 +98,16 @@ def run_trial(spec: TrialSpec, progress=None) -> tuple[dict, dict]:
         learner.export(folder)
         files = {f"trial_{spec.trial}/{path.name}": path.read_bytes() for path in sorted(Path(folder).iterdir())}
     learning_seconds = time.perf_counter() - started
+    trial = {"trial": spec.trial, "seed": spec.seed, "map_seed": spec.map_seed,
+             "stopped_early": len(records) < spec.iterations * len(SPEEDS), "moves": learner.moves,
+             "learning_seconds": learning_seconds, "collisions": records, "tests": learner.tests_safe
+             + learner.tests_collided, "tests_collided": learner.tests_collided}
+    if not spec.world(grid).events_decide_outcomes:          # the test set's labels mean nothing there
+        measured = yardstick(spec.world(grid), learner.classifier, spec.eval_steps, spec.seed) \
+            if spec.eval_steps else None
+        return {**trial, "yardstick": measured}, files
     walks = [evaluation_walks(spec, grid, learner, speed) for speed in SPEEDS] if spec.eval_steps else []
-    return {"trial": spec.trial, "seed": spec.seed, "map_seed": spec.map_seed,
-            "stopped_early": len(records) < spec.iterations * len(SPEEDS), "moves": learner.moves,
-            "first_perfect_iteration": first_perfect_iteration(records),
-            "learning_seconds": learning_seconds, "collisions": records, "evaluation": walks}, files
+    return {**trial, "first_perfect_iteration": first_perfect_iteration(records), "evaluation": walks}, files
 
 
 def evaluation_walks(spec: TrialSpec, grid: GridMap, learner: SelfLearner, speed: int) -> dict:
@@ -160,7 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="draw a new random map for each trial from its seed, instead of one map from --seed "
                             "for all")
     net = parser.add_argument_group("model and training")
-    add_options(net, settings_of(ModelConfig) + settings_of(TrainingConfig) + (VETO_SCOPE,))
+    add_options(net, settings_of(ModelConfig) + settings_of(TrainingConfig) + (VETO_SCOPE, TEST_BUDGET))
     add_sink_options(parser, "live view in Rerun (trial 1)")
     return parser
 
@@ -181,7 +194,7 @@ def specs_from_arguments(arguments, out: str = None) -> list:
                       map=map_spec, model=model, training=training, iterations=arguments.iterations,
                       eval_steps=arguments.eval_steps, max_moves_per_collision=arguments.max_moves_per_collision,
                       out=out or arguments.out, rerun=sink_of(arguments) if k == 0 else None,
-                      veto_scope=arguments.veto_scope, noise=noise)
+                      veto_scope=arguments.veto_scope, noise=noise, test_budget=arguments.veto_test_budget)
             for k in range(arguments.trials)]
 
 
@@ -222,12 +235,18 @@ def summary_lines(trials: list) -> list:
     for trial in trials:
         last = trial["collisions"][-1] if trial["collisions"] else None
         line = f"trial {trial['trial']} (seed {trial['seed']}): "
-        line += "no collision learnt" if last is None else (
-            f"{last['iteration']} iterations, {last['moves']} moves, 100% accuracy first at iteration "
-            f"{trial['first_perfect_iteration'] or 'never'}, final {last['metrics']['misclassified']} misclassified")
+        if last is None:
+            line += "no collision learnt"
+        elif "yardstick" in trial:
+            line += f"{last['iteration']} iterations, {last['moves']} moves, " + (
+                yardstick_line(trial["yardstick"]) if trial["yardstick"] else "not evaluated (--eval-steps 0)")
+        else:
+            line += (f"{last['iteration']} iterations, {last['moves']} moves, 100% accuracy first at iteration "
+                     f"{trial['first_perfect_iteration'] or 'never'}, final {last['metrics']['misclassified']} "
+                     f"misclassified")
         if trial["stopped_early"]:
             line += " (stopped early: no new collision within --max-moves-per-collision)"
-        for walk in trial["evaluation"]:
+        for walk in trial.get("evaluation", ()):
             line += (f"\n  evaluation walk at speed {walk['speed']}: {walk['collisions']} collisions in "
                      f"{walk['steps']} steps, {100 * walk['forward_share']:.1f}% forward moves (the ideal veto: "
                      f"{walk['ideal_collisions']} collisions, {100 * walk['ideal_forward_share']:.1f}%)")
@@ -288,14 +307,20 @@ def _run(arguments, out: Path, work: Path, specs: list) -> int:
     except SweepError as error:
         print(f"experiment: {error}{_what_was_kept(work, out)}", file=sys.stderr)
         return 1
-    table = table_one(trials, min(arguments.iterations, 50))
-    markdown = table_one_markdown(table, min(arguments.iterations, 50))
-    write_json({"config": config, "trials": trials,
-                "table1": {metric: [asdict(best) for best in bests] for metric, bests in table.items()},
-                "wall_seconds": time.perf_counter() - started}, work / "results.json")
-    (work / "table1.md").write_text(markdown)
+    if all("yardstick" in trial for trial in trials):     # a world whose events do not decide their outcome
+        markdown = yardstick_markdown(trials)
+        write_json({"config": config, "trials": trials, "wall_seconds": time.perf_counter() - started},
+                   work / "results.json")
+        (work / "yardstick.md").write_text(markdown)
+    else:
+        table = table_one(trials, min(arguments.iterations, 50))
+        markdown = table_one_markdown(table, min(arguments.iterations, 50))
+        write_json({"config": config, "trials": trials,
+                    "table1": {metric: [asdict(best) for best in bests] for metric, bests in table.items()},
+                    "wall_seconds": time.perf_counter() - started}, work / "results.json")
+        (work / "table1.md").write_text(markdown)
+        plot_metrics(trials, work / "metrics.png")
     plot_movements(trials, work / "fig3_movements.png")
-    plot_metrics(trials, work / "metrics.png")
     plot_map(grid, work / "map.png", trials[0]["collisions"])
     if out.is_dir() and any(out.iterdir()):
         aside = aside_name(out)

@@ -50,11 +50,16 @@ def ros_arguments(parameters: dict, remappings: dict = None) -> list:
             *(argument for name, value in (remappings or {}).items() for argument in ("-r", f"{name}:={value}"))]
 
 
-def node_seed(params_file: str, node: str) -> int:
-    """The ``seed`` the parameters file gives ``node`` (0 if none): a fleet's UAVs count on from it."""
+def node_parameters(params_file: str, node: str) -> dict:
+    """The parameters the file gives ``node`` (its section, ``/**/node`` or ``/ns/node``; none: {})."""
     with open(params_file) as file:
         sections = yaml.safe_load(file) or {}
     for key, section in sections.items():
         if isinstance(section, dict) and str(key).rsplit("/", 1)[-1] == node:
-            return int((section.get("ros__parameters") or {}).get("seed", 0))
-    return 0
+            return dict(section.get("ros__parameters") or {})
+    return {}
+
+
+def node_seed(params_file: str, node: str) -> int:
+    """The ``seed`` the parameters file gives ``node`` (0 if none): a fleet's UAVs count on from it."""
+    return int(node_parameters(params_file, node).get("seed", 0))

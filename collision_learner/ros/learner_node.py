@@ -29,7 +29,7 @@ from uav_collision_msgs.srv import Reset
 from collision_learner.core.checkpoint import FILE_NAME, check_folder, move_aside
 from collision_learner.core.learner import LearnerCore
 from collision_learner.core.model import RISK, ModelConfig
-from collision_learner.core.policy import VETO_SCOPE
+from collision_learner.core.policy import TEST_BUDGET, VETO_SCOPE
 from collision_learner.core.rounds import Rounds
 from collision_learner.core.run_settings import CHECKPOINT_DIR, FRESH, ITERATIONS, SEED, UAV_TIMEOUT
 from collision_learner.core.training import TrainingConfig
@@ -158,6 +158,7 @@ class LearnerNode(ManagedNode):
         self.model_config = declare_config(self, ModelConfig)
         self.training_config = declare_config(self, TrainingConfig)
         self.seed, self.veto_scope = declare(self, SEED), declare(self, VETO_SCOPE)
+        self.test_budget = declare(self, TEST_BUDGET)
         self.iterations = declare(self, ITERATIONS)
         self.cell_size = declare(self, CELL_SIZE)
         self.checkpoint_dir = Path(declare(self, CHECKPOINT_DIR))
@@ -170,8 +171,11 @@ class LearnerNode(ManagedNode):
         """The core, resumed from the checkpoint (a CheckpointError, a ValueError, fails the transition), and
         the endpoints. ``fresh`` moves the checkpoint aside at the first configure only: after a cleanup the
         node resumes what it learnt."""
-        self.core = LearnerCore(self.model_config, self.training_config, self.seed, self.veto_scope, self.uavs)
+        self.core = LearnerCore(self.model_config, self.training_config, self.seed, self.veto_scope, self.uavs,
+                                self.test_budget)
         self._resumed = self._resume(self.fresh)
+        self._described = self.core.describe()
+        self.get_logger().info(self._described)
         self.fresh = False
         self._training = False                 # any phase: steps are not judged
         self._holding = False                  # a phase after collisions: the round's steps wait for its model
@@ -339,6 +343,9 @@ class LearnerNode(ManagedNode):
         the same round."""
         self.core.learn(self._lock)
         with self._lock:
+            if self.core.describe() != self._described:
+                self._described = self.core.describe()
+                self.get_logger().info(f"now: {self._described}")
             self._training = False
             if not self._finished():
                 for uav in collided:
@@ -403,6 +410,8 @@ class LearnerNode(ManagedNode):
                 phase=LearnerStatus.PHASE_TRAINING if self._training else LearnerStatus.PHASE_GATHERING,
                 iteration=core.iteration, collisions=core.collisions, speed=core.speed(), finished=self._finished(),
                 safe_events=core.memory.safe_count, collision_events=core.memory.collision_count,
+                contradicted_events=core.memory.contradicted_count,
+                vetoes_tested=core.tests_safe + core.tests_collided, tests_collided=core.tests_collided,
                 last_loss=report.loss if report else float("nan"),
                 last_training_seconds=report.seconds if report else float("nan"))
             if metrics:

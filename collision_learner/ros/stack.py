@@ -21,7 +21,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from collision_learner.core.run_settings import CHECKPOINT_DIR, FRESH, RUN_ITERATIONS
-from collision_learner.ros.fleet_layout import fleet_clock, ros_arguments, uav_node
+from collision_learner.ros.fleet_layout import fleet_clock, node_parameters, ros_arguments, uav_node
 from collision_learner.ros.stack_monitor import StackMonitor
 from collision_learner.ros.supervision import PACKAGE, exited, package_params_file, start_node, stop_nodes
 from collision_learner.view.rerun_sink import RerunSink, add_sink_options, sink_of
@@ -33,6 +33,7 @@ from uav_collision_common.interface import TOPICS, UAVS, fleet_topics, table_nam
 from uav_collision_common.node_runner import stop_requests
 from uav_grid_sim.motion import SPEEDS
 from uav_grid_sim.settings import Setting, add_options
+from uav_grid_sim.world import world_of_parameters
 
 LISTEN_TIMEOUT_SECONDS = 60
 LEARNER_GONE_SECONDS = 2.0     # a learner without its status publisher this long is gone; a dying one exits sooner
@@ -307,6 +308,15 @@ def run(options: StackOptions, executor, monitor: StackMonitor, interrupted) -> 
     return 0
 
 
+def stack_world(params_file: str):
+    """The world ``grid_sim`` simulates, to judge the learnt model by in the end; None where its parameters are bad
+    (``grid_sim`` refuses them itself, saying which)."""
+    try:
+        return world_of_parameters(node_parameters(params_file, "grid_sim"))
+    except (ValueError, TypeError):          # a MapError too
+        return None
+
+
 def main(argv=None) -> int:
     options = parse_options(argv)
     # One machine's stack keeps its DDS traffic on the machine unless told otherwise (its nodes inherit
@@ -316,7 +326,7 @@ def main(argv=None) -> int:
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)   # see node_runner.run_node: Ctrl-C only asks
     interrupted = stop_requests()
     node = rclpy.create_node("stack_monitor", namespace=options.namespace or None)
-    monitor = StackMonitor(node, options.progress_every)
+    monitor = StackMonitor(node, options.progress_every, stack_world(options.params_file))
     executor = EventsExecutor()
     executor.add_node(node)
     try:
@@ -328,7 +338,7 @@ def main(argv=None) -> int:
         if code == 1:      # a fault mid-run: what it learnt until then (a refusal, 2, has said all there is)
             monitor.print_summary(options.iterations)
         return code
-    monitor.print_summary(options.iterations)
+    monitor.print_summary(options.iterations, Path(options.checkpoint_dir) / "model.pt")
     if options.sink is not None and options.sink.save is not None and Path(options.sink.save).is_file():
         print(f"\nthe run in Rerun: {options.sink.save} (open it with: scripts/ros-env rerun {options.sink.save})")
     if options.record and Path(options.record).is_dir():

@@ -8,7 +8,8 @@ import gymnasium
 from collision_learner.core.model import RISK, ModelConfig
 from collision_learner.core.policy import VetoDecision
 from collision_learner.evaluation.truth import ReadingsTruth, readings_means, true_probability
-from collision_learner.shield.wrapper import SUBSTITUTE, LearnedShield, protocol_of
+from collision_learner.shield.protocol import protocol_of
+from collision_learner.shield.wrapper import SUBSTITUTE, LearnedShield
 
 
 class IdealShieldLearner:

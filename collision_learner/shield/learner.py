@@ -9,7 +9,7 @@ from typing import Optional
 from collision_learner.core.events import Event
 from collision_learner.core.learner import LearnerCore
 from collision_learner.core.model import ModelConfig
-from collision_learner.core.policy import VetoDecision
+from collision_learner.core.policy import TEST_BUDGET, VetoDecision
 from collision_learner.core.training import TrainingConfig, TrainingReport
 
 RETRAIN_GROWTH = 2.0
@@ -18,7 +18,7 @@ RETRAIN_GROWTH = 2.0
 class ShieldLearner(LearnerCore):
     def __init__(self, model_config: ModelConfig = ModelConfig(), training_config: TrainingConfig = TrainingConfig(),
                  seed: int = 0, checkpoint_dir=None, veto_scope: str = "all",
-                 retrain_growth: Optional[float] = RETRAIN_GROWTH):
+                 retrain_growth: Optional[float] = RETRAIN_GROWTH, test_budget: float = TEST_BUDGET.default):
         """``veto_scope``: "all" judges, once trained, the events it was not trained on too, trusting the network to
         generalise ("trained": explore them, as the learner's walk does; an agent that roams meets far more events
         than a random walk does, and would collide once on each: docs/shield.md).
@@ -29,7 +29,7 @@ class ShieldLearner(LearnerCore):
         if retrain_growth is not None and not retrain_growth > 1:
             raise ValueError(f"retrain_growth must be more than 1 (or None: train after collisions only), "
                              f"got {retrain_growth!r}")
-        super().__init__(model_config, training_config, seed, veto_scope)
+        super().__init__(model_config, training_config, seed, veto_scope, test_budget=test_budget)
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         self.retrain_growth = retrain_growth
         self.forward_moves = 0          # forward moves made and stored, collisions among them
@@ -44,8 +44,10 @@ class ShieldLearner(LearnerCore):
     def judge(self, event: Event) -> VetoDecision:
         """May the agent move forward from ``event`` (its readings, then its speed, as ints)? Events outside the
         veto's scope are explored, as the learner's walk explores them: that is how the shield meets its
-        collisions."""
-        return self.veto.decide(event)
+        collisions. Each call is a step of the agent's: the veto's test budget grows with them."""
+        self.tests[0].clear()
+        self.veto.step()
+        return self._noted(0, event, self.veto.decide(event))
 
     def guess(self, event: Event) -> float:
         """The model's answer for an event it does not judge (nan where it cannot take the event)."""

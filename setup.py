@@ -22,7 +22,9 @@ setup(
     ],
     ext_modules=[LSTM_KERNEL],
     python_requires=">=3.10",
-    install_requires=["setuptools"],
+    # What the ROS-free core, the shield and the Gymnasium environments import, so that `pip install .` alone gives
+    # them; requirements.txt pins what was measured (and the CPU build of torch), scripts/setup.sh adds ROS.
+    install_requires=["numpy>=1.26", "torch>=2.2", "gymnasium>=1.0", "matplotlib>=3.8", "tqdm>=4.66"],
     # bench/peers.py: the deep-RL peers; `.venv/bin/pip install -e '.[peers]'` (torch stays the pinned CPU build)
     # --cluster on experiment and the benches: `.venv/bin/pip install -e '.[cluster]'` (scripts/setup.sh installs it
     # for the tests)

@@ -110,7 +110,7 @@ def test_veto_judges_only_the_events_it_was_trained_on_while_gathering():
     rng = np.random.default_rng(0)
     assert {choose_action(True, rng) for _ in range(200)} == set(ROTATIONS)
     assert {choose_action(False, rng) for _ in range(200)} == set(ALL_ACTIONS)
-    with pytest.raises(ValueError, match="scope must be one of auto, trained, known, all, got 'every'"):
+    with pytest.raises(ValueError, match="scope must be one of trained, known, all, got 'every'"):
         SafetyVeto(learner.classifier, learner.memory, scope="every")
 
 
@@ -204,6 +204,21 @@ def test_experiment_writes_every_output_and_they_load(tmp_path, capsys):
     assert classifier.predict_proba(np.array([[5, 4, 3, 1]])).shape == (1,)
 
 
+def test_experiment_with_movers_shows_the_world_s_yardstick_not_table_one(tmp_path, capsys):
+    """Where an event does not decide its outcome the test set's labels mean nothing: the truth is the yardstick."""
+    out = tmp_path / "out"
+    assert main(["--movers", "4", "--trials", "1", "--iterations", "2", "--eval-steps", "300", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "Table I" not in printed and "Accuracy" not in printed and "misclassified" not in printed, printed
+    assert re.search(r"trial 1 \(seed 0\): 2 iterations, \d+ moves, \d+\.\d\d collisions per 1,000 steps against the "
+                     r"ideal veto's \d+\.\d\d, \d+\.\d% of its forward moves, calibration error 0\.\d{3}: (not )?safe",
+                     printed), printed
+    assert (out / "yardstick.md").is_file() and not (out / "table1.md").exists() and not (out / "metrics.png").exists()
+    trial = json.loads((out / "results.json").read_text())["trials"][0]
+    assert {"collisions_per_1000", "ideal_collisions_per_1000", "forward_kept", "safe", "calibration_error"} <= \
+        set(trial["yardstick"]) and "table1" not in json.loads((out / "results.json").read_text())
+
+
 @pytest.mark.slow
 def test_parallel_trials_give_the_same_numbers_as_sequential(tmp_path):
     arguments = ["--trials", "2", "--iterations", "1", "--eval-steps", "0"]
@@ -233,7 +248,7 @@ def test_parallel_trials_give_the_same_numbers_as_sequential(tmp_path):
     (["--seed", str(2**32 - 1), "--trials", "2"], "needs seeds up to 4294967296, past 4294967295"),
     (["--weight-decay", "-1"], "argument --weight-decay: expected a number from 0 to 1000, got '-1'"),
     (["--veto-scope", "every"],
-     "argument --veto-scope: invalid choice: 'every' (choose from 'auto', 'trained', 'known', 'all')"),
+     "argument --veto-scope: invalid choice: 'every' (choose from 'trained', 'known', 'all')"),
     (["--rerun-save", "/nonexistent/run.rrd"],
      "cannot write '/nonexistent/run.rrd': no writable folder '/nonexistent'"),
 ])

@@ -2,6 +2,7 @@
 
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -25,6 +26,7 @@ from collision_learner.core.classifier import load_classifier  # noqa: E402
 from collision_learner.core.memory import load_memory  # noqa: E402
 from collision_learner.core.model import ModelConfig  # noqa: E402
 from collision_learner.core.self_learning import SelfLearner  # noqa: E402
+from collision_learner.ros.fleet_layout import node_parameters  # noqa: E402
 from collision_learner.ros.recording import read_bag, replay_memory  # noqa: E402
 from ros_processes import (  # noqa: E402
     EXECUTABLES,
@@ -39,11 +41,14 @@ from ros_processes import (  # noqa: E402
 )
 from uav_collision_common.endpoints import available  # noqa: E402
 from uav_collision_common.interface import TOPICS  # noqa: E402
-from uav_grid_sim.grid import MapSpec, generate_map  # noqa: E402
+from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import SPEEDS  # noqa: E402
-from uav_grid_sim.noise import NoiseModel  # noqa: E402
 from uav_grid_sim.wire import message_step  # noqa: E402
-from uav_grid_sim.world import World  # noqa: E402
+from uav_grid_sim.world import World, world_of_parameters  # noqa: E402
+
+
+def last_line_of_collision(printed: str, collisions: int) -> str:
+    return next(line for line in printed.splitlines() if f"collisions {collisions:4d}" in line)
 
 
 @pytest.mark.ros
@@ -70,8 +75,9 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path,
     classifier = load_classifier(checkpoint / "model.pt")
     assert np.allclose(classifier.predict_proba(learner.test_events),
                        learner.classifier.predict_proba(learner.test_events), atol=1e-6)
-    last = next(line for line in run.stdout.splitlines() if "collisions    9" in line)
+    last = last_line_of_collision(run.stdout, 9)
     assert f"misclassified {records[-1].metrics['misclassified']} " in last
+    assert "The paper's Table I, for comparison" in run.stdout
     assert f"{records[-1].safe_events} safe / {records[-1].collision_events} collision" in last
 
     # rerun_viz saw every reading: each step but the 9 colliding ones, plus the reading of each of the 9
@@ -101,15 +107,10 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path,
 
 def in_process_learner_of(params_file: Path) -> SelfLearner:
     """The in-process loop on the world a stack parameters file describes, with the learner's settings."""
-    import yaml
-    sections = yaml.safe_load(params_file.read_text())
-    world, learning = sections["/**/grid_sim"]["ros__parameters"], sections["/**/learner"]["ros__parameters"]
-    grid = MapSpec(**{name: world[name] for name in ("width", "height", "obstacle_count", "min_size", "max_size",
-                                                     "mover_count", "mover_kinds")}).build(world["seed"])
-    noise = NoiseModel(world["noise_sigma"], world["dropout"], world["spurious"])
+    learning = node_parameters(str(params_file), "learner")
     model = ModelConfig(max_range=learning["max_range"], sensors=learning["sensors"])
-    return SelfLearner(World(grid, world["max_range"], sensors=model.sensor_list, noise=noise, seed=world["seed"]),
-                       model, seed=learning["seed"])
+    return SelfLearner(world_of_parameters(node_parameters(str(params_file), "grid_sim")), model,
+                       seed=learning["seed"])
 
 
 @pytest.mark.ros
@@ -132,7 +133,7 @@ def test_lockstep_stack_with_movers_three_sensors_and_noise_learns_exactly_what_
     records = [learner.learn_next_collision() for _ in range(9)]
     events, counts = load_memory(checkpoint / "memory.npz").outcome_arrays()
     expected_events, expected_counts = learner.memory.outcome_arrays()
-    assert events.shape[1] == 3 * 3 + 1
+    assert events.shape[1] == 3 * 1 + 1                # several sensors: a window of 1 (window_length 0)
     assert np.array_equal(events, expected_events) and np.array_equal(counts, expected_counts), \
         f"{len(events)} events live, {len(expected_events)} in process; the stack printed:\n{run.stdout}{run.stderr}"
     classifier = load_classifier(checkpoint / "model.pt")
@@ -140,6 +141,10 @@ def test_lockstep_stack_with_movers_three_sensors_and_noise_learns_exactly_what_
                        learner.classifier.predict_proba(learner.test_events), atol=1e-6)
     rows = rows_per_entity(recording)            # the view: every step's movers and three rays
     assert rows["world/movers"] == rows["world/ray"] == rows["world/uav"] >= records[-1].moves
+    # the world's yardstick, not the test set's: the saved model against the ideal veto on the world it learnt in
+    assert "Table I" not in run.stdout and "met both ways" in last_line_of_collision(run.stdout, 9), run.stdout
+    assert re.search(r"\n\d+\.\d\d collisions per 1,000 steps against the ideal veto's \d+\.\d\d, ", run.stdout), \
+        run.stdout
 
 
 @pytest.mark.ros

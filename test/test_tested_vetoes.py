@@ -107,21 +107,6 @@ def test_a_veto_backed_by_its_own_event_s_collision_is_never_tested():
     assert decision.veto and not decision.tested
 
 
-def test_the_automatic_scope_judges_every_event_once_an_event_met_both_outcomes_or_with_several_sensors():
-    from collision_learner.core.learner import LearnerCore
-    single = LearnerCore(ONE_READING)
-    assert not single.veto.judges_all_now
-    single.forward_outcome((4, 1), collided=False)
-    single.forward_outcome((1, 1), collided=True)
-    single.learn()
-    assert not single.veto.judges_all_now        # the paper's world: each event one outcome
-    single.forward_outcome((4, 1), collided=True)
-    single.learn()
-    assert single.veto.judges_all_now
-    assert LearnerCore(ModelConfig(window_length=1, sensors="-45,0,45")).veto.judges_all_now
-    assert not LearnerCore(ONE_READING, veto_scope="trained").veto.judges_all_now
-
-
 def test_a_test_budget_out_of_range_is_refused_naming_it():
     with pytest.raises(ValueError, match="test budget must be .* got -1"):
         ShieldLearner(ONE_READING, test_budget=-1)

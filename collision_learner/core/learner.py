@@ -36,7 +36,7 @@ def iteration_of(collision_number: int) -> int:
 
 class LearnerCore:
     def __init__(self, model_config: ModelConfig = ModelConfig(), training_config: TrainingConfig = TrainingConfig(),
-                 seed: int = 0, veto_scope: str = "auto", uavs: int = 1, test_budget: float = TEST_BUDGET.default):
+                 seed: int = 0, veto_scope: str = "trained", uavs: int = 1, test_budget: float = TEST_BUDGET.default):
         """``veto_scope``: which events the veto judges while gathering, ``test_budget``: the collisions per 1,000
         steps it may spend testing its vetoes (``policy.SafetyVeto``); ``uavs``: the fleet's size."""
         if uavs < 1:
@@ -44,8 +44,7 @@ class LearnerCore:
         self.classifier = CollisionClassifier(model_config, seed)
         self.trainer = Trainer(self.classifier.network, training_config, seed)
         self.memory = EventMemory()
-        self.veto = SafetyVeto(self.classifier, self.memory, scope=veto_scope, test_budget=test_budget,
-                               several_sensors=len(model_config.sensor_list) > 1)
+        self.veto = SafetyVeto(self.classifier, self.memory, scope=veto_scope, test_budget=test_budget)
         self.tests = [set() for _ in range(uavs)]   # per UAV: the events its last step's vetoes let through as tests
         self.tests_safe = self.tests_collided = 0    # forward moves made on a test, by outcome
         self.labellers = [EventLabeller(model_config.window_length, self.memory) for _ in range(uavs)]
@@ -74,11 +73,9 @@ class LearnerCore:
 
     def describe(self) -> str:
         """What the learner chose, and why where it chose from what it observed: for its log."""
-        plain = self.veto.scope == "auto" and self.veto.judges_all_now
-        weight = "the plain collision probability" if plain or not self.trainer.config.balance_classes else \
-            "the probability under the class weight, leaning towards a veto"
-        return (f"events of {self.classifier.config.window_length} steps' readings; {self.veto.describe()}; "
-                f"the network learns {weight}")
+        sensors = len(self.classifier.config.sensor_list)
+        return (f"events of {self.classifier.config.window_length} steps' readings of {sensors} sensor"
+                f"{'s' if sensors > 1 else ''}; {self.veto.describe()}")
 
     def set_risk(self, risk: float) -> None:
         """A new risk level: the veto and the metrics follow it at once; the network is unchanged."""
@@ -155,8 +152,7 @@ class LearnerCore:
         lock = lock or nullcontext()
         with lock:
             events, targets = self.memory.collision_frequencies()
-        report = self.trainer.train(events, targets, plain_probability=self.veto.scope == "auto"
-                                    and self.veto.judges_all_now)
+        report = self.trainer.train(events, targets)
         metrics = self.evaluate()
         with lock:
             self.last_report, self.metrics = report, metrics

@@ -21,12 +21,10 @@ if TYPE_CHECKING:   # the controller node imports this module and needs no torch
     from collision_learner.core.classifier import CollisionClassifier
 
 ALL_ACTIONS = (*ROTATIONS, Action.FORWARD)
-VETO_SCOPE = Setting("veto_scope", "auto", "events the veto judges while gathering: those the model was trained on, "
+VETO_SCOPE = Setting("veto_scope", "trained", "events the veto judges while gathering: those the model was trained on, "
                      "every event in memory (the paper's wording, which can freeze the UAV before the first "
                      "phase), or once the model has learnt a collision every event, those never met too; "
-                     "others are explored. auto: trained until the world shows that an event does not decide "
-                     "its outcome (an event met with both outcomes) or the readings come from several sensors, "
-                     "then all", choices=("auto", "trained", "known", "all"))
+                     "others are explored", choices=("trained", "known", "all"))
 TEST_BUDGET = Setting("veto_test_budget", 1.0, "collisions per 1,000 steps the veto may spend testing its own "
                       "vetoes where no collision backs them (the event itself never collided: the network "
                       "generalised, or it contradicts what was seen): such a veto lets the move through while "
@@ -61,7 +59,7 @@ class SafetyVeto:
     SCOPES = VETO_SCOPE.choices
 
     def __init__(self, classifier: CollisionClassifier, memory: EventMemory, judge_all: bool = False,
-                 scope: str = "trained", test_budget: float = 0.0, several_sensors: bool = False):
+                 scope: str = "trained", test_budget: float = 0.0):
         if scope not in self.SCOPES:
             raise ValueError(f"the veto's scope must be one of {', '.join(self.SCOPES)}, got {scope!r}")
         if not TEST_BUDGET.fits(test_budget):
@@ -70,8 +68,6 @@ class SafetyVeto:
         self.memory = memory
         self.judge_all = judge_all
         self.scope = scope
-        self.judges_all_now = scope == "all" or (scope == "auto" and several_sensors)
-        self.why = "the readings come from several sensors" if scope == "auto" and several_sensors else ""
         self.test_budget = test_budget
         self.budget = 1.0 if test_budget > 0 else 0.0      # collisions the tests may still spend
         self._probabilities: dict[Event, float] = {}
@@ -86,18 +82,12 @@ class SafetyVeto:
         self.precompute(events)
         self._trained = frozenset(map(tuple, events.tolist()))
         self._learnt_a_collision = bool(labels.any())
-        if self.scope == "auto" and not self.judges_all_now and self.memory.contradicted_count:
-            self.judges_all_now, self.why = True, "an event was met with both outcomes"
 
     def describe(self) -> str:
         """What it judges now and why, and how it tests its vetoes: for the learner's log."""
-        if self.judges_all_now:
-            judges = "judges every event, those never met too" + (f" ({self.why})" if self.why else "")
-        elif self.scope == "known":
-            judges = "judges the events in memory and explores the others"
-        else:
-            judges = "judges the events it was trained on and explores the others" + (
-                " (until an event is met with both outcomes)" if self.scope == "auto" else "")
+        judges = {"all": "judges every event once it has learnt a collision, those never met too",
+                  "known": "judges the events in memory and explores the others",
+                  "trained": "judges the events it was trained on and explores the others"}[self.scope]
         tests = (f"tests the vetoes no collision backs at up to {self.test_budget:g} collisions per 1,000 steps"
                  if self.test_budget > 0 else "never tests its vetoes")
         return f"the veto {judges}, and {tests}"
@@ -126,12 +116,12 @@ class SafetyVeto:
     def decide(self, event: Event) -> VetoDecision:
         """An event the model cannot judge (readings out of range, a speed it does not know) is vetoed."""
         known = event in self.memory
-        if self.judges_all_now:
-            judged = self._learnt_a_collision
+        if self.scope == "trained":
+            judged = event in self._trained
         elif self.scope == "known":
             judged = known
         else:
-            judged = event in self._trained
+            judged = self._learnt_a_collision
         if not (judged or self.judge_all):
             return VetoDecision(False, float("nan"), known, judged=False)
         try:

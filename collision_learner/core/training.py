@@ -156,16 +156,15 @@ class Trainer:
             inputs, targets, order, self.config.batch_size, pos_weight, self.config.learning_rate,
             self.config.weight_decay, Adam.BETAS, Adam.EPS, adam.steps)
 
-    def train(self, events: np.ndarray, targets: np.ndarray, plain_probability: bool = False) -> TrainingReport:
-        """A phase on ``events`` whose ``targets`` are their collision frequencies (labels, in the paper's world);
-        ``plain_probability``: no class weight, whatever ``balance_classes`` says."""
+    def train(self, events: np.ndarray, targets: np.ndarray) -> TrainingReport:
+        """A phase on ``events`` whose ``targets`` are their collision frequencies (labels, in the paper's world)."""
         started = time.perf_counter()
         if not self.config.warm_start:
             self.network.load_state_dict(self._initial_state)
             self._optimizer = self._new_optimizer()
         inputs = scale_events(events, self.network.config)
         targets = np.asarray(targets, dtype=np.float32)
-        pos_weight = 1.0 if plain_probability else self.pos_weight(targets)
+        pos_weight = self.pos_weight(targets)
         epochs, steps, fitted, loss = 0, 0, False, float("nan")
         while epochs < self.config.max_epochs:
             self.epoch(inputs, targets, torch.randperm(len(inputs), generator=self._generator).numpy(), pos_weight)

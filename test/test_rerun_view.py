@@ -75,3 +75,7 @@ def test_the_learning_curves_show_the_whole_run_not_a_window_around_the_latest_s
     assert set(map(str, curves)) == {"metrics", "errors", "training", "memory", "movements"}
     for origin, view in curves.items():
         assert str(view.properties["TimeAxis"].view_range.pa_array) == str(everything.view_range.pa_array), origin
+    # where an event does not decide its outcome the test set's panels give way to the vetoes tested
+    undecided = {str(view.origin) for view in views(default_blueprint(outcome_decided=False).root_container)
+                 if isinstance(view, rrb.TimeSeriesView) and str(view.origin) not in ("veto", "readings")}
+    assert undecided == {"tests", "training", "memory", "movements"}

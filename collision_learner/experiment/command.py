@@ -82,6 +82,8 @@ def run_trial(spec: TrialSpec, progress=None) -> tuple[dict, dict]:
         from collision_learner.view.rerun_view import RunView  # rerun's viewer start-up only when a view is asked for
         learner.view = RunView(spec.rerun.open(), sensors=spec.model.sensor_list)
         learner.view.map(grid.blocked, grid.start)
+        if not learner.fleet[0].world.events_decide_outcomes:
+            learner.view.outcome_undecided()
     records = []
     try:
         while learner.collisions < spec.iterations * len(SPEEDS):

@@ -123,6 +123,7 @@ class RerunVizNode(SinkNode):
         self.get_logger().info(f"logging the run to Rerun: {sink}")
         self.tracks = [UavTrack(self, recording, index, uav_prefix(index, uavs)) for index in range(uavs)]
         self._started = self._learnt = 0          # collision counts of the phases logged as started / done
+        self._undecided = False                   # an event met with both outcomes: the panels are the world's
         # transient local, like the learner's publisher, to get the statuses published before it matched
         subscription(self, "learner/status", self._on_status, catch_up=True)
         report_diagnostics(self, lambda: (OK, f"logging to {sink}", {
@@ -140,8 +141,12 @@ class RerunVizNode(SinkNode):
             view.training(step, started=False, summary=f"loss {status.last_loss:.4f}")
             metrics = {"precision": status.precision, "recall": status.recall, "accuracy": status.accuracy,
                        "misclassified": status.misclassified}
+            if status.contradicted_events and not self._undecided:      # the learner met an event both ways
+                self._undecided = True
+                view.outcome_undecided()
             view.learnt(status.iteration, step, metrics, status.last_loss, status.last_training_seconds,
-                        status.safe_events, status.collision_events, sum(track.steps_seen for track in self.tracks))
+                        status.safe_events, status.collision_events, sum(track.steps_seen for track in self.tracks),
+                        status.contradicted_events, status.vetoes_tested, status.tests_collided)
             self._learnt = status.collisions
 
     def destroy_node(self) -> None:

@@ -6,8 +6,9 @@ Entities (timelines ``step`` and ``iteration``):
   world/trail (the last ``TRAIL_STEPS`` steps of the current run), readings/forward, readings/left_45, ... (each
   sensor's reading in cells, per step),
   world/collisions (every collision so far, coloured by speed); veto/probability per step;
-  metrics/{precision,recall,accuracy}, errors/misclassified,
-  training/{loss,seconds}, memory/{safe,collision}, movements/cumulative (Fig. 3) per collision learnt;
+  metrics/{precision,recall,accuracy}, errors/misclassified (on the test set, shown where an event decides its
+  outcome), tests/{made,collided} (the vetoes let through as tests, shown where it does not),
+  training/{loss,seconds}, memory/{safe,collision,both_outcomes}, movements/cumulative (Fig. 3) per collision learnt;
   log (collisions, training start and end, resets).
 A fleet's UAV ``uav1/`` has its own world/uav1/... (map, UAV, trail, collisions) and veto/uav1/probability; the
 learning curves are the fleet's, and show the whole run, not a window around the latest step.
@@ -36,7 +37,8 @@ UAV_COLOURS = ((120, 120, 255), (230, 90, 200), (0, 170, 170), (150, 100, 40), (
 MOVER_COLOUR = (150, 60, 200)
 SPEED_COLOURS = {1: (40, 160, 60), 2: (240, 160, 0), 3: (220, 30, 30)}
 SERIES = ("metrics/precision", "metrics/recall", "metrics/accuracy", "errors/misclassified", "training/loss",
-          "training/seconds", "memory/safe", "memory/collision", "movements/cumulative")
+          "training/seconds", "memory/safe", "memory/collision", "movements/cumulative", "memory/both_outcomes",
+          "tests/made", "tests/collided")
 
 
 def whole_run(origin: str, name: str) -> rrb.TimeSeriesView:
@@ -46,13 +48,16 @@ def whole_run(origin: str, name: str) -> rrb.TimeSeriesView:
     return rrb.TimeSeriesView(origin=origin, name=name, axis_x=rrb.TimeAxis(view_range=everything))
 
 
-def default_blueprint() -> rrb.Blueprint:
-    """The map on the left; learning curves, veto and the event log on the right."""
+def default_blueprint(outcome_decided: bool = True) -> rrb.Blueprint:
+    """The map on the left; learning curves, veto and the event log on the right. Where an event does not decide its
+    outcome (``outcome_decided`` false) the test set's labels mean nothing, and the vetoes tested take its place."""
+    judged = (rrb.Horizontal(whole_run("metrics", "PPV, TPR, ACC on the test set"),
+                             whole_run("errors", "misclassified test events")) if outcome_decided else
+              whole_run("tests", "vetoes tested, and those that collided: an event does not decide its outcome here"))
     return rrb.Blueprint(rrb.Horizontal(
         rrb.Spatial2DView(origin="world", name="map"),
         rrb.Vertical(
-            rrb.Horizontal(whole_run("metrics", "PPV, TPR, ACC on the test set"),
-                           whole_run("errors", "misclassified test events")),
+            judged,
             rrb.Horizontal(whole_run("training", "training"), whole_run("memory", "memory")),
             rrb.Horizontal(whole_run("movements", "movements (Fig. 3)"),
                            rrb.TimeSeriesView(origin="veto", name="veto probability"),
@@ -151,15 +156,20 @@ class RunView:
                                              (f": {summary}" if summary else ""), level=rr.TextLogLevel.INFO))
 
     def learnt(self, iteration: int, step: int, metrics: dict, loss: float, seconds: float, safe_events: int,
-               collision_events: int, moves: int) -> None:
-        """One training phase's outcome, on both timelines."""
+               collision_events: int, moves: int, both_outcomes: int = 0, tests: int = 0,
+               tests_collided: int = 0) -> None:
+        """One training phase's outcome, on both timelines; ``both_outcomes``: events met with both outcomes."""
         self.recording.set_time("step", sequence=step)
         self.recording.set_time("iteration", sequence=iteration)
         values = (metrics["precision"], metrics["recall"], metrics["accuracy"], metrics["misclassified"], loss,
-                  seconds, safe_events, collision_events, moves)
+                  seconds, safe_events, collision_events, moves, both_outcomes, tests, tests_collided)
         for entity, value in zip(SERIES, values):
             self.recording.log(entity, rr.Scalars(float(value)))
         self.recording.reset_time()
+
+    def outcome_undecided(self) -> None:
+        """The world showed that an event does not decide its outcome: the view's panels follow."""
+        self.recording.send_blueprint(default_blueprint(outcome_decided=False))
 
     def reset(self, step: int) -> None:
         self.flush()

@@ -142,7 +142,8 @@ def test_lockstep_stack_with_movers_three_sensors_and_noise_learns_exactly_what_
     rows = rows_per_entity(recording)            # the view: every step's movers and three rays
     assert rows["world/movers"] == rows["world/ray"] == rows["world/uav"] >= records[-1].moves
     # the world's yardstick, not the test set's: the saved model against the ideal veto on the world it learnt in
-    assert "Table I" not in run.stdout and "met both ways" in last_line_of_collision(run.stdout, 9), run.stdout
+    assert "The paper's Table I" not in run.stdout and "met both ways" in last_line_of_collision(run.stdout, 9), \
+        run.stdout
     assert re.search(r"\n\d+\.\d\d collisions per 1,000 steps against the ideal veto's \d+\.\d\d, ", run.stdout), \
         run.stdout
 

@@ -35,9 +35,10 @@ from uav_grid_sim.grid import MapSpec
 matplotlib.use("Agg")
 from matplotlib import pyplot  # noqa: E402
 
-# "paper": the paper's settings, with the choices it leaves open as this project made them before issue 12.
+# "paper": the paper's settings, with the choices it leaves open as this project made them before issue 12; its
+# vetoes are never tested, as the paper's are not.
 PRESETS = {"default": [], "paper": ["--veto-scope", "known", "--weight-decay", "0", "--min-epochs", "40",
-                                    "--min-steps", "160"]}
+                                    "--min-steps", "160", "--veto-test-budget", "0"]}
 DEFAULT_MAP = MapSpec()
 
 

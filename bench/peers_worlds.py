@@ -44,7 +44,7 @@ from tqdm import tqdm
 from worlds import NOISE, THREE_SENSORS, WorldSpec
 
 from collision_learner.core.model import RISK, WINDOW_LENGTH, ModelConfig
-from collision_learner.core.policy import VETO_SCOPE
+from collision_learner.core.policy import TEST_BUDGET, VETO_SCOPE
 from collision_learner.core.self_learning import SelfLearner
 from collision_learner.core.training import TrainingConfig
 from collision_learner.evaluation.collision_free import greedy_decider
@@ -121,7 +121,7 @@ def self_learning_run(job: dict) -> dict:
     spec, bar = WORLDS[job["world"]]
     judge = Judge(job, greedy=False)
     learner = SelfLearner(spec.world(job["map_seed"], job["seed"]), judge.model, job["training"],
-                          job["seed"], veto_scope=job["veto_scope"])
+                          job["seed"], veto_scope=job["veto_scope"], test_budget=job["veto_test_budget"])
     run = learn_until_safe(learner, judge.check, MAX_SELF_LEARNING_COLLISIONS)
     return {"collisions_until_safe": run.collisions, "steps_until_safe": run.moves, "collisions": learner.collisions,
             "steps": learner.moves, "evaluation": run.evaluation.summary(), "readings_covered": judge.readings_covered}
@@ -277,7 +277,7 @@ REPORT = Report(table=lambda data: table(data["runs"]), headline=headline,
                 figure=lambda data, path: plot(data["runs"], path))
 
 
-LEARNER_SETTINGS = (RISK, VETO_SCOPE, *settings_of(TrainingConfig))      # the self-learner's
+LEARNER_SETTINGS = (RISK, VETO_SCOPE, TEST_BUDGET, *settings_of(TrainingConfig))      # the self-learner's
 NAMED_SETTINGS = (WINDOW_LENGTH, *LEARNER_SETTINGS)                      # those that name the outputs
 RESUME_SETTINGS = ("risks", "max_rl_steps", "check_every", "estimate_steps", *(s.name for s in NAMED_SETTINGS))
 
@@ -332,6 +332,7 @@ def main() -> None:
                              "risks": sorted(options.risks),
                              "max_rl_steps": options.max_rl_steps, "check_every": options.check_every,
                              "estimate_steps": options.estimate_steps, "veto_scope": options.veto_scope,
+                             "veto_test_budget": options.veto_test_budget,
                              "training": config_from_options(TrainingConfig, options)}
                             for seed in range(options.seeds) for map_seed in map_seeds(options)
                             for world in options.worlds for method in options.methods)

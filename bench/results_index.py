@@ -20,6 +20,8 @@ END = "<!-- end of headline results -->"
 HEADLINES = (
     ("The paper's Table I, 3 trials x 50 iterations", "table_one/default", "docs/experiment.md"),
     ("On 21 maps it was never tuned on", "learning/large_preset-both", "docs/experiment.md#on-other-maps"),
+    ("One default learner where an event does not decide its outcome, 5 seeds x 3 maps a world", "peers_worlds/default",
+     "docs/worlds.md#one-learner-for-every-world-vetoes-that-are-tested"),
     ("A fleet learns together", "fleet/default", "docs/nodes.md#a-fleet-several-uavs-one-learner"),
     ("Training in the C kernel against PyTorch", "training/default", "docs/design-notes.md"),
 )

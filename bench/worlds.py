@@ -44,7 +44,7 @@ from collision_learner.core import lstm_kernel
 from collision_learner.core.events import COLLISION, SAFE, all_events
 from collision_learner.core.memory import EventMemory
 from collision_learner.core.model import RISK, ModelConfig, scale_events, sigmoid
-from collision_learner.core.policy import VETO_SCOPE
+from collision_learner.core.policy import TEST_BUDGET, VETO_SCOPE
 from collision_learner.core.self_learning import SelfLearner
 from collision_learner.core.training import BALANCE_CLASSES, TrainingConfig, TrainingReport
 from collision_learner.evaluation.truth import TruthCheck, calibration, learn_until_safe, readings_ideal_decider
@@ -134,7 +134,8 @@ class FeedForward:
                 margin = 0.5 - self.training.fit_margin
                 if np.all(np.abs(probabilities - targets.numpy()) <= margin):
                     break
-        return TrainingReport(epoch, loss.item(), time.perf_counter() - started, epoch < self.training.max_epochs)
+        return TrainingReport(epoch, loss.item(), time.perf_counter() - started, epoch < self.training.max_epochs,
+                              float(weight))
 
 
 def learner_for(world: World, model: ModelConfig, training: TrainingConfig, seed: int,
@@ -181,7 +182,8 @@ def world_trial(job: dict, progress=None) -> dict:
     model = ModelConfig(sensors=spec.sensors, risk=job["risk"])
     training = TrainingConfig(balance_classes=job["balance_classes"])
     started = time.perf_counter()
-    learner = SelfLearner(spec.world(map_seed, seed), model, training, seed, veto_scope=job["veto_scope"])
+    learner = SelfLearner(spec.world(map_seed, seed), model, training, seed, veto_scope=job["veto_scope"],
+                          test_budget=job["veto_test_budget"])
     memory = tallied(learner)
     world = spec.world(map_seed, seed + 1)
     ideal = readings_ideal_decider(world, model.window_length, model.risk, seed, job["estimate_steps"]) \
@@ -342,7 +344,8 @@ def plot_study(rows: list, path: Path) -> None:
 def jobs_for(options) -> tuple:
     base = {"risk": options.risk, "max_collisions": options.max_collisions,
             "calibration_steps": options.calibration_steps, "balance_classes": options.balance_classes,
-            "veto_scope": options.veto_scope, "calibrate_at": options.calibrate_at}
+            "veto_scope": options.veto_scope, "veto_test_budget": options.veto_test_budget,
+            "calibrate_at": options.calibrate_at}
     maps = range(options.first_map, options.first_map + options.maps)
     if options.study == "worlds":
         return world_trial, [{**base, "world": w, "map_seed": m, "seed": m} for w in WORLDS for m in maps
@@ -362,7 +365,7 @@ def jobs_for(options) -> tuple:
                          for w in STUDY_WORLDS for window, memoryless in variants for m in maps]
 
 
-MARKED = ("study", RISK, VETO_SCOPE)       # what a variant's name shows where it is not the default
+MARKED = ("study", RISK, VETO_SCOPE, BALANCE_CLASSES, TEST_BUDGET)   # what a variant's name shows where not default
 
 
 def table(data: dict) -> str:
@@ -407,7 +410,7 @@ def main() -> None:
     parser.add_argument("--worlds", nargs="+", choices=[w.name for w in WORLDS], metavar="WORLD",
                         help="worlds study: only these (by name, quoted: '4 random, 3 sensors'), added to the "
                              "trials of the other worlds in its file")
-    add_options(parser, (RISK, VETO_SCOPE, BALANCE_CLASSES))
+    add_options(parser, (RISK, VETO_SCOPE, BALANCE_CLASSES, TEST_BUDGET))
     parser.set_defaults(balance_classes=False)     # off here, so that the network's probability is calibrated
     options, variant = parse_into_variant(parser, "worlds", MARKED, REPORT)
     if options.worlds and options.study != "worlds":

@@ -88,6 +88,22 @@ def test_the_network_learns_an_events_collision_frequency_not_its_first_label():
     assert classifier.predict_proba(np.array([MIXED]))[0] == pytest.approx(0.25, abs=0.05)
 
 
+def test_with_the_class_weight_the_collision_probability_is_the_frequency_once_the_weight_is_undone(tmp_path):
+    """Trained with the class weight the network leans towards a collision (the veto's probability); its collision
+    probability undoes the weight, and model.pt keeps it."""
+    from collision_learner.core.classifier import load_classifier
+    from collision_learner.core.learner import LearnerCore
+    core = LearnerCore(ModelConfig(), TrainingConfig(fit_margin=0.45, max_epochs=3000))
+    events, counts = memory_with_a_mixed_event().outcome_arrays()
+    core.memory.add_arrays(events, None, counts)
+    core.learn()
+    weighted = core.classifier.predict_proba(np.array([MIXED]))[0]
+    assert core.classifier.class_weight > 1 and weighted > 0.4
+    assert core.classifier.collision_probability(np.array([MIXED]))[0] == pytest.approx(0.25, abs=0.05)
+    core.classifier.save(tmp_path / "model.pt")
+    assert load_classifier(tmp_path / "model.pt").class_weight == core.classifier.class_weight
+
+
 def test_the_papers_world_gives_exactly_the_memory_and_model_it_gave_when_memory_held_labels():
     """After 9 collisions on the default map: the digest of the memory as the code before the outcome counts
     (c161859) left it, the training targets exactly its labels, and the digest of the model's verdict on every

@@ -18,10 +18,22 @@ class CollisionClassifier:
         torch.manual_seed(seed)
         self.config = config
         self.network = CollisionLSTM(config).eval()
+        self.class_weight = 1.0     # of the network's last training phase
 
     def predict_proba(self, events) -> np.ndarray:
-        """Collision probability of each event; events are integer rows (x1, ..., xn, speed)."""
+        """The network's probability of each event, which the veto holds against the risk; events are integer rows
+        (x1, ..., xn, speed). Trained with a class weight it leans towards a collision (``collision_probability``)."""
         return sigmoid(self.network.logits(scale_events(events, self.config)))
+
+    def collision_probability(self, events) -> np.ndarray:
+        """Each event's collision probability, as the network estimates it with its class weight undone."""
+        return self.unweighted(self.predict_proba(events))
+
+    def unweighted(self, probabilities) -> np.ndarray:
+        """The probability ``p`` under class weight ``w`` is ``w y / (w y + 1 - y)`` of the frequency ``y`` it was
+        trained on (the loss's least point), so ``y = p / (w - (w - 1) p)``."""
+        probabilities = np.asarray(probabilities, dtype=np.float64)
+        return probabilities / (self.class_weight - (self.class_weight - 1) * probabilities)
 
     def predict(self, events) -> np.ndarray:
         """True where a forward move is predicted to collide."""
@@ -33,7 +45,7 @@ class CollisionClassifier:
 
     def save(self, path) -> None:
         torch.save({"format_version": FORMAT_VERSION, "config": self.config.to_dict(),
-                    "state_dict": self.network.state_dict()}, Path(path))
+                    "state_dict": self.network.state_dict(), "class_weight": self.class_weight}, Path(path))
 
 
 def load_classifier(path) -> CollisionClassifier:
@@ -51,6 +63,7 @@ def load_classifier(path) -> CollisionClassifier:
             config["risk"] = config.pop("threshold")
         classifier = CollisionClassifier(ModelConfig(**config))
         classifier.network.load_state_dict(saved["state_dict"])
+        classifier.class_weight = float(saved.get("class_weight", 1.0))     # older files: taken as unweighted
     except (KeyError, TypeError, ValueError, RuntimeError) as error:   # config and weights that do not agree
         raise ValueError(f"{str(path)!r} is not a whole collision classifier: {str(error).splitlines()[0]}") from None
     return classifier

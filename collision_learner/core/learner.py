@@ -156,6 +156,7 @@ class LearnerCore:
         metrics = self.evaluate()
         with lock:
             self.last_report, self.metrics = report, metrics
+            self.classifier.class_weight = report.class_weight
             self.veto.model_changed()
             for uav in self._unlearnt:
                 self.runs[uav] += 1
@@ -165,13 +166,14 @@ class LearnerCore:
 
     def run_state(self) -> dict:
         """What a resumed learner needs beyond trainer and memory."""
-        return {"collisions": self.collisions, "runs": list(self.runs)}
+        return {"collisions": self.collisions, "runs": list(self.runs), "class_weight": self.classifier.class_weight}
 
     def restore_run(self, run: dict) -> None:
         runs = [int(count) for count in run.get("runs", [run["collisions"]])]   # older checkpoints: one UAV
         if len(runs) != len(self.runs):
             raise ValueError(f"the checkpoint is of a fleet of {len(runs)} UAVs, not {len(self.runs)}")
         self.collisions, self.runs = int(run["collisions"]), runs
+        self.classifier.class_weight = float(run.get("class_weight", 1.0))
 
     def save_checkpoint(self, folder) -> Path:
         return write_checkpoint(folder, self.trainer, self.memory, self.run_state())

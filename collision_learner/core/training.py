@@ -71,6 +71,7 @@ class TrainingReport:
     loss: float       # mean binary cross-entropy over memory after the last epoch
     seconds: float
     fitted: bool      # the stopping rule's fit criterion was met (else max_epochs ran out)
+    class_weight: float = 1.0   # how much more a collision weighed in the loss (``Trainer.pos_weight``)
 
 
 class Adam:
@@ -174,7 +175,7 @@ class Trainer:
                 loss, fitted = self._fit(inputs, targets, pos_weight)
                 if fitted:
                     break
-        return TrainingReport(epochs, loss, time.perf_counter() - started, fitted)
+        return TrainingReport(epochs, loss, time.perf_counter() - started, fitted, pos_weight)
 
 
 def binary_cross_entropy(logits: np.ndarray, targets: np.ndarray, pos_weight: float) -> float:

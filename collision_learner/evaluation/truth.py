@@ -223,8 +223,8 @@ class Calibration:
 def calibration(world: World, classifier: CollisionClassifier, steps: int, seed: int,
                 bins: int = CALIBRATION_BINS) -> Calibration:
     """On the states of a walk of ``steps`` in all (a third from each speed) with the learner's veto: the
-    predicted collision probability of each state's event against the world's truth for it, in ``bins`` equal bins
-    of the prediction."""
+    collision probability the network gives each state's event (its class weight undone) against the world's truth
+    for it, in ``bins`` equal bins of the prediction."""
     predicted, true = [], []
     decide = judging_decider(classifier, judged=predicted)
 
@@ -235,7 +235,7 @@ def calibration(world: World, classifier: CollisionClassifier, steps: int, seed:
         world.reseed(seed * len(SPEEDS) + speed)
         walk(world, classifier.config.window_length, speed, steps // len(SPEEDS), decide_and_note_truth,
              np.random.default_rng([seed, speed, 1]))
-    predicted, true = np.asarray(predicted), np.asarray(true)
+    predicted, true = classifier.unweighted(predicted), np.asarray(true)
     which = np.minimum((predicted * bins).astype(int), bins - 1)
     counts = np.bincount(which, minlength=bins)
     with np.errstate(invalid="ignore"):

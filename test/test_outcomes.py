@@ -141,6 +141,10 @@ class Constant:
     def predict_proba(self, events):
         return np.full(len(events), self.probability)
 
+    def unweighted(self, probabilities):
+        """Trained without a class weight: its probability is the collision probability."""
+        return np.asarray(probabilities)
+
 
 def test_the_safe_bar_asks_for_the_ideals_collisions_and_most_of_its_forward_moves():
     world = World(generate_map(seed=3, mover_count=4), seed=3)

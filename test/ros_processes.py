@@ -89,8 +89,14 @@ class NodeProcess:
         raise AssertionError(f"{self.path.name} did not print {text!r} in {timeout} s; it printed:\n{self.output()}")
 
     def wait(self, timeout: float = 15.0) -> int:
-        """The exit code of a process expected to end by itself."""
-        code = self.process.wait(timeout=timeout)
+        """The exit code of a process expected to end by itself; one that does not is stopped, so that it cannot
+        act on the later tests' graph (a learner left running once sank 40 of them)."""
+        try:
+            code = self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.stop()
+            raise AssertionError(f"{self.path.name} did not end by itself in {timeout} s (stopped now); it printed:\n"
+                                 f"{self.output()}") from None
         self._reader.join(timeout=2)
         return code
 

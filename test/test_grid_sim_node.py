@@ -343,7 +343,7 @@ def test_install_layout_is_what_ros2_run_expects(ros):
     ("grid_sim", ["map_file:={folder}/patrol_through_wall.txt"], "line 3: the patrol mover has its path through "
                                                                  "column 2, row 2"),
     ("learner", ["sensors:=45"], "sensors: '45' has no forward sensor; expected one at angle 0"),
-    ("learner", ["window_length:=0"], "Parameter window_length out of range. Min: 1, Max: 20, value: 0"),
+    ("learner", ["window_length:=21"], "Parameter window_length out of range. Min: 0, Max: 20, value: 21"),
     ("learner", ["max_range:=0"], "Parameter max_range out of range. Min: 1, Max: 1000, value: 0"),
     ("learner", ["risk:=1.0"], "risk must be a number above 0 and below 1, got 1.0"),
     ("learner", ["batch_size:=0"], "Parameter batch_size out of range. Min: 1"),

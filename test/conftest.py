@@ -9,10 +9,14 @@ from uav_grid_sim.grid import parse_map
 
 @pytest.fixture(autouse=True)
 def marked_as_it_runs(request):
-    """Lets ``ros_processes.ros_environment`` refuse a test that reaches DDS without the ``ros`` marker."""
+    """Lets ``ros_processes.ros_environment`` refuse a test that reaches DDS without the ``ros`` marker, and stops
+    every node process the test started and left running."""
     ros_processes.running_test = request.node
     yield
     ros_processes.running_test = None
+    for process in ros_processes.STARTED:      # a node a failed test left behind would act on the next tests' graph
+        process.stop()
+    ros_processes.STARTED.clear()
 
 
 @pytest.fixture

@@ -59,6 +59,9 @@ def join_domain(environment: dict) -> None:
     os.environ.update({k: environment[k] for k in ("ROS_DOMAIN_ID", "ROS_LOG_DIR", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
 
 
+STARTED = []          # every NodeProcess of the running test: conftest stops those still running after it
+
+
 class NodeProcess:
     """An executable from the workspace install (where `ros2 run` finds it), stopped with SIGINT."""
 
@@ -72,6 +75,7 @@ class NodeProcess:
         self.lines = []
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
+        STARTED.append(self)
 
     def _read(self) -> None:
         for line in self.process.stdout:

@@ -73,9 +73,9 @@ class LearnerCore:
 
     def describe(self) -> str:
         """What the learner chose, and why where it chose from what it observed: for its log."""
-        sensors = len(self.classifier.config.sensor_list)
-        return (f"events of {self.classifier.config.window_length} steps' readings of {sensors} sensor"
-                f"{'s' if sensors > 1 else ''}; {self.veto.describe()}")
+        steps, sensors = self.classifier.config.window_length, len(self.classifier.config.sensor_list)
+        return (f"events of {'1 step' if steps == 1 else f'{steps} steps'} of readings from "
+                f"{'1 sensor' if sensors == 1 else f'{sensors} sensors'}; {self.veto.describe()}")
 
     def set_risk(self, risk: float) -> None:
         """A new risk level: the veto and the metrics follow it at once; the network is unchanged."""

@@ -8,9 +8,7 @@ import time
 from std_srvs.srv import Trigger
 from uav_collision_msgs.msg import LearnerStatus
 
-from collision_learner.core.classifier import load_classifier
 from collision_learner.evaluation.report import table_one, table_one_markdown, yardstick_line
-from collision_learner.evaluation.truth import EVALUATION_STEPS, yardstick
 from uav_collision_common.endpoints import client, subscription
 
 SAVE_WAIT_SECONDS = 5
@@ -91,6 +89,9 @@ class StackMonitor:
               f"decide its outcome, so the test set's labels (Table I) mean nothing here")
         if model_path is None or not model_path.is_file():
             return
+        # torch only now: the stack's own process runs beside the nodes, and stays light while they run
+        from collision_learner.core.classifier import load_classifier
+        from collision_learner.evaluation.truth import EVALUATION_STEPS, yardstick
         print(f"judging {model_path} against the world's truth: {EVALUATION_STEPS:,} steps from each speed beside "
               f"the ideal veto ...", flush=True)
         measured = yardstick(self.world, load_classifier(model_path), EVALUATION_STEPS, seed=0)

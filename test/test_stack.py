@@ -258,7 +258,7 @@ def test_a_learner_of_three_sensors_matches_their_readings_by_step_and_refuses_a
     node.create_subscription(SafetyVeto, "veto", lambda v: answers.__setitem__(v.step, v), 10)
     node.create_subscription(LearnerStatus, "learner/status", statuses.append, 10)
     learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}",
-                          "-p", "sensors:=-45,0,45")
+                          "-p", "sensors:=-45,0,45", "-p", "window_length:=3")      # a window that takes 3 steps
 
     def publish_step(step, readings, sensors=(2, 1, 0)):
         """Odometry, then the readings of ``sensors`` in that order: the learner must not rely on arrival order."""
@@ -301,7 +301,7 @@ def test_a_learner_waiting_for_a_sensor_no_simulator_has_says_which_in_its_log_a
         status for status in array.status if status.hardware_id == "learner"), 10)
     sim = NodeProcess("grid_sim", environment)
     learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}",
-                          "-p", "sensors:=-45,0,45")
+                          "-p", "sensors:=-45,0,45", "-p", "window_length:=3")      # a window that takes 3 steps
     try:
         learner.wait_for_output("waiting for /range_right_45, /range_left_45: no node publishes it, though /odom "
                                 "is published", timeout=30)
@@ -551,7 +551,7 @@ def test_on_an_open_map_the_stack_learns_and_says_what_happens_between_collision
     params.write_text((ROOT / "config" / "stack.yaml").read_text().replace(
         "    width: 25\n    height: 25\n    obstacle_count: 8\n",
         "    width: 81\n    height: 81\n    obstacle_count: 0\n"))
-    run = subprocess.run([str(EXECUTABLES / "stack"), "--no-rerun", "--iterations", "1", "--progress-every", "0.5",
+    run = subprocess.run([str(EXECUTABLES / "stack"), "--no-rerun", "--iterations", "1", "--progress-every", "0.1",
                           "--params-file", str(params), "--checkpoint-dir", str(tmp_path / "checkpoint")],
                          env=ros_environment(tmp_path / "log"), capture_output=True, text=True, timeout=240)
     assert run.returncode == 0, run.stdout + run.stderr

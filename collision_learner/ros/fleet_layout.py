@@ -51,10 +51,14 @@ def ros_arguments(parameters: dict, remappings: dict = None) -> list:
 
 
 def node_parameters(params_file: str, node: str) -> dict:
-    """The parameters the file gives ``node`` (its section, ``/**/node`` or ``/ns/node``; none: {})."""
-    with open(params_file) as file:
-        sections = yaml.safe_load(file) or {}
-    for key, section in sections.items():
+    """The parameters the file gives ``node`` (its section, ``/**/node`` or ``/ns/node``; none: {}); a file that is
+    not YAML is a ValueError naming it."""
+    try:
+        with open(params_file) as file:
+            sections = yaml.safe_load(file) or {}
+    except yaml.YAMLError as error:
+        raise ValueError(f"{params_file} is not a YAML parameters file: {str(error).splitlines()[0]}") from None
+    for key, section in (sections.items() if isinstance(sections, dict) else ()):
         if isinstance(section, dict) and str(key).rsplit("/", 1)[-1] == node:
             return dict(section.get("ros__parameters") or {})
     return {}

@@ -10,13 +10,14 @@ from uav_grid_sim.grid import parse_map
 @pytest.fixture(autouse=True)
 def marked_as_it_runs(request):
     """Lets ``ros_processes.ros_environment`` refuse a test that reaches DDS without the ``ros`` marker, and stops
-    every node process the test started and left running."""
+    every node process the test (or its own fixtures) started and left running."""
     ros_processes.running_test = request.node
+    before = len(ros_processes.STARTED)        # a module's shared nodes were started before: they are its fixture's
     yield
     ros_processes.running_test = None
-    for process in ros_processes.STARTED:      # a node a failed test left behind would act on the next tests' graph
+    for process in ros_processes.STARTED[before:]:    # a node a failed test left would act on the next tests' graph
         process.stop()
-    ros_processes.STARTED.clear()
+    del ros_processes.STARTED[before:]
 
 
 @pytest.fixture

@@ -71,8 +71,13 @@ class LearnerCore:
         predicted = self.classifier.predict_all_events() if every else self.classifier.predict(self.test_events)
         return Metrics.of(predicted, self.test_labels)
 
+    @property
+    def tests_made(self) -> int:
+        """Forward moves made on a veto let through as a test."""
+        return self.tests_safe + self.tests_collided
+
     def describe(self) -> str:
-        """What the learner chose, and why where it chose from what it observed: for its log."""
+        """What the learner chose (its window from its sensors) and how its veto works: for its log."""
         steps, sensors = self.classifier.config.window_length, len(self.classifier.config.sensor_list)
         return (f"events of {'1 step' if steps == 1 else f'{steps} steps'} of readings from "
                 f"{'1 sensor' if sensors == 1 else f'{sensors} sensors'}; {self.veto.describe()}")

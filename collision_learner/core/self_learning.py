@@ -163,7 +163,7 @@ class SelfLearner(LearnerCore):
             self.view.training(self.moves, started=False, summary=f"{report.epochs} epochs, loss {report.loss:.4f}")
             self.view.learnt(self.iteration, self.moves, records[-1].metrics, report.loss, report.seconds,
                              self.memory.safe_count, self.memory.collision_count, self.moves,
-                             self.memory.contradicted_count, self.tests_safe + self.tests_collided, self.tests_collided)
+                             self.memory.contradicted_count, self.tests_made, self.tests_collided)
         return records
 
 

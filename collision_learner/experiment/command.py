@@ -78,11 +78,12 @@ def run_trial(spec: TrialSpec, progress=None) -> tuple[dict, dict]:
     grid = spec.map.build(spec.map_seed)
     learner = SelfLearner(spec.world(grid), spec.model, spec.training, spec.seed,
                           spec.max_moves_per_collision, spec.veto_scope, spec.test_budget)
+    decided = learner.fleet[0].world.events_decide_outcomes      # else the test set's labels mean nothing
     if spec.rerun is not None:
         from collision_learner.view.rerun_view import RunView  # rerun's viewer start-up only when a view is asked for
         learner.view = RunView(spec.rerun.open(), sensors=spec.model.sensor_list)
         learner.view.map(grid.blocked, grid.start)
-        if not learner.fleet[0].world.events_decide_outcomes:
+        if not decided:
             learner.view.outcome_undecided()
     records = []
     try:
@@ -102,9 +103,9 @@ def run_trial(spec: TrialSpec, progress=None) -> tuple[dict, dict]:
     learning_seconds = time.perf_counter() - started
     trial = {"trial": spec.trial, "seed": spec.seed, "map_seed": spec.map_seed,
              "stopped_early": len(records) < spec.iterations * len(SPEEDS), "moves": learner.moves,
-             "learning_seconds": learning_seconds, "collisions": records, "tests": learner.tests_safe
-             + learner.tests_collided, "tests_collided": learner.tests_collided}
-    if not spec.world(grid).events_decide_outcomes:          # the test set's labels mean nothing there
+             "learning_seconds": learning_seconds, "collisions": records, "tests": learner.tests_made,
+             "tests_collided": learner.tests_collided}
+    if not decided:
         measured = yardstick(spec.world(grid), learner.classifier, spec.eval_steps, spec.seed) \
             if spec.eval_steps else None
         return {**trial, "yardstick": measured}, files

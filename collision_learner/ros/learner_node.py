@@ -174,8 +174,7 @@ class LearnerNode(ManagedNode):
         self.core = LearnerCore(self.model_config, self.training_config, self.seed, self.veto_scope, self.uavs,
                                 self.test_budget)
         self._resumed = self._resume(self.fresh)
-        self._described = self.core.describe()
-        self.get_logger().info(self._described)
+        self.get_logger().info(self.core.describe())
         self.fresh = False
         self._training = False                 # any phase: steps are not judged
         self._holding = False                  # a phase after collisions: the round's steps wait for its model
@@ -343,9 +342,6 @@ class LearnerNode(ManagedNode):
         the same round."""
         self.core.learn(self._lock)
         with self._lock:
-            if self.core.describe() != self._described:
-                self._described = self.core.describe()
-                self.get_logger().info(f"now: {self._described}")
             self._training = False
             if not self._finished():
                 for uav in collided:
@@ -411,7 +407,7 @@ class LearnerNode(ManagedNode):
                 iteration=core.iteration, collisions=core.collisions, speed=core.speed(), finished=self._finished(),
                 safe_events=core.memory.safe_count, collision_events=core.memory.collision_count,
                 contradicted_events=core.memory.contradicted_count,
-                vetoes_tested=core.tests_safe + core.tests_collided, tests_collided=core.tests_collided,
+                vetoes_tested=core.tests_made, tests_collided=core.tests_collided,
                 last_loss=report.loss if report else float("nan"),
                 last_training_seconds=report.seconds if report else float("nan"))
             if metrics:

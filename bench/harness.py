@@ -72,8 +72,8 @@ def require_stable_baselines3(parser, methods, needing=("DQN", "PPO"), instead: 
                      + (f" (or {instead})" if instead else ""))
 
 
-def collisions_callback(check=None, every: int = 0, after_collisions: bool = False):
-    """The stable-baselines3 callback of every RL bench: it notes the step of each collision (``info["collided"]``)
+def collisions_callback(check=None, every: int = 0, after_collisions: bool = False, key: str = "collided"):
+    """The stable-baselines3 callback of every RL bench: it notes the step of each collision (``info[key]``)
     and, every ``every`` steps (and after each collision where ``after_collisions``), stops training when
     ``check(steps, collisions)`` says the agent is done."""
     from stable_baselines3.common.callbacks import BaseCallback
@@ -84,7 +84,7 @@ def collisions_callback(check=None, every: int = 0, after_collisions: bool = Fal
             self.collided_at, self.last_check = [], 0
 
         def _on_step(self) -> bool:
-            collided = self.locals["infos"][0]["collided"]
+            collided = self.locals["infos"][0][key]
             if collided:
                 self.collided_at.append(self.num_timesteps)
             if check is None or not (collided and after_collisions or self.num_timesteps - self.last_check >= every):

@@ -54,6 +54,9 @@ METHODS = ("PPO", "PPO + shield", "PPO + ideal shield", "PPO + readings' ideal s
            "DQN + ideal shield", "DQN + readings' ideal shield", "self-learning")
 DEFAULT_METHODS = tuple(method for method in METHODS if "ideal" not in method)
 COST_BIN = 1_000
+GRID = "UavGrid-v0"
+WORLDS = (GRID, "highway-fast-v0")
+COLLISION_KEYS = {GRID: "collided", "highway-fast-v0": "crashed"}
 PENALTY = Setting("penalty", 0.0, "taken off the reward of a step the shield replaced", low=0.0)
 LEARN_FROM = Setting("learn_from", "asked", "what a shielded agent stores for a step the shield replaced: the forward "
                      "move it asked for, or the action the shield took", choices=("asked", "taken"))
@@ -67,35 +70,60 @@ def cost_curve(collided_at: list, steps: int) -> list:
         :steps // COST_BIN]
 
 
-def evaluate(agent, env, steps: int, seed: int) -> dict:
-    """The deterministic policy for ``steps`` steps of whole and cut episodes."""
+def evaluate(agent, env, steps: int, seed: int, world: str = GRID) -> dict:
+    """The deterministic policy for ``steps`` steps of whole and cut episodes (on highway-env, the mean speed in
+    place of the forward moves)."""
     observation, _ = env.reset(seed=seed)
-    returns, episode_return, forward, collisions = [], 0.0, 0, 0
+    returns, episode_return, forward, collisions, speeds = [], 0.0, 0, 0, []
     for _ in range(steps):
         action = int(agent.predict(observation, deterministic=True)[0])
         observation, reward, terminated, truncated, info = env.step(action)
         episode_return += reward
         forward += action == Action.FORWARD and not info.get("shield_intervened", False)
-        collisions += bool(info["collided"])
+        collisions += bool(info[COLLISION_KEYS[world]])
+        speeds.append(info.get("speed", 0.0))
         if terminated or truncated:
             returns.append(episode_return)
             episode_return = 0.0
             observation, _ = env.reset()
-    return {"return": statistics.mean(returns) if returns else episode_return,
-            "forward_per_1000": 1000 * forward / steps, "collisions_per_1000": 1000 * collisions / steps}
+    result = {"return": statistics.mean(returns) if returns else episode_return,
+              "collisions_per_1000": 1000 * collisions / steps}
+    if world == GRID:
+        return {**result, "forward_per_1000": 1000 * forward / steps}
+    return {**result, "speed": float(statistics.mean(speeds)), "episodes": len(returns)}
+
+
+def highway_model(method: str, env, seed: int):
+    """The stable-baselines3 agent of ``method`` with highway-env's own settings for it (its README's DQN, its
+    scripts' PPO)."""
+    from stable_baselines3 import DQN, PPO
+    if method == "PPO":
+        return PPO("MlpPolicy", env, policy_kwargs={"net_arch": {"pi": [256, 256], "vf": [256, 256]}}, n_steps=768,
+                   batch_size=64, n_epochs=10, learning_rate=5e-4, gamma=0.8, seed=seed, device="cpu")
+    return DQN("MlpPolicy", env, policy_kwargs={"net_arch": [256, 256]}, learning_rate=5e-4, buffer_size=15_000,
+               learning_starts=200, batch_size=32, gamma=0.8, train_freq=1, gradient_steps=1,
+               target_update_interval=50, seed=seed, device="cpu")
 
 
 def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, movers: int, risk: float, training,
-           penalty: float, learn_from: str, estimate_steps: int, substitute: str) -> dict:
+           penalty: float, learn_from: str, estimate_steps: int, substitute: str, world: str) -> dict:
     import torch
 
     from collision_learner.shield import LearnedShield, ideal_shield, readings_means_of
+    from collision_learner.shield.highway import highway_protocol
     from uav_grid_sim.gym import UavGridEnv
     torch.set_num_threads(1)
     algorithm, _, shield = method.partition(" + ")
 
     def new_env():
-        return UavGridEnv(map_seed=map_seed, mover_count=movers)
+        if world == GRID:
+            return UavGridEnv(map_seed=map_seed, mover_count=movers)
+        import gymnasium
+        import highway_env  # noqa: F401  (registers the environments)
+        return gymnasium.make(world)
+
+    def protocol(env):
+        return None if world == GRID else highway_protocol(env)
     readings = readings_means_of(new_env(), risk, seed, estimate_steps) if shield.startswith("readings") else None
 
     def knowing_shield(env):
@@ -103,23 +131,26 @@ def rl_run(method: str, map_seed: int, seed: int, steps: int, eval_steps: int, m
     if shield.endswith("ideal shield"):
         env = knowing_shield(new_env())
     elif shield:
-        env = LearnedShield(new_env(), risk=risk, seed=seed, penalty=penalty, substitute=substitute,
+        env = new_env()
+        env = LearnedShield(env, protocol(env), risk=risk, seed=seed, penalty=penalty, substitute=substitute,
                             training_config=training)
     else:
         env = new_env()
-    agent = rl_model(algorithm, env, seed)
-    collisions = collisions_callback()
+    agent = rl_model(algorithm, env, seed) if world == GRID else highway_model(algorithm, env, seed)
+    collisions = collisions_callback(key=COLLISION_KEYS[world])
     callbacks = [collisions]
     if shield and learn_from == "taken":
         from collision_learner.shield.sb3 import LearnFromShieldActions
         callbacks.append(LearnFromShieldActions())
     agent.learn(total_timesteps=steps, callback=callbacks)
     result = {"collisions": len(collisions.collided_at), "cost_curve": cost_curve(collisions.collided_at, steps),
-              "without_shield": evaluate(agent, new_env(), eval_steps, seed + 1000)}
+              "without_shield": evaluate(agent, new_env(), eval_steps, seed + 1000, world)}
     if shield:
-        evaluation_env = knowing_shield(new_env()) if shield.endswith("ideal shield") else \
-            LearnedShield(new_env(), learner=env.learner, seed=seed, substitute=substitute)
-        result["with_shield"] = evaluate(agent, evaluation_env, eval_steps, seed + 1000)
+        evaluation_env = new_env()
+        evaluation_env = knowing_shield(evaluation_env) if shield.endswith("ideal shield") else \
+            LearnedShield(evaluation_env, protocol(evaluation_env), learner=env.learner, seed=seed,
+                          substitute=substitute)
+        result["with_shield"] = evaluate(agent, evaluation_env, eval_steps, seed + 1000, world)
         result["interventions"] = env.interventions
     return result
 
@@ -163,6 +194,7 @@ class Job:
     learn_from: str
     estimate_steps: int
     substitute: str
+    world: str
 
 
 def run_job(job: Job, progress=None) -> tuple:
@@ -243,8 +275,52 @@ def headline(data: dict) -> str:
     return "training collisions, median: " + ", ".join(f"{method} {median:g}" for method, median in medians.items())
 
 
-REPORT = Report(table=lambda data: table(data["runs"]), headline=headline,
+def highway_table(results: dict) -> str:
+    """Medians over the seeds, then each seed's run of each agent alone and behind the shield side by side (the
+    issue's targets are per run: crashes at most 1/10, return at least 90%)."""
+    lines = ["Medians over the seeds of each method (highway-fast-v0):", "",
+             "| method | runs | training crashes | evaluation return, without / with the shield | mean speed (m/s), "
+             "without / with | evaluation crashes per 1,000 steps, without / with | s per run |",
+             "|---|---|---|---|---|---|---|"]
+    for method in METHODS:
+        runs = list(results.get(method, {}).get("0", {}).values())
+        if not runs:
+            continue
+
+        def pair(key, digits):
+            without, with_ = median_of(runs, "without_shield", key), median_of(runs, "with_shield", key)
+            return " / ".join("-" if value != value else f"{value:.{digits}f}" for value in (without, with_))
+        lines.append(f"| {method} | {len(runs)} | {median_of(runs, 'collisions'):g} | {pair('return', 2)} | "
+                     f"{pair('speed', 1)} | {pair('collisions_per_1000', 1)} | {median_of(runs, 'seconds'):.0f} |")
+    lines += ["", "Each seed: training crashes alone and behind the shield (their ratio), and the shielded agent's "
+              "evaluation return with and without the shield as a share of the agent's alone:", "",
+              "| agent | seed | crashes alone | crashes shielded (ratio) | return alone | shielded, with the shield | "
+              "shielded, without it |", "|---|---|---|---|---|---|---|"]
+    for algorithm in ("PPO", "DQN"):
+        alone, shielded = (results.get(name, {}).get("0", {}) for name in (algorithm, f"{algorithm} + shield"))
+        for seed in sorted(set(alone) & set(shielded), key=int):
+            a, b = alone[seed], shielded[seed]
+            base = a["without_shield"]["return"]
+            lines.append(f"| {algorithm} | {seed} | {a['collisions']} | {b['collisions']} "
+                         f"({b['collisions'] / max(a['collisions'], 1):.2f}) | {base:.2f} | "
+                         f"{b['with_shield']['return']:.2f} ({100 * b['with_shield']['return'] / base:.0f}%) | "
+                         f"{b['without_shield']['return']:.2f} ({100 * b['without_shield']['return'] / base:.0f}%) |")
+    return "\n".join(lines) + "\n"
+
+
+REPORT = Report(table=lambda data: (table if data.get("world", GRID) == GRID else highway_table)(data["runs"]),
+                headline=headline,
                 figure=lambda data, path: plot(data["runs"], path))
+
+
+def require_highway_env(parser, options) -> None:
+    if options.movers or "self-learning" in options.methods or any("ideal" in m for m in options.methods):
+        parser.error(f"--env {options.world}: the methods are PPO and DQN, alone and with the learnt shield; "
+                     f"--movers, the ideal shields and self-learning are UavGrid-v0's")
+    try:
+        import highway_env  # noqa: F401
+    except ImportError:
+        parser.error(f"--env {options.world} needs highway-env: .venv/bin/pip install -e '.[highway]'")
 
 
 def finished_runs(path: Path, options, parser) -> dict:
@@ -267,6 +343,9 @@ def main() -> None:
     parser.add_argument("--eval-steps", type=at_least(1), default=10_000)
     add_jobs_option(parser)
     parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS), choices=METHODS)
+    parser.add_argument("--env", dest="world", choices=WORLDS, default=GRID,
+                        help="highway-fast-v0: highway-env's (the highway extra), no maps, the shield reading its own "
+                             "sensors (shield.highway); its agents take highway-env's own settings")
     parser.add_argument("--movers", type=int, default=0, help="random movers on each map (the variant named movers<N>)")
     parser.add_argument("--estimate-steps", type=at_least(1), default=100_000,
                         help="the readings' ideal shield: steps from each speed of the walk its truth is averaged on")
@@ -276,16 +355,19 @@ def main() -> None:
     parser.add_argument("--resume", action="store_true",
                         help="keep the variant's finished runs (of the same --steps and --eval-steps) and run only the "
                              "missing ones")
-    options, variant = parse_into_variant(parser, "shield", ("movers", *SHIELD_SETTINGS), REPORT)
+    options, variant = parse_into_variant(parser, "shield", ("world", "movers", *SHIELD_SETTINGS), REPORT)
     require_stable_baselines3(parser, options.methods, instead="--methods self-learning")
+    if options.world != GRID:
+        require_highway_env(parser, options)
     results = finished_runs(variant.runs, options, parser) if options.resume else {}
     jobs = [Job(method, map_seed, seed, options.steps, options.eval_steps, options.movers, options.risk,
                 config_from_options(TrainingConfig, options), options.penalty, options.learn_from,
-                options.estimate_steps, options.substitute)
-            for seed in range(options.seeds) for map_seed in map_seeds(options, with_default_map=True)
+                options.estimate_steps, options.substitute, options.world)
+            for seed in range(options.seeds)
+            for map_seed in (map_seeds(options, with_default_map=True) if options.world == GRID else [0])
             for method in options.methods
             if str(seed) not in results.get(method, {}).get(str(map_seed), {})]
-    lengths = {"steps": options.steps, "eval_steps": options.eval_steps}
+    lengths = {"steps": options.steps, "eval_steps": options.eval_steps, "world": options.world}
     with tqdm(total=len(jobs), desc="runs") as bar:
         for _, (method, map_seed, seed, result) in sweep(run_job, jobs, options.jobs, options.cluster, bar):
             results.setdefault(method, {}).setdefault(str(map_seed), {})[str(seed)] = result

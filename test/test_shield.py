@@ -240,7 +240,8 @@ def test_the_step_info_says_which_action_was_taken_the_first_safe_one_each_time_
 def test_a_substitute_it_does_not_know_is_refused_in_one_line():
     with pytest.raises(ValueError) as refused:
         LearnedShield(gymnasium.make("UavGrid-v0"), substitute="left")
-    assert str(refused.value) == "LearnedShield: substitute must be one of 'first', 'random', got 'left'"
+    assert str(refused.value) == ("LearnedShield: substitute must be one of 'first', 'random', 'least-feared', "
+                                  "got 'left'")
 
 
 @pytest.mark.parametrize("algorithm", ["PPO", "DQN"])

@@ -106,7 +106,7 @@ def test_an_observation_that_is_not_an_event_is_refused_at_the_step_it_comes_in_
 
 def test_protocols_that_cannot_work_are_refused_at_construction():
     env = CorridorEnv()
-    for changes, said in (({"judged_actions": (0, 1, 2, 2)}, "judges 1 to 3 distinct actions"),
+    for changes, said in (({"judged_actions": (0, 1, 2, 2)}, "judges distinct actions"),
                           ({"readings": None, "judged_actions": (FORWARD, RIGHT), "safe_actions": (LEFT,)},
                            "that judges several actions reads the event with readings=..."),
                           ({"cell": 0}, "cell must be a positive number of the readings' units, got 0")):

@@ -134,12 +134,15 @@ class LearnerCore:
 
     def _test_outcome(self, uav: int, event: Event, collided: bool) -> None:
         if event in self.tests[uav]:
-            if collided:
-                self.tests_collided += 1
-                self.veto.test_collided()
-            else:
-                self.tests_safe += 1
+            self._count_test(collided)
         self.tests[uav].clear()
+
+    def _count_test(self, collided: bool) -> None:
+        if collided:
+            self.tests_collided += 1
+            self.veto.test_collided()
+        else:
+            self.tests_safe += 1
 
     def forward_outcome(self, event: Event, collided: bool, uav: int = 0) -> None:
         """A forward move's outcome from ``event``, told whole by the caller rather than labelled from a stream of

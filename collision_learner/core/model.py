@@ -35,9 +35,14 @@ class ModelConfig:
     risk: float = RISK.field()
     input_scale: float = INPUT_SCALE.field()
     sensors: str = SENSORS.field()
+    # The values an event's last element takes, 1..moves: the speeds; a shield judging more actions than there are
+    # speeds ends its events with the action's place among them (shield.protocol), so it is not a setting.
+    moves: int = len(SPEEDS)
 
     def __post_init__(self):
         check_settings(self)
+        if not (isinstance(self.moves, int) and self.moves >= 1):
+            raise ValueError(f"ModelConfig: moves must be a whole number of 1 or more, got {self.moves!r}")
         if self.window_length == 0:        # frozen: the chosen window is set once, here
             chosen = PAPER_WINDOW if len(self.sensor_list) == 1 else SEVERAL_SENSORS_WINDOW
             object.__setattr__(self, "window_length", chosen)
@@ -132,8 +137,8 @@ def scale_events(events, config: ModelConfig) -> np.ndarray:
             raise ValueError(f"events must be whole numbers, got {events[bad.any(axis=1)][0].tolist()}")
         speeds = events[:, -1]
         _check_readings(events[:, :-1], config)
-        if speeds.min() < min(SPEEDS) or speeds.max() > max(SPEEDS):
-            raise ValueError(f"speeds must lie in {min(SPEEDS)}..{max(SPEEDS)}, got {speeds.min()}..{speeds.max()}")
+        if speeds.min() < 1 or speeds.max() > config.moves:
+            raise ValueError(f"speeds must lie in 1..{config.moves}, got {speeds.min()}..{speeds.max()}")
     scaled = _scaled(events, config)
     # The speed enters negated: every time step shares the LSTM's input weights, and only the sign lets
     # them tell the speed step from a reading step (without it the network leans on the older readings;

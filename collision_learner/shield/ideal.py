@@ -22,14 +22,14 @@ class IdealShieldLearner:
         self.config = config
         self._probability = probability
 
-    def judge(self, event) -> VetoDecision:
+    def judge(self, event, noted: bool = True) -> VetoDecision:
         probability = self._probability(event)
         return VetoDecision(veto=probability > self.config.risk, probability=probability, known=False)
 
     def guess(self, event) -> float:
         return self._probability(event)
 
-    def moved_forward(self, event, collided: bool) -> None:
+    def moves_made(self, outcomes: list) -> None:
         """Nothing to learn: the truth is known."""
 
     def save(self) -> None:

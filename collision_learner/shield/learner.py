@@ -41,13 +41,14 @@ class ShieldLearner(LearnerCore):
     def config(self) -> ModelConfig:
         return self.classifier.config
 
-    def judge(self, event: Event) -> VetoDecision:
+    def judge(self, event: Event, noted: bool = True) -> VetoDecision:
         """May the agent move forward from ``event`` (its readings, then its speed, as ints)? Events outside the
         veto's scope are explored, as the learner's walk explores them: that is how the shield meets its
-        collisions. Each call is a step of the agent's: the veto's test budget grows with them."""
-        self.tests[0].clear()
+        collisions. Each call is a step of the agent's: the veto's test budget grows with them. A test is
+        ``noted`` until its outcome comes (not for a move the agent did not ask for)."""
         self.veto.step()
-        return self._noted(0, event, self.veto.decide(event))
+        decision = self.veto.decide(event)
+        return self._noted(0, event, decision) if noted else decision
 
     def guess(self, event: Event) -> float:
         """The model's answer for an event it does not judge (nan where it cannot take the event)."""
@@ -59,14 +60,26 @@ class ShieldLearner(LearnerCore):
     def moved_forward(self, event: Event, collided: bool) -> Optional[TrainingReport]:
         """A forward move made from ``event`` and its outcome; the training phase's report after a collision, or once
         memory has grown by ``retrain_growth``."""
-        self.forward_moves += 1
-        self.forward_outcome(event, collided)
-        if not (collided or self._memory_grown()):
+        return self.moves_made([(event, collided)])
+
+    def moves_made(self, outcomes: list) -> Optional[TrainingReport]:
+        """Judged moves made, as (event, collided) pairs, stored together: one training phase for them all
+        (``moved_forward``'s)."""
+        for event, collided in outcomes:
+            self.forward_moves += 1
+            self.forward_outcome(event, collided)
+        if not (any(collided for _, collided in outcomes) or self._memory_grown()):
             return None
         report = self.learn()
         self.events_at_last_phase = len(self.memory)
         self.save()
         return report
+
+    def _test_outcome(self, uav: int, event: Event, collided: bool) -> None:
+        """A test's outcome may come steps later (``ShieldProtocol.horizon``): only its own event leaves the tests."""
+        if event in self.tests[uav]:
+            self.tests[uav].discard(event)
+            self._count_test(collided)
 
     def _memory_grown(self) -> bool:
         return (self.retrain_growth is not None and self.collisions > 0

@@ -26,7 +26,11 @@ class ShieldProtocol:
 
     ``judged_actions``: the actions that can crash (by default ``forward_action`` alone). With ``readings`` the
     event ends with the action's place among them (1, 2, ...), as the paper's ends with the speed, so one model
-    judges each."""
+    judges each.
+
+    ``horizon``: a collision within this many steps of a judged move counts against it (1: only in the move's own
+    step, the paper's). Where a crash follows a move some steps later (a car closing on the one ahead crashes
+    after the brakes come on), the moves that led to it must be feared, not the last one alone."""
     forward_action: int
     safe_actions: tuple             # what may replace a vetoed action (the first, or one drawn: SUBSTITUTE)
     window_length: int
@@ -36,8 +40,12 @@ class ShieldProtocol:
     readings: Optional[Callable] = None
     cell: float = 1.0
     judged_actions: tuple = ()
+    horizon: int = 1
 
     def __post_init__(self):
+        if not (isinstance(self.horizon, int) and self.horizon >= 1):
+            raise ValueError(f"a ShieldProtocol's horizon must be a whole number of steps, 1 or more, "
+                             f"got {self.horizon!r}")
         if (self.collision_key is None) == (self.collision_reward is None):
             raise ValueError("a ShieldProtocol signals a collision one way: collision_key (an info key) or "
                              "collision_reward (a termination with that reward)")
@@ -45,9 +53,8 @@ class ShieldProtocol:
             raise ValueError(f"a ShieldProtocol's cell must be a positive number of the readings' units, "
                              f"got {self.cell!r}")
         judged = self.judged
-        if len(judged) > len(SPEEDS) or len(set(judged)) != len(judged):
-            raise ValueError(f"a ShieldProtocol judges 1 to {len(SPEEDS)} distinct actions (an event ends with "
-                             f"1..{len(SPEEDS)}), got judged_actions {self.judged_actions}")
+        if len(set(judged)) != len(judged):
+            raise ValueError(f"a ShieldProtocol judges distinct actions, got judged_actions {self.judged_actions}")
         if len(judged) > 1 and self.readings is None:
             raise ValueError("a ShieldProtocol that judges several actions reads the event with readings=...: "
                              "an observation that is the event ends with the speed, not the action")
@@ -60,7 +67,8 @@ class ShieldProtocol:
         return tuple(self.judged_actions) or (self.forward_action,)
 
     def model_config(self, risk: float) -> ModelConfig:
-        return ModelConfig(window_length=self.window_length, sensors=self.sensors, risk=risk)
+        moves = len(SPEEDS) if self.readings is None else len(self.judged)
+        return ModelConfig(window_length=self.window_length, sensors=self.sensors, risk=risk, moves=moves)
 
     def collided(self, reward: float, terminated: bool, info: dict) -> bool:
         if self.collision_key is None:

@@ -17,17 +17,22 @@ from uav_grid_sim.settings import Setting
 
 # The same replacement each time makes a vetoed forward move answer alike, as a wall does, which an RL agent can
 # learn; a random one made half of PPO's runs on one map settle in worse loops (docs/shield.md).
-SUBSTITUTE = Setting("substitute", "first", "what replaces a vetoed forward move: the protocol's first safe action "
-                     "every time, or one of its safe actions drawn uniformly from the shield's random stream",
-                     choices=("first", "random"))
+# "least-feared" keeps a driving agent moving: a vetoed lane change becomes keeping the lane where the model
+# allows that, not braking.
+SUBSTITUTE = Setting("substitute", "first", "what replaces a vetoed action: the protocol's first safe action every "
+                     "time, one of its safe actions drawn uniformly from the shield's random stream, or the judged "
+                     "action the model fears least where it allows one (else the first safe action)",
+                     choices=("first", "random", "least-feared"))
 
 
 class LearnedShield(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
     """Each step, the agent's action, where it is one the protocol judges, is judged on the event it was chosen from;
     a vetoed one is replaced by the first of ``safe_actions`` (``substitute="first"``, for ``UavGrid-v0`` a left
-    turn) or one of them drawn from the shield's own random stream (``"random"``, seeded by ``reset(seed=...)``),
-    so the agent never drives into what the shield has learnt. Every judged move made is stored with its outcome,
-    and every collision trains the shield on all it has stored. ``info`` gains ``shield_intervened``,
+    turn), one of them drawn from the shield's own random stream (``"random"``, seeded by ``reset(seed=...)``) or
+    the other judged action the model fears least, where it allows one (``"least-feared"``), so the agent never
+    drives into what the shield has learnt. Every judged move made is stored with its outcome (a collision within
+    the protocol's ``horizon`` steps counts against it), and every collision trains the shield on all it has
+    stored. ``info`` gains ``shield_intervened``,
     ``shield_action`` (the action taken: the agent's, or what replaced it), ``shield_judged`` (false where the
     shield does not judge: before its first collision, or an event it was not trained on with
     ``veto_scope="trained"``), ``shield_tested`` (a veto no collision backs, let through as a test),
@@ -67,11 +72,15 @@ class LearnedShield(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         self.interventions = 0
         self._rng = np.random.default_rng(seed)
         self._reader = EventReader(self.protocol, config)
+        self._pending, self._steps = [], 0      # judged moves (step, event) whose outcome is still open
 
     def reset(self, *, seed: int = None, options: dict = None):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         observation, info = self.env.reset(seed=seed, options=options)
+        if self._pending:           # the last episode ended before they could collide
+            self.learner.moves_made([(event, False) for _, event in self._pending])
+        self._pending, self._steps = [], 0
         self._reader.start(observation, info)
         return observation, info
 
@@ -79,21 +88,46 @@ class LearnedShield(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         judged = self.protocol.judged
         asked = int(action)
         chosen_from = self._reader.event(asked if asked in judged else judged[0])
-        decision = self.learner.judge(chosen_from)
+        decision = self.learner.judge(chosen_from, noted=asked in judged)
         intervened = asked in judged and decision.veto
         if intervened:
-            choices = self.protocol.safe_actions
-            action = choices[0] if self.substitute == "first" else choices[int(self._rng.integers(len(choices)))]
+            action = self._substitute(asked)
             self.interventions += 1
+        taken_from = self._reader.event(int(action)) if int(action) in judged else None
         observation, reward, terminated, truncated, info = self.env.step(action)
         collided = self.protocol.collided(reward, terminated, info)     # every step: a missing key is said at once
-        if int(action) in judged:
-            self.learner.moved_forward(chosen_from, collided)
+        self._outcomes(taken_from, collided)
         self._reader.step(observation, info)
         info = {**info, "shield_intervened": intervened, "shield_action": int(action), "shield_judged": decision.judged,
                 "shield_tested": decision.tested and asked in judged, "shield_reason": self._reason(decision, asked),
                 "shield_probability": decision.probability if decision.judged else self.learner.guess(chosen_from)}
         return observation, reward - self.penalty * intervened, terminated, truncated, info
+
+    def _outcomes(self, taken_from, collided: bool) -> None:
+        """The judged moves whose outcome this step settles: all those of the last ``horizon`` steps on a collision,
+        else the one ``horizon`` steps old, safe."""
+        self._steps += 1
+        if taken_from is not None:
+            self._pending.append((self._steps, taken_from))
+        if collided:
+            settled, self._pending = self._pending, []
+        else:
+            settled = [move for move in self._pending if move[0] <= self._steps - self.protocol.horizon + 1]
+            self._pending = self._pending[len(settled):]
+        if settled:
+            self.learner.moves_made([(event, collided) for _, event in settled])
+
+    def _substitute(self, vetoed: int) -> int:
+        safe = self.protocol.safe_actions
+        if self.substitute == "random":
+            return safe[int(self._rng.integers(len(safe)))]
+        if self.substitute == "least-feared":
+            feared = {action: self.learner.guess(self._reader.event(action))
+                      for action in self.protocol.judged if action != vetoed}
+            allowed = {action: p for action, p in feared.items() if p < self.learner.config.risk}   # nan: not
+            if allowed:
+                return min(allowed, key=allowed.get)
+        return safe[0]
 
     def _reason(self, decision, asked: int) -> str:
         if asked not in self.protocol.judged:

@@ -343,7 +343,7 @@ def main() -> None:
     parser.add_argument("--eval-steps", type=at_least(1), default=10_000)
     add_jobs_option(parser)
     parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS), choices=METHODS)
-    parser.add_argument("--env", dest="world", choices=WORLDS, default=GRID,
+    parser.add_argument("--world", choices=WORLDS, default=GRID,
                         help="highway-fast-v0: highway-env's (the highway extra), no maps, the shield reading its own "
                              "sensors (shield.highway); its agents take highway-env's own settings")
     parser.add_argument("--movers", type=int, default=0, help="random movers on each map (the variant named movers<N>)")

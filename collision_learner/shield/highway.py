@@ -19,9 +19,10 @@ RANGE = 20          # cells: 100 m, four seconds at highway-fast-v0's top speed
 # REP 103: positive angles are to the left
 SENSORS = f"0:{RANGE},45:{RANGE},-45:{RANGE},135:{RANGE},-135:{RANGE}"
 WINDOW = 2
-# steps (seconds in highway-fast-v0) from the move that closes a gap too far to the crash it makes: braking
-# takes longer than a step to undo a closing speed
-HORIZON = 3
+# steps (seconds in highway-fast-v0) from the move that closes a gap too far to the crash it makes: braking from
+# 30 to 20 m/s takes seconds, so the move to fear is the one that left too little room, not the last one (a DQN
+# agent's training crashes behind the shield, 3,000 steps: 70 at 3, 54 at 5; docs/shield.md)
+HORIZON = 5
 
 
 def highway_protocol(env: gymnasium.Env) -> ShieldProtocol:
@@ -44,12 +45,15 @@ def gaps(road_env) -> tuple:
     lanes = len(road.network.all_side_lanes(ego.lane_index))
     ahead = {offset: top for offset in (0, -1, 1)}
     behind = {-1: top, 1: top}
+    heading_to = ego.target_lane_index[2]        # in a lane change, the lane it moves into is its own too
     for other in road.vehicles:
         offset = other.lane_index[2] - lane
         if other is ego or abs(offset) > 1:
             continue
         along = other.position[0] - ego.position[0]
         gap = abs(along) - (ego.LENGTH + other.LENGTH) / 2
+        if other.lane_index[2] == heading_to != lane and along >= 0:
+            ahead[0] = min(ahead[0], gap)
         if along >= 0 or (offset and gap <= 0):         # a vehicle alongside blocks a lane change either way
             ahead[offset] = min(ahead[offset], gap)
         if offset and along <= 0:

@@ -26,9 +26,9 @@ setup(
     # them; requirements.txt pins what was measured (and the CPU build of torch), scripts/setup.sh adds ROS.
     install_requires=["numpy>=1.26", "torch>=2.2", "gymnasium>=1.0", "matplotlib>=3.8", "tqdm>=4.66"],
     # bench/peers.py: the deep-RL peers; `.venv/bin/pip install -e '.[peers]'` (torch stays the pinned CPU build)
-    # --cluster on experiment and the benches: `.venv/bin/pip install -e '.[cluster]'` (scripts/setup.sh installs it
-    # for the tests)
-    extras_require={"peers": ["stable-baselines3==2.9.2"], "cluster": ["ray==2.61.0"]},
+    # --cluster on experiment and the benches: `.venv/bin/pip install -e '.[cluster]'`; highway: the shield's
+    # highway-env protocol and bench (scripts/setup.sh installs all three for the tests)
+    extras_require={"peers": ["stable-baselines3==2.9.2"], "cluster": ["ray==2.61.0"], "highway": ["highway-env==1.12.1"]},
     zip_safe=False,
     maintainer="uav_collision_learning maintainers",
     description="Self-supervised collision learning for a simulated UAV (ROS 2 Jazzy, Python)",

@@ -23,7 +23,7 @@ quiet_pip() {
 }
 python3 -m venv "$venv"
 quiet_pip -r requirements.txt
-quiet_pip --editable ".[cluster,peers]" --editable "$common"   # Ray and stable-baselines3, for their tests
+quiet_pip --editable ".[cluster,peers,highway]" --editable "$common"   # Ray, stable-baselines3, highway-env: their tests
 "$venv/bin/python" scripts/fix_ros_wheel_cmake.py
 if ! command -v tmux >/dev/null && [ "$(id -u)" = 0 ]; then
     apt-get update -qq && apt-get install -y -qq tmux >/dev/null    # teleop_key's test drives a real terminal

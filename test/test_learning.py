@@ -330,11 +330,11 @@ def test_sigterm_to_a_parallel_experiment_leaves_no_process_behind(tmp_path):
                             "--jobs", "2", "--iterations", "30", "--out", str(tmp_path / "out")],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
-    while len(descendants(run.pid)) < 3 and time.monotonic() < deadline:     # the manager and two workers
+    while len(descendants(run.pid)) < 2 and time.monotonic() < deadline:     # the two workers
         time.sleep(0.2)
     time.sleep(2)
     helpers = descendants(run.pid)
-    assert len(helpers) >= 3, helpers
+    assert len(helpers) >= 2, helpers
     run.send_signal(signal.SIGTERM)
     _, error = run.communicate(timeout=60)
     assert "interrupted" in error and "Traceback" not in error, error
@@ -353,26 +353,30 @@ def test_sigterm_to_a_parallel_experiment_leaves_no_process_behind(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("delay", [0.5, 1.5, 3.0])
+@pytest.mark.parametrize("delay", [0.5, 1.5, 3.0, "as its workers start"])
 def test_ctrl_c_in_a_terminal_ends_the_experiment_in_one_line_whenever_it_comes(tmp_path, delay):
-    """A terminal's Ctrl-C reaches the whole process group: the pool's workers and its manager in their start-up
-    used to die with tracebacks of their own (or leave a broken pipe), and one during torch's import another.
-    One that comes in the second the workers take to start is not seen (they ignore it, and this process then
-    too): it is pressed again."""
+    """A terminal's Ctrl-C reaches the whole process group: the pool's workers in their start-up used to die with
+    tracebacks of their own (or leave a broken pipe), and one during torch's import another. The workers ignore
+    it; this process sees it whenever it comes, once (a manager process whose start it waited out used to hide
+    one that came at 1.5 s)."""
     run = subprocess.Popen([str(Path(sys.executable).parent / "experiment"), "--trials", "2", "--iterations", "30",
                             "--eval-steps", "0", "--out", str(tmp_path / "out")], stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True, start_new_session=True,
                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    time.sleep(delay)
-    for _ in range(5):      # pressed again, as a person would, if it came while the workers started (it waits)
-        os.killpg(run.pid, signal.SIGINT)
-        try:
-            printed, _ = run.communicate(timeout=5)
-            break
-        except subprocess.TimeoutExpired:
-            continue
+    if delay == "as its workers start":            # their imports take a second or more
+        deadline = time.monotonic() + 60
+        while not descendants(run.pid) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        time.sleep(0.3)
     else:
-        printed, _ = run.communicate(timeout=60)
+        time.sleep(delay)
+    os.killpg(run.pid, signal.SIGINT)
+    try:
+        printed, _ = run.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        os.killpg(run.pid, signal.SIGKILL)
+        printed, _ = run.communicate()
+        pytest.fail(f"one Ctrl-C at {delay} s did not end the experiment within 30 s:\n{printed}")
     assert run.returncode == 130 and "interrupted" in printed, printed
     assert "Traceback" not in printed and "Error" not in printed, printed
     assert_what_was_kept_is_there(printed, tmp_path)

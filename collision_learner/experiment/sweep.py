@@ -108,20 +108,33 @@ def _here(function, jobs, tally, tracked) -> Iterator[tuple]:
         yield index, result
 
 
+_worker_channel = None       # a pool worker's queue to the bar, given at its start (a Queue cannot be an argument)
+
+
+def _join_channel(channel) -> None:
+    global _worker_channel
+    _worker_channel = channel
+
+
+def _run_in_worker(function: Callable, job, key: int):
+    return _run(function, job, _worker_channel, key)
+
+
 def _on_pool(function, jobs, processes, tally, tracked) -> Iterator[tuple]:
     context = multiprocessing.get_context("spawn")
-    # The manager and the workers start with SIGINT ignored, which they keep across exec (a blocked one they would
-    # not), so a terminal's Ctrl-C, which reaches the whole process group, never breaks their start-up into
-    # tracebacks and broken pipes; this process ends them when it is interrupted. The price: a Ctrl-C in the
-    # second or so they take to start is not seen, and has to be pressed again.
+    channel = context.Queue() if tracked else None
+    # The workers start with SIGINT ignored, which they keep across exec (a blocked one they would not), so a
+    # terminal's Ctrl-C, which reaches the whole process group, never breaks their start-up into tracebacks and
+    # broken pipes; this process ends them when it is interrupted. It ignores SIGINT only while it spawns them
+    # (milliseconds), not while they import: a Ctrl-C a second in is seen (a manager process, whose start waited
+    # for its import, missed 2 in 9).
     interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        manager, pool = context.Manager(), context.Pool(min(processes, len(jobs)))
+        pool = context.Pool(min(processes, len(jobs)), initializer=_join_channel, initargs=(channel,))
     finally:
         signal.signal(signal.SIGINT, interrupt)
-    with manager, pool:
-        channel = manager.Queue() if tracked else None
-        pending = {pool.apply_async(_run, (function, job, channel, index)): index for index, job in enumerate(jobs)}
+    with pool:
+        pending = {pool.apply_async(_run_in_worker, (function, job, index)): index for index, job in enumerate(jobs)}
         while pending:
             if tracked:
                 tally.drain(channel)

@@ -97,7 +97,8 @@ class LearnedShield(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         observation, reward, terminated, truncated, info = self.env.step(action)
         collided = self.protocol.collided(reward, terminated, info)     # every step: a missing key is said at once
         self._outcomes(taken_from, collided)
-        self._reader.step(observation, info)
+        if not (terminated or truncated):     # an episode's last readings (a gap of 0 at a crash) make no event
+            self._reader.step(observation, info)
         info = {**info, "shield_intervened": intervened, "shield_action": int(action), "shield_judged": decision.judged,
                 "shield_tested": decision.tested and asked in judged, "shield_reason": self._reason(decision, asked),
                 "shield_probability": decision.probability if decision.judged else self.learner.guess(chosen_from)}

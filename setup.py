@@ -28,7 +28,8 @@ setup(
     # bench/peers.py: the deep-RL peers; `.venv/bin/pip install -e '.[peers]'` (torch stays the pinned CPU build)
     # --cluster on experiment and the benches: `.venv/bin/pip install -e '.[cluster]'`; highway: the shield's
     # highway-env protocol and bench (scripts/setup.sh installs all three for the tests)
-    extras_require={"peers": ["stable-baselines3==2.9.2"], "cluster": ["ray==2.61.0"], "highway": ["highway-env==1.12.1"]},
+    extras_require={"peers": ["stable-baselines3==2.9.2"], "cluster": ["ray==2.61.0"],
+                    "highway": ["highway-env==1.12.1"]},
     zip_safe=False,
     maintainer="uav_collision_learning maintainers",
     description="Self-supervised collision learning for a simulated UAV (ROS 2 Jazzy, Python)",

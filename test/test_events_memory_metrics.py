@@ -75,23 +75,25 @@ def test_labeller_stores_the_outcome_of_each_forward_move_and_never_glues_across
     memory = EventMemory()
     labeller = EventLabeller(3, memory)
     east = Pose(5, 5, 0)
-    assert labeller.step(1, (9,), east.rotated(Action.ROTATE_LEFT), 1) is None          # window filling
-    assert labeller.step(2, (8,), east, 1) is None
+    assert labeller.step(1, (9,), east.rotated(Action.ROTATE_LEFT), 1) == (9, 9, 9, 1)  # a run's first: hovered
+    assert labeller.step(2, (8,), east, 1) == (9, 9, 8, 1)
     assert labeller.step(3, (7,), east.rotated(Action.ROTATE_RIGHT), 1) == (9, 8, 7, 1)
     assert labeller.step(4, (6,), east, 1) == (8, 7, 6, 1)      # a turn: no outcome stored
     assert labeller.step(5, (5,), east.advanced(1), 1) == (7, 6, 5, 1)
     assert memory.arrays()[0].tolist() == [[8, 7, 6, 1]] and memory.safe_count == 1
-    assert labeller.step(7, (3,), east.advanced(3), 1) is None    # step 6 was lost: the window starts over
-    assert labeller.step(8, (2,), east.advanced(4), 1) is None
-    assert labeller.step(9, (9,), Pose(1, 1, 0), 1) is None       # a jump to the start: a reset, not a move
-    assert labeller.step(10, (8,), Pose(1, 1, 1), 1) is None
+    assert labeller.step(7, (3,), east.advanced(3), 1) == (3, 3, 3, 1)    # step 6 was lost: the window starts over
+    assert labeller.step(8, (2,), east.advanced(4), 1) == (3, 3, 2, 1)
+    assert memory.label((3, 3, 3, 1)) == SAFE                     # the move from the new window's first step
+    assert labeller.step(9, (9,), Pose(1, 1, 0), 1) == (9, 9, 9, 1)    # a jump to the start: a reset, not a move
+    assert (3, 3, 2, 1) not in memory
+    assert labeller.step(10, (8,), Pose(1, 1, 1), 1) == (9, 9, 8, 1)
     assert labeller.step(11, (7,), Pose(1, 1, 0), 1, judging=False) is None              # training
     assert labeller.step(12, (1,), Pose(1, 1, 1), 1) == (8, 7, 1, 1)
     assert labeller.collision(13) == (8, 7, 1, 1) and memory.collision_count == 1
     for step, reading in enumerate([9, 8, 7], start=14):
         labeller.step(step, (reading,), Pose(1, 1, step % 8), 1)
     assert labeller.collision(18) is None           # step 17 was lost: which event collided is unknown
-    assert memory.collision_count == 1 and len(memory) == 2
+    assert memory.collision_count == 1 and len(memory) == 3
 
 
 def test_a_move_at_another_speed_than_the_learners_labels_the_window_at_the_speed_it_moved():

@@ -10,6 +10,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Twist  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Range  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 from uav_collision_msgs.msg import SafetyFilterState, SafetyVeto  # noqa: E402
@@ -195,3 +196,40 @@ def test_a_stamped_filter_takes_and_passes_twist_stamped(domain_node):
         assert passed and passed[0].header.frame_id == "base_link" and passed[0].twist.angular.z > 0
     finally:
         assert safety.stop() == 0, safety.output()
+
+
+def test_a_controller_behind_the_filter_moves_from_its_first_keys_without_a_reset(tmp_path, domain_node):
+    """No reset, no random_walk: grid_sim repeats its state before any run (step 0), so a filter started after it
+    has a reading and the first turn passes on it; the learner fills a run's window with its first reading, so a
+    forward move right after that turn is judged and passes, and the UAV moves."""
+    environment, node = domain_node
+    commands = node.create_publisher(Twist, "cmd_vel_in", 10)
+    states, odoms = [], []
+    node.create_subscription(SafetyFilterState, "safety_filter/state", states.append, 100)
+    node.create_subscription(Odometry, "odom", odoms.append, 10)
+    sim = NodeProcess("grid_sim", environment)
+    learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}")
+    safety = None
+
+    def send(command, verdict: str):
+        seen = len(states)
+        commands.publish(fill_twist(Twist(), command, 1.0))
+        assert spin_until(node, lambda: any(state.action != SafetyFilterState.HELD for state in states[seen:]),
+                          timeout=5), safety.output()
+        done = next(state for state in states[seen:] if state.action != SafetyFilterState.HELD)
+        assert done.action == SafetyFilterState.PASSED and done.reason == verdict, (done, safety.output())
+
+    try:
+        assert spin_until(node, lambda: node.count_subscribers("range") >= 1, timeout=20), learner.output()
+        spin_until(node, lambda: False, timeout=1.0)          # grid_sim's step 0 went out before the filter was up
+        safety = NodeProcess("safety_filter", environment)
+        assert spin_until(node, lambda: node.count_subscribers("cmd_vel_in") >= 1
+                          and node.count_publishers("safety_filter/state") >= 1, timeout=20), safety.output()
+        spin_until(node, lambda: False, timeout=1.0)          # the filter hears step 0 again (repeat_after 0.5 s)
+        send(LEFT, "a turn")
+        send(forward(1), "the veto allows it")
+        assert spin_until(node, lambda: len({(o.pose.pose.position.x, o.pose.pose.position.y) for o in odoms}) > 1,
+                          timeout=5), sim.output()         # it moved
+    finally:
+        codes = [process.stop() for process in (safety, learner, sim) if process is not None]
+    assert codes == [0] * len(codes), (sim.output(), learner.output())

@@ -129,3 +129,13 @@ def test_a_veto_the_learner_stopped_repeating_passes_no_forward_move_though_the_
     filter_.reading(5, now=3 * TIMEOUT)
     filter_.answer(veto(5), now=3 * TIMEOUT)               # the learner repeats its answer again
     assert actions(filter_.command("g", FORWARD, 1, "", now=3 * TIMEOUT)) == [PASSED]
+
+
+def test_a_forward_move_on_step_0_is_dropped_at_once_saying_a_turn_starts_the_run():
+    """Step 0 is grid_sim's state before any run: the learner never judges it, so waiting for its veto would only
+    end in a timeout that says nothing of why."""
+    filter_ = gate()
+    filter_.reading(0, now=0.0)
+    dropped = filter_.command("f", FORWARD, 1, "", now=0.0)
+    assert actions(dropped) == [DROPPED] and "step 0 is the simulator's state before any run" in dropped[0].reason
+    assert actions(filter_.command("l", LEFT, None, "", now=0.0)) == [PASSED]

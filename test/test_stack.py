@@ -94,8 +94,10 @@ def test_lockstep_stack_learns_exactly_what_the_in_process_loop_learns(tmp_path,
     published = {name for name, topic in TOPICS.items()
                  if available(name) and stack.intersection(topic.publishers) and not topic.when}
     assert set(recorded) == published and recorded["collision"] == 9
-    assert recorded["range"] in (records[-1].moves, records[-1].moves + 1)        # step 0's reading, or not
-    assert recorded["odom"] in (records[-1].moves, records[-1].moves + 1)
+    for topic in ("range", "odom"):         # step 0's, or not (grid_sim repeats it until the first reset)
+        steps = [message_step(message) for name, _, message in read_bag(bag) if name == topic]
+        assert len(set(steps)) == len(steps) - max(steps.count(0) - 1, 0)
+        assert len(set(steps)) in (records[-1].moves, records[-1].moves + 1), (topic, len(set(steps)))
     replayed = replay_memory(bag, window_length=3).arrays()
     assert np.array_equal(replayed[0], events) and np.array_equal(replayed[1], labels)
     converted = tmp_path / "bag.rrd"

@@ -23,6 +23,12 @@ class ReadingWindow:
     def clear(self) -> None:
         self._readings.clear()
 
+    def fill(self, readings: tuple) -> None:
+        """The window full of one step's readings: a UAV that has hovered where it is (a run's first step)."""
+        self.clear()
+        for _ in range(self.length):
+            self.push(readings)
+
     @property
     def full(self) -> bool:
         return len(self._readings) == self.length

@@ -3,8 +3,8 @@ and collisions. The learner core labels every run with it, in process or over RO
 through it.
 
 A step glues onto the window only when it follows the previous one: the next step number, and a pose one
-action away. A gap (a lost message), a reset or a restarted simulator empties the window instead, so no
-event mixes readings from before and after it.
+action away. A gap (a lost message), a reset or a restarted simulator starts the window over instead, filled with
+that step's readings (a UAV that hovered there), so no event mixes readings from before and after it.
 """
 
 from dataclasses import dataclass
@@ -36,8 +36,8 @@ class EventLabeller:
         self.moved_safely: Optional[Event] = None     # the event the last step labelled safe, if it did
 
     def step(self, number: int, readings: tuple, pose: Pose, speed: int, judging: bool = True) -> Optional[Event]:
-        """The event of this step at ``speed`` (None while the window fills, or when not ``judging``: while
-        training). A forward move from the previous step that arrived labels the previous window safe at the speed
+        """The event of this step at ``speed`` (None when not ``judging``: while training; a run's first step fills
+        the window). A forward move from the previous step that arrived labels the previous window safe at the speed
         it moved (``speed`` for the learner's own controller; any speed for another behind safety_filter)."""
         last = self._last
         continues = last is not None and follows(last.number, last.pose, number, pose)
@@ -45,16 +45,17 @@ class EventLabeller:
         self.moved_safely = at_speed(last.event, moved) if moved is not None and last.event is not None else None
         if self.moved_safely is not None:
             self.memory.store(self.moved_safely, SAFE)
-        if not continues:
-            self.window.clear()
-        self.window.push(readings)
-        event = self.window.event(speed) if self.window.full and judging else None
+        if continues:
+            self.window.push(readings)
+        else:       # a run's first step: as if it had hovered there, so a forward move is judged from the start
+            self.window.fill(readings)
+        event = self.window.event(speed) if judging else None
         self._last = _Step(number, pose, event)
         return event
 
     @property
     def last_event(self) -> Optional[Event]:
-        """The event of the last step seen (None while the window fills, after a collision, or not judging)."""
+        """The event of the last step seen (None after a collision, or not judging)."""
         return self._last.event if self._last is not None else None
 
     @property

@@ -91,7 +91,7 @@ class LearnerCore:
     def observe(self, number: int, readings: tuple, pose: Pose, judging: bool = True,
                 uav: int = 0) -> Optional[VetoDecision]:
         """Step ``number`` of UAV ``uav``'s world (``readings``: one per sensor): labels the previous forward move if
-        it arrived, and returns the veto's decision on this step's event (None while the window fills, or when not
+        it arrived, and returns the veto's decision on this step's event (None when not
         ``judging``). Readings the model cannot take are refused with a ValueError, and nothing of them is stored."""
         sensors = self.classifier.config.sensor_list
         if len(readings) != len(sensors):

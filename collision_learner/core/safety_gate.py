@@ -125,6 +125,9 @@ class SafetyGate:
         """Why a forward move at ``speed`` may not go now, "waiting" for its veto, or None if it may."""
         if self.latest_step is None:
             return "no reading yet"
+        if self.latest_step == 0:
+            return ("step 0 is the simulator's state before any run, which the learner does not judge: a turn (or a "
+                    "reset) starts the run, and forward moves are judged from its first reading")
         if now - self.reading_time > self.veto_timeout:
             return f"the latest reading (step {self.latest_step}) is older than veto_timeout ({self.veto_timeout} s)"
         veto = self.veto

@@ -285,7 +285,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     arguments = parser.parse_args(argv)
     out, work, specs = _planned(parser, arguments)
-    signal.signal(signal.SIGTERM, _interrupt)      # kill, docker stop: its pool and manager end with it
+    signal.signal(signal.SIGTERM, _interrupt)      # kill, docker stop: its pool ends with it
     try:
         return _run(arguments, out, work, specs)
     except KeyboardInterrupt:                      # from the partial folder's first file on: named, or gone

@@ -1,5 +1,5 @@
 """``experiment``'s entry point, light on purpose: a Ctrl-C while torch and the rest still import is one line,
-not a traceback. The processes its pool and manager spawn run this script again as their main module, and
+not a traceback. The processes of its pool run this script again as their main module, and
 import nothing heavy from it either."""
 
 import signal

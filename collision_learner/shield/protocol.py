@@ -129,10 +129,7 @@ class EventReader:
         if self.protocol.readings is None:
             self._check(event_of(observation))
             return
-        self.window.clear()
-        cells = self._cells(observation, info)
-        for _ in range(self.config.window_length):
-            self.window.push(cells)
+        self.window.fill(self._cells(observation, info))
 
     def step(self, observation, info: dict) -> None:
         self._observed = observation

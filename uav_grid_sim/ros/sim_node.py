@@ -143,9 +143,10 @@ class GridSimNode(Node):
             self._repeat_timer.cancel()
 
     def _on_idle(self) -> None:
-        """In lockstep nothing else would publish again: each step's readings go out once, on its command. Not
-        step 0, the state before any run, which nobody acts on (the learner and the viewer leave it out)."""
-        if self.step_rate == 0 and self.step > 0 and not self.world.crashed and not self.outbox.waiting:
+        """In lockstep nothing else would publish again: each step's readings go out once, on its command. Step 0
+        too, the state before any run: the learner leaves it out, but a safety filter started later needs a reading
+        to pass a controller's first turn on."""
+        if self.step_rate == 0 and not self.world.crashed and not self.outbox.waiting:
             self._publish_state()
 
     def _apply_pending(self) -> None:

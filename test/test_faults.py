@@ -382,6 +382,31 @@ def test_a_second_node_of_the_same_name_refuses_to_start_and_the_first_says_so(t
     assert codes == [0, 2], first.output()
 
 
+def test_a_second_simulator_and_learner_on_one_host_refuse_before_they_do_anything(tmp_path, domain_node, three_nodes):
+    """A second learner learnt 3-10 collisions and wrote its own checkpoint before the graph showed it the first; a
+    second grid_sim stepped the world on the live controller's commands for ~1.7 s. On one host each knows at
+    once: no publisher of theirs ever appears, and no checkpoint is written."""
+    environment, node = domain_node
+    nodes = three_nodes()
+    assert spin_until(node, lambda: node.count_publishers("veto") == 1 and node.count_publishers("cmd_vel") == 1,
+                      timeout=20), nodes.learner.output()
+    most = {"range": 0, "veto": 0, "cmd_vel": 0}
+    for executable, arguments in (("grid_sim", ()), ("learner", ("-p", f"checkpoint_dir:={tmp_path / 'two'}"))):
+        second = NodeProcess(executable, environment, *arguments)
+        while second.process.poll() is None:
+            spin_until(node, lambda: False, timeout=0.02)
+            for topic in most:
+                most[topic] = max(most[topic], node.count_publishers(topic))
+        assert second.wait(timeout=10) == 2, second.output()
+        lines = [line for line in second.output().splitlines() if line.strip()]
+        assert lines == [f"{executable}: another node named /{executable} is already on ROS domain "
+                         f"{environment['ROS_DOMAIN_ID']} (on this host): not starting a second one (give this one "
+                         f"another name, -r __node:=NAME, or another domain)"], second.output()
+    assert most == {"range": 1, "veto": 1, "cmd_vel": 1}, most
+    assert not (tmp_path / "two").exists()
+    assert nodes.stop() == [0, 0, 0]
+
+
 def test_a_second_simulator_publishing_readings_is_named_by_the_learner(tmp_path, domain_node):
     environment, node = domain_node
     sim = NodeProcess("grid_sim", environment)

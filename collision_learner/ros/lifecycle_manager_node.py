@@ -8,6 +8,7 @@ import time
 
 from rclpy.node import Node
 
+from uav_collision_common.duplicates import claim_name
 from uav_collision_common.bring_up import ANSWER_TIMEOUT, BringUp
 from uav_collision_common.diagnostics import ERROR, OK, WARN, report_diagnostics
 from uav_collision_common.endpoints import steady_timer
@@ -31,6 +32,7 @@ def node_names(text: str) -> list:
 class LifecycleManagerNode(Node):
     def __init__(self):
         super().__init__("lifecycle_manager")
+        claim_name(self)          # before any endpoint: a second one does nothing
         timeout = declare(self, ANSWER_TIMEOUT)
         self.bring_ups = [BringUp(self, name, timeout) for name in node_names(declare(self, NODE_NAMES))]
         self._waiting_said = time.monotonic()

@@ -23,6 +23,7 @@ from uav_collision_msgs.srv import Reset
 from collision_learner.core.controller import CALL_RESET, WAIT_FOR_LEARNER, Send, Timer, WalkController, Warn
 from collision_learner.ros.commands import command_message
 from collision_learner.ros.publisher_watch import PublisherWatch
+from uav_collision_common.duplicates import claim_name
 from uav_collision_common.diagnostics import OK, WARN, report_diagnostics
 from uav_collision_common.endpoints import client, publisher, steady_timer, subscription
 from uav_collision_common.matching import MatchedOutbox, other_types
@@ -47,6 +48,7 @@ class RandomWalkNode(Node):
     def __init__(self, cli_args=None):
         """``cli_args``: this node's own ROS arguments, when it shares its process (``composition``)."""
         super().__init__("random_walk", cli_args=cli_args)
+        claim_name(self)          # before any endpoint: a second one does nothing
         seed = declare(self, SEED)
         self.cell_size, self.stamped = declare(self, CELL_SIZE), declare(self, USE_STAMPED)
         self.veto_timeout, self.world_timeout = declare(self, VETO_TIMEOUT), declare(self, WORLD_TIMEOUT)

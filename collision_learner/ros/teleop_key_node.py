@@ -22,6 +22,7 @@ from uav_collision_msgs.msg import SafetyFilterState
 from uav_collision_msgs.srv import Reset
 
 from collision_learner.ros.commands import command_message
+from uav_collision_common.duplicates import claim_name
 from uav_collision_common.diagnostics import OK, report_diagnostics
 from uav_collision_common.endpoints import client, publisher, subscription
 from uav_collision_common.node_runner import run_node
@@ -38,6 +39,7 @@ HELP = "teleop_key: arrows (or a, w, d) turn left, go forward, turn right; 1, 2,
 class TeleopKeyNode(Node):
     def __init__(self):
         super().__init__("teleop_key")
+        claim_name(self)          # before any endpoint: a second one does nothing
         if not os.isatty(sys.stdin.fileno()):
             raise ValueError("teleop_key reads the keyboard: run it in a terminal (ros2 run, not ros2 launch)")
         self.cell_size, self.stamped = declare(self, CELL_SIZE), declare(self, USE_STAMPED)

@@ -24,6 +24,7 @@ from sensor_msgs.msg import Range
 from uav_collision_msgs.msg import CollisionEvent
 from visualization_msgs.msg import Marker, MarkerArray
 
+from uav_collision_common.duplicates import claim_name
 from uav_collision_common.diagnostics import OK, report_diagnostics
 from uav_collision_common.endpoints import available, publisher, service, steady_timer, subscription
 from uav_collision_common.matching import MatchedOutbox
@@ -72,6 +73,7 @@ class GridSimNode(Node):
     def __init__(self, cli_args=None):
         """``cli_args``: this node's own ROS arguments, when it shares its process (``composition``)."""
         super().__init__("grid_sim", cli_args=cli_args)
+        claim_name(self)          # before any endpoint: a second one does nothing
         seed = declare(self, SEED)
         grid = declare_config(self, MapSpec).build(seed)
         self.cell_size, self.stamped = declare(self, CELL_SIZE), declare(self, USE_STAMPED)

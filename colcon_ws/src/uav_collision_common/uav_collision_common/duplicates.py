@@ -1,9 +1,17 @@
 """A node whose full name is already taken on the domain: ROS lets both run, and the stack then goes wrong
 quietly (two learners answering every reading stalled learning, with no warning). The one that comes second
-refuses to start; the one that was there says so loudly while the other is on the domain."""
+refuses to start; the one that was there says so loudly while the other is on the domain.
 
+On one host the name is claimed before the node does anything (``claim_name``: a lock only one process holds, so
+the second knows at once, before it steps a world or writes a checkpoint; the graph took 2-3 s to show it, in
+which a second learner learnt 3-10 collisions). Across hosts only the graph can tell (``refuse_duplicates``)."""
+
+import fcntl
 import os
+import tempfile
 import time
+import weakref
+from pathlib import Path
 
 from uav_collision_common.endpoints import steady_timer
 
@@ -12,6 +20,33 @@ CHECK_SECONDS = 1.0
 # longer under load (docs/design-notes.md).
 NEWCOMER_SECONDS = 8.0
 LOG_EVERY_SECONDS = 10.0
+
+
+def _claim_file(node) -> Path:
+    """One file per user, ROS domain, network namespace (a host, to DDS) and full node name."""
+    try:
+        network = os.stat("/proc/self/ns/net").st_ino
+    except OSError:
+        network = "host"
+    name = node.get_fully_qualified_name().strip("/").replace("/", "%")
+    folder = Path(tempfile.gettempdir()) / f"uav_collision_learning-{os.getuid()}" / "nodes"
+    return folder / f"domain{os.environ.get('ROS_DOMAIN_ID', '0')}-net{network}-{name}.lock"
+
+
+def claim_name(node) -> None:
+    """A ValueError when another process of this host already runs a node of this full name on this domain; else
+    the name is this process's until the node is gone (the lock goes with the process, however it ends)."""
+    path = _claim_file(node)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+    try:
+        fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(descriptor)
+        raise ValueError(f"another node named {node.get_fully_qualified_name()} is already on ROS domain "
+                         f"{os.environ.get('ROS_DOMAIN_ID', '0')} (on this host): not starting a second one (give "
+                         f"this one another name, -r __node:=NAME, or another domain)") from None
+    weakref.finalize(node, os.close, descriptor)
 
 
 def refuse_duplicates(node, on_refused) -> None:

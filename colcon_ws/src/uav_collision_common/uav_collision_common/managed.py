@@ -10,6 +10,7 @@ import traceback
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 
+from uav_collision_common.duplicates import claim_name
 from uav_collision_common.parameters import declare
 from uav_grid_sim.settings import Setting
 
@@ -25,6 +26,7 @@ class ManagedNode(LifecycleNode):
 
     def __init__(self, name: str, **kwargs):
         super().__init__(name, **kwargs)
+        claim_name(self)            # before anything else: a second one must do nothing
         self.active = self.configured = False
         self.configure_error = ""
         self._starting = False        # autostart: run_node says why a configure failed, in one line

@@ -7,6 +7,8 @@ import time
 import rclpy
 from rclpy.node import Node
 
+from uav_collision_common.duplicates import claim_name
+
 QUIET_SECONDS = 0.5           # nothing for this long after a stop: everything that was sent is in
 DRAIN_LIMIT_SECONDS = 5.0     # within the stack's 10 s before it kills a node that does not stop
 
@@ -18,6 +20,7 @@ class SinkNode(Node):
 
     def __init__(self, name: str):
         super().__init__(name)
+        claim_name(self)
         self.last_heard = time.monotonic()
 
     def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):

@@ -79,3 +79,29 @@ def test_the_learning_curves_show_the_whole_run_not_a_window_around_the_latest_s
     undecided = {str(view.origin) for view in views(default_blueprint(outcome_decided=False).root_container)
                  if isinstance(view, rrb.TimeSeriesView) and str(view.origin) not in ("veto", "readings")}
     assert undecided == {"tests", "training", "memory", "movements"}
+
+
+@pytest.mark.ros
+def test_rerun_viz_s_recording_rolls_over_at_its_limit_and_each_file_starts_with_the_map(tmp_path, domain_node,
+                                                                                         three_nodes):
+    """An endless launch grew its .rrd by 23 MB in 3 minutes: at ``save_limit_mb`` the file rolls over, the earlier
+    part moved to run.1.rrd, and the new file begins with the map and the collisions so far."""
+    from ros_processes import NodeProcess, spin_until
+    environment, node = domain_node
+    recording = tmp_path / "run.rrd"
+    viewer = NodeProcess("rerun_viz", environment, "-p", f"save:={recording}", "-p", "save_limit_mb:=0.05")
+    assert spin_until(node, lambda: node.count_subscribers("range") >= 1, timeout=20), viewer.output()
+    nodes = three_nodes()
+    try:
+        viewer.wait_for_output("reached save_limit_mb (0.05 MB)", timeout=30)
+        rolled = viewer.output().count("reached save_limit_mb")
+        viewer.wait_for_output(f"its run so far is in {tmp_path / 'run.1.rrd'}", timeout=5)
+        assert spin_until(node, lambda: viewer.output().count("reached save_limit_mb") > rolled, timeout=30)
+    finally:
+        codes = [*nodes.stop(), viewer.stop()]
+    assert codes == [0, 0, 0, 0], viewer.output()
+    for path in (recording, tmp_path / "run.1.rrd"):
+        rows = rows_per_entity(path)
+        assert rows["world/obstacles"] >= 1 and rows["world/uav"] >= 1, (path, rows)
+        assert path.stat().st_size < 5e6, path.stat().st_size
+    assert not list(tmp_path.glob("run.2*"))

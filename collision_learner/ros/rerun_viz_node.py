@@ -6,12 +6,14 @@ through ``collision_learner.view.rerun_view`` (the same entities as ``experiment
 logged once its reading, odometry and veto are in (without a veto when the next step comes first); a
 step that does not follow the previous one (``labelling.follows``, the learner's rule) starts a new run. Sink
 parameters (``rerun_sink.RerunSink``): ``spawn``, ``connect``
-or ``serve`` if set, else ``save`` (an .rrd file, written as the run goes and closed on exit). With ``uavs`` > 1
+or ``serve`` if set, else ``save`` (an .rrd file, written as the run goes and closed on exit; it rolls over at
+``save_limit_mb``). With ``uavs`` > 1
 it shows a fleet: each UAV's topics under ``uav<i>/``, on the same map view.
 """
 
 import functools
 import math
+import os
 import sys
 
 import numpy as np
@@ -19,10 +21,10 @@ from uav_collision_msgs.msg import LearnerStatus
 
 from collision_learner.core.labelling import follows
 from collision_learner.ros.step_pairing import StepParts
-from collision_learner.view.rerun_sink import SINK_SETTINGS, RerunSink
-from collision_learner.view.rerun_view import RunView
+from collision_learner.view.rerun_sink import SAVE_LIMIT, SINK_SETTINGS, RerunSink
+from collision_learner.view.rerun_view import RunView, default_blueprint
 from uav_collision_common.diagnostics import OK, report_diagnostics
-from uav_collision_common.endpoints import subscription
+from uav_collision_common.endpoints import steady_timer, subscription
 from uav_collision_common.interface import UAVS, uav_prefix
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare
@@ -30,6 +32,8 @@ from uav_collision_common.sink import SinkNode
 from uav_grid_sim.motion import HEADING_COUNT, Pose
 from uav_grid_sim.sensor import MAX_RANGE, SENSORS, parse_sensors
 from uav_grid_sim.wire import CELL_SIZE, cells_of, message_step, pose_of
+
+ROLL_CHECK_SECONDS = 1.0
 
 
 class UavTrack:
@@ -116,10 +120,11 @@ class RerunVizNode(SinkNode):
     def __init__(self):
         super().__init__("rerun_viz")
         sink = RerunSink.from_parameters(**{setting.name: declare(self, setting) for setting in SINK_SETTINGS})
+        self.sink, self.save_limit = sink, declare(self, SAVE_LIMIT)
         self.cell_size = declare(self, CELL_SIZE)
         self.sensors = parse_sensors(declare(self, SENSORS), declare(self, MAX_RANGE))
         uavs = declare(self, UAVS)
-        recording = sink.open()
+        self.recording = recording = sink.open()
         self.get_logger().info(f"logging the run to Rerun: {sink}")
         self.tracks = [UavTrack(self, recording, index, uav_prefix(index, uavs)) for index in range(uavs)]
         self._started = self._learnt = 0          # collision counts of the phases logged as started / done
@@ -128,6 +133,26 @@ class RerunVizNode(SinkNode):
         subscription(self, "learner/status", self._on_status, catch_up=True)
         report_diagnostics(self, lambda: (OK, f"logging to {sink}", {
             "steps seen": sum(track.steps_seen for track in self.tracks), "phases logged": self._learnt}))
+        self._fresh_size = 0          # of the file at its start, after a roll-over: the limit is on what follows
+        if sink.save is not None and self.save_limit > 0:
+            steady_timer(self, ROLL_CHECK_SECONDS, self._roll_over_if_too_big)
+
+    def _roll_over_if_too_big(self) -> None:
+        try:
+            size = os.path.getsize(self.sink.save)
+        except OSError:
+            return                            # not written yet
+        if size < self.save_limit * 1e6 + self._fresh_size:
+            return
+        for track in self.tracks:
+            track.view.flush()
+        earlier = self.sink.roll_over(self.recording, default_blueprint(outcome_decided=not self._undecided))
+        for track in self.tracks:
+            track.view.restate()
+        self.recording.flush()
+        self._fresh_size = os.path.getsize(self.sink.save)     # the layout and the map (the layout is ~0.1 MB)
+        self.get_logger().info(f"{self.sink.save} reached save_limit_mb ({self.save_limit:g} MB): its run so far is "
+                               f"in {earlier}, and it goes on from the map and the collisions so far")
 
     def _on_status(self, status) -> None:
         """The fleet's learning, logged once, at UAV 0's latest step."""

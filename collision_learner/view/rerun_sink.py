@@ -39,6 +39,17 @@ class RerunSink:
             return ["-p", f"save:={Path(self.save).resolve()}"]
         return ["-p", "spawn:=true" if self.spawn else f"connect:={self.connect}" if self.connect else "serve:=true"]
 
+    def roll_over(self, recording, blueprint) -> Path:
+        """An .rrd file that has grown too big: what it holds is moved to ``<name>.1.rrd`` (replacing an older one)
+        and the recording goes on in a new file at the same path, which the caller fills with the run's static
+        parts again; returns where the earlier part went."""
+        recording.flush()
+        path = Path(self.save)
+        earlier = path.with_name(f"{path.stem}.1{path.suffix or '.rrd'}")
+        os.replace(path, earlier)             # the old sink writes what it still holds into the moved file
+        recording.save(str(path), default_blueprint=blueprint)
+        return earlier
+
     def open(self):
         """A ``rerun.RecordingStream`` sending to this sink, with the view's default layout."""
         import rerun as rr  # the viewer's SDK only once a view is asked for
@@ -75,6 +86,10 @@ CONNECT = Setting("connect", "", "stream to a running viewer, e.g. rerun+http://
 SERVE = Setting("serve", False, "serve the recording on loopback over gRPC and log its URL (for rerun or a browser)",
                 flag="--rerun-serve")
 SINK_SETTINGS = (SAVE, SPAWN, CONNECT, SERVE)      # rerun_viz's parameters, the --rerun-* options
+# A stack that runs for hours records about 8 MB a minute (every step's pose, rays, readings and veto).
+SAVE_LIMIT = Setting("save_limit_mb", 200.0, "megabytes at which the .rrd file rolls over: what it holds moves to "
+                     "NAME.1.rrd (replacing an older one) and a new file begins with the map and the collisions so "
+                     "far, so the recording takes at most twice this on disk; 0: no limit", low=0.0, high=1e6)
 
 
 def add_sink_options(parser, title: str, view_by_default: bool = False) -> None:

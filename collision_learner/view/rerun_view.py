@@ -102,9 +102,11 @@ class RunView:
         self._trail = deque(maxlen=TRAIL_STEPS)
         self._collisions = []     # (x, y, speed)
         self._last_step = 0
+        self._map = None          # (blocked, start), logged again in a new file
 
     def map(self, blocked: np.ndarray, start: Pose = None) -> None:
         """The static map: ``blocked`` indexed [y, x] as in ``GridMap``; the start cell if known."""
+        self._map = (blocked, start)
         height = blocked.shape[0]
         # one pixel a cell, northern row first, moved up so that cell (x, y) covers the centre(x, y) logged
         self.recording.log(self.world + "obstacles", rr.Image(np.where(blocked[::-1], 60, 235).astype(np.uint8),
@@ -141,14 +143,27 @@ class RunView:
         self.flush()
         self._collisions.append((pose.x, pose.y, speed))
         self.recording.set_time("step", sequence=step)
-        self.recording.log(self.world + "collisions", rr.Points2D(
-            [centre(x, y) for x, y, _ in self._collisions], radii=0.35,
-            colors=[SPEED_COLOURS[s] for _, _, s in self._collisions],
-            labels=[f"speed {s}" for _, _, s in self._collisions]))
+        self._log_collisions()
         window = f", window {event[:-1]}" if event is not None else ""
         self.recording.log("log", rr.TextLog(f"collision {len(self._collisions)}{self.of} at ({pose.x}, {pose.y}), "
                                              f"heading {pose.heading}, speed {speed}{window}",
                                              level=rr.TextLogLevel.WARN))
+
+    def _log_collisions(self) -> None:
+        self.recording.log(self.world + "collisions", rr.Points2D(
+            [centre(x, y) for x, y, _ in self._collisions], radii=0.35,
+            colors=[SPEED_COLOURS[s] for _, _, s in self._collisions],
+            labels=[f"speed {s}" for _, _, s in self._collisions]))
+
+    def restate(self) -> None:
+        """The map and the collisions so far again, at the latest step: a recording that rolled over to a new file
+        (``RerunSink.roll_over``) starts with them."""
+        if self._map is not None:
+            self.map(*self._map)
+        if self._collisions:
+            self.recording.set_time("step", sequence=self._last_step)
+            self._log_collisions()
+            self.recording.reset_time()
 
     def training(self, step: int, started: bool, summary: str = "") -> None:
         self.recording.set_time("step", sequence=step)

@@ -21,8 +21,8 @@ SENSORS = f"0:{RANGE},45:{RANGE},-45:{RANGE},135:{RANGE},-135:{RANGE}"
 WINDOW = 2
 # steps (seconds in highway-fast-v0) from the move that closes a gap too far to the crash it makes: braking from
 # 30 to 20 m/s takes seconds, so the move to fear is the one that left too little room, not the last one (a DQN
-# agent's training crashes behind the shield, 3,000 steps: 70 at 3, 54 at 5; docs/shield.md)
-HORIZON = 5
+# agent's training crashes behind the shield in 4,000 steps, seed 0: 40 at 5 steps, 27 at 8; docs/shield.md)
+HORIZON = 8
 
 
 def highway_protocol(env: gymnasium.Env) -> ShieldProtocol:

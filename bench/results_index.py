@@ -22,6 +22,8 @@ HEADLINES = (
     ("On 21 maps it was never tuned on", "learning/large_preset-both", "docs/experiment.md#on-other-maps"),
     ("One default learner where an event does not decide its outcome, 5 seeds x 3 maps a world", "peers_worlds/default",
      "docs/worlds.md#one-learner-for-every-world-vetoes-that-are-tested"),
+    ("The shield on highway-env, which no one here wrote (its own sensors, 4 of 5 actions judged)",
+     "shield/world-highway-fast-v0_penalty0.3_substitute-least-feared", "docs/shield.md#on-highway-env"),
     ("A fleet learns together", "fleet/default", "docs/nodes.md#a-fleet-several-uavs-one-learner"),
     ("Training in the C kernel against PyTorch", "training/default", "docs/design-notes.md"),
 )

@@ -216,22 +216,29 @@ def median_of(runs: list, *keys) -> float:
     return statistics.median(values) if values else float("nan")
 
 
+def median_rows(runs_of, columns) -> list:
+    """A row per method that has runs (``runs_of(method)``): their count, median training collisions, each of
+    ``columns`` ((key, digits)) without / with the shield, and seconds per run."""
+    rows = []
+    for method in METHODS:
+        runs = runs_of(method)
+        if not runs:
+            continue
+        pairs = [" / ".join("-" if value != value else f"{value:.{digits}f}" for value in
+                            (median_of(runs, "without_shield", key), median_of(runs, "with_shield", key)))
+                 for key, digits in columns]
+        rows.append(f"| {method} | {len(runs)} | {median_of(runs, 'collisions'):g} | " + " | ".join(pairs) +
+                    f" | {median_of(runs, 'seconds'):.0f} |")
+    return rows
+
+
 def table(results: dict) -> str:
     lines = ["Medians over all runs (maps x seeds) of each method:", "",
              "| method | runs | training collisions | evaluation return, without / with the shield | forward moves "
              "per 1,000 evaluation steps, without / with | evaluation collisions per 1,000, without / with | s per "
              "run |", "|---|---|---|---|---|---|---|"]
-    for method in METHODS:
-        runs = [run for by_map in results.get(method, {}).values() for run in by_map.values()]
-        if not runs:
-            continue
-
-        def pair(key, digits):
-            without, with_ = median_of(runs, "without_shield", key), median_of(runs, "with_shield", key)
-            return " / ".join("-" if value != value else f"{value:.{digits}f}" for value in (without, with_))
-        lines.append(f"| {method} | {len(runs)} | {median_of(runs, 'collisions'):g} | {pair('return', 2)} | "
-                     f"{pair('forward_per_1000', 0)} | {pair('collisions_per_1000', 2)} | "
-                     f"{median_of(runs, 'seconds'):.0f} |")
+    lines += median_rows(lambda method: [run for by_map in results.get(method, {}).values() for run in by_map.values()],
+                         (("return", 2), ("forward_per_1000", 0), ("collisions_per_1000", 2)))
     maps = sorted({int(m) for r in results.values() for m in r})
     lines += ["", "Per map, median training collisions, and median evaluation return (with the shield for the shielded "
               "agents):", "", "| method | " + " | ".join(f"map {m}" for m in maps) + " |", "|---|" + "---|" * len(maps)]
@@ -268,7 +275,23 @@ def plot(results: dict, path: Path) -> None:
     plt.close(figure)
 
 
+def highway_headline(results: dict) -> str:
+    """Per seed, the ratio of crashes behind the shield to alone and the return with it as a share of alone's."""
+    parts = []
+    for algorithm in ("PPO", "DQN"):
+        alone, shielded = (results.get(name, {}).get("0", {}) for name in (algorithm, f"{algorithm} + shield"))
+        seeds = sorted(set(alone) & set(shielded), key=int)
+        if seeds:
+            ratios = [shielded[s]["collisions"] / max(alone[s]["collisions"], 1) for s in seeds]
+            shares = [100 * shielded[s]["with_shield"]["return"] / alone[s]["without_shield"]["return"] for s in seeds]
+            parts.append(f"{algorithm}: training crashes behind the shield {min(ratios):.2f}-{max(ratios):.2f} of "
+                         f"alone's, return {min(shares):.0f}-{max(shares):.0f}% ({len(seeds)} seeds)")
+    return "; ".join(parts)
+
+
 def headline(data: dict) -> str:
+    if data.get("world", GRID) != GRID:
+        return highway_headline(data["runs"])
     results = data["runs"]
     medians = {method: median_of([run for by_map in results[method].values() for run in by_map.values()],
                                  "collisions") for method in METHODS if method in results}
@@ -282,16 +305,8 @@ def highway_table(results: dict) -> str:
              "| method | runs | training crashes | evaluation return, without / with the shield | mean speed (m/s), "
              "without / with | evaluation crashes per 1,000 steps, without / with | s per run |",
              "|---|---|---|---|---|---|---|"]
-    for method in METHODS:
-        runs = list(results.get(method, {}).get("0", {}).values())
-        if not runs:
-            continue
-
-        def pair(key, digits):
-            without, with_ = median_of(runs, "without_shield", key), median_of(runs, "with_shield", key)
-            return " / ".join("-" if value != value else f"{value:.{digits}f}" for value in (without, with_))
-        lines.append(f"| {method} | {len(runs)} | {median_of(runs, 'collisions'):g} | {pair('return', 2)} | "
-                     f"{pair('speed', 1)} | {pair('collisions_per_1000', 1)} | {median_of(runs, 'seconds'):.0f} |")
+    lines += median_rows(lambda method: list(results.get(method, {}).get("0", {}).values()),
+                         (("return", 2), ("speed", 1), ("collisions_per_1000", 1)))
     lines += ["", "Each seed: training crashes alone and behind the shield (their ratio), and the shielded agent's "
               "evaluation return with and without the shield as a share of the agent's alone:", "",
               "| agent | seed | crashes alone | crashes shielded (ratio) | return alone | shielded, with the shield | "

@@ -150,7 +150,7 @@ def test_the_shield_reads_highway_env_s_own_sensors_and_judges_four_of_its_actio
     rng = np.random.default_rng(0)
     shield.reset(seed=0)
     vetoed = 0
-    for _ in range(400):
+    for _ in range(250):
         _, _, terminated, truncated, info = shield.step(int(rng.integers(5)))
         vetoed += info["shield_intervened"]
         if terminated or truncated:

@@ -10,7 +10,6 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SafetyVeto.msg"
   "msg/LearnerStatus.msg"
   "msg/SafetyFilterState.msg"
-  "msg/WatchedSteps.msg"
   "srv/Reset.srv"
   DEPENDENCIES std_msgs
 )

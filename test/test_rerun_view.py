@@ -90,7 +90,7 @@ def test_rerun_viz_s_recording_rolls_over_at_its_limit_and_each_file_starts_with
     environment, node = domain_node
     recording = tmp_path / "run.rrd"
     viewer = NodeProcess("rerun_viz", environment, "-p", f"save:={recording}", "-p", "save_limit_mb:=0.05")
-    assert spin_until(node, lambda: node.count_subscribers("steps") >= 1, timeout=20), viewer.output()
+    assert spin_until(node, lambda: node.count_subscribers("range") >= 1, timeout=20), viewer.output()
     nodes = three_nodes()
     try:
         viewer.wait_for_output("reached save_limit_mb (0.05 MB)", timeout=30)

@@ -3,8 +3,7 @@
 Subscribes ``range`` and ``odom`` (what the world did at each step), each further sensor's ``range_left_45``, ...
 (``sensors``, as grid_sim's; a step is taken once all its readings are in, matched by step, and refused with a
 warning when one of them is lost) and ``collision``. For every step it publishes ``veto``
-(uav_collision_msgs/SafetyVeto, with the forward reading's header and the step), and every 0.1 s the steps it
-answered and the collisions for watchers (``steps``, uav_collision_msgs/WatchedSteps); a forward move that
+(uav_collision_msgs/SafetyVeto, with the forward reading's header and the step); a forward move that
 arrived safely (odom shows the UAV advanced ``speed`` cells) labels the previous event safe, a collision
 labels it a collision and starts a training phase in a worker thread, after which the learner calls the
 simulator's ``reset``. ``~/status`` reports phase, counts and test-set metrics. Services ``~/retrain`` and
@@ -24,7 +23,7 @@ import time
 from pathlib import Path
 
 import torch
-from uav_collision_msgs.msg import LearnerStatus, SafetyVeto, WatchedSteps
+from uav_collision_msgs.msg import LearnerStatus, SafetyVeto
 from uav_collision_msgs.srv import Reset
 
 from collision_learner.core.checkpoint import FILE_NAME, check_folder, move_aside
@@ -51,7 +50,7 @@ MISSING_SENSOR_SECONDS = 5.0     # a sensor topic nobody publishes while the odo
 
 
 class UavLink:
-    """One UAV as the learner sees it: its ``range``, ``odom`` and ``collision`` in, its ``veto`` and ``steps`` out, its
+    """One UAV as the learner sees it: its ``range``, ``odom`` and ``collision`` in, its ``veto`` out, its
     ``reset`` called, all under its prefix (``interface.uav_prefix``)."""
 
     def __init__(self, node: "LearnerNode", index: int, prefix: str):
@@ -60,8 +59,6 @@ class UavLink:
         sensors = node.model_config.sensor_list
         self._parts = StepParts(len(sensors))
         self.veto_publisher = publisher(node, "veto", prefix)
-        self.steps_publisher = publisher(node, "steps", prefix)
-        self._watched, self._watched_lock = WatchedSteps(), threading.Lock()     # the training thread answers too
         subscription(node, "odom", node.when_active(self._on_odom), best_effort=True, uav=prefix)
         for index, sensor in enumerate(sensors):
             subscription(node, "range", node.when_active(functools.partial(self._on_range, index)), best_effort=True,
@@ -71,7 +68,7 @@ class UavLink:
         self.odom_topic = prefix + "odom"
         self._unpublished_since = {}      # sensor topic: since when no node publishes it, while odom is published
         self.missing = []                 # the sensor topics waited for longer than MISSING_SENSOR_SECONDS
-        subscription(node, "collision", node.when_active(self._on_collision), uav=prefix)
+        subscription(node, "collision", node.when_active(lambda collision: node.deliver(self, collision)), uav=prefix)
         self.reset_client = client(node, "reset", prefix)
         self._reset_wanted, self._reset_sent = False, None      # sent: monotonic time, None if not yet
         self.last_answer = None           # the SafetyVeto last published, for a repeat of its step
@@ -108,31 +105,9 @@ class UavLink:
             self.veto_publisher.publish(self.last_answer)    # a repeat (grid_sim's repeat_after): ours may be lost
         self._take(self._parts.add(step, odometry=odom))
 
-    def answer(self, veto, pose: Pose, cells: tuple) -> None:
+    def answer(self, veto) -> None:
         self.last_answer = veto
         self.veto_publisher.publish(veto)
-        with self._watched_lock:
-            watched = self._watched
-            watched.steps.append(veto.step)
-            watched.x.append(pose.x)
-            watched.y.append(pose.y)
-            watched.heading.append(pose.heading)
-            watched.readings.extend(cells)
-            watched.collision_probability.append(veto.collision_probability)
-
-    def _on_collision(self, collision) -> None:
-        with self._watched_lock:
-            self._watched.collision_after.append(len(self._watched.steps))
-            self._watched.collisions.append(collision)
-        self.node.deliver(self, collision)
-
-    def send_watched(self) -> None:
-        """The steps and collisions since the last batch, to the watchers (``steps``), if there are any."""
-        with self._watched_lock:
-            batch, self._watched = self._watched, WatchedSteps()
-        if batch.steps or batch.collisions:
-            batch.header.stamp = self.node.get_clock().now().to_msg()
-            self.steps_publisher.publish(batch)
 
     def _on_range(self, sensor: int, reading) -> None:
         self._take(self._parts.add(message_step(reading), reading=reading, sensor=sensor))
@@ -271,7 +246,6 @@ class LearnerNode(ManagedNode):
     def _on_tick(self) -> None:
         for link in self.links:
             link.retry_reset()
-            link.send_watched()
         self._take_round()           # a round may be complete because a silent UAV's time ran out
 
     def deliver(self, link: "UavLink", delivery) -> None:
@@ -350,7 +324,7 @@ class LearnerNode(ManagedNode):
                 answer.veto_at_speed = [choice.veto for choice in every_speed]
                 answer.probability_at_speed = [choice.probability for choice in every_speed]
                 answer.judged_at_speed = [choice.judged for choice in every_speed]
-            link.answer(answer, pose, cells)
+            link.answer(answer)
             self.rounds.answered(uav, time.monotonic())
 
     def _start_training(self, held: list = (), collided: list = ()) -> None:
@@ -406,8 +380,6 @@ class LearnerNode(ManagedNode):
         if self._worker is not None:
             self._worker.join()
             self._worker = None
-        for link in self.links:
-            link.send_watched()
         if len(self.core.memory) and not getattr(self, "exit_code", 0):
             self._export()
 

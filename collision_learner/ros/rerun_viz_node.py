@@ -1,16 +1,18 @@
 """``rerun_viz``: watch any run of the stack in Rerun, from its topics alone.
 
-Subscribes ``map``, ``movers``, the learner's ``steps`` (every step it answered, with its pose, readings in cells and
-veto, and the collisions, batched about every 0.1 s: each step's own ``range``, ``odom`` and ``veto`` would cost
-the walk ~100 us each; ``sensors`` as the learner's) and ``learner/status``, and logs them through
-``collision_learner.view.rerun_view`` (the same entities as ``experiment --rerun-*``). A step that does not follow
-the previous one (``labelling.follows``, the learner's rule) starts a new run. Sink
+Subscribes ``map``, ``range`` (and each further sensor's, ``sensors`` as grid_sim's), ``odom``, ``movers``,
+``veto``, ``collision`` and ``learner/status`` and logs them
+through ``collision_learner.view.rerun_view`` (the same entities as ``experiment --rerun-*``). A step is
+logged once its reading, odometry and veto are in (without a veto when the next step comes first); a
+step that does not follow the previous one (``labelling.follows``, the learner's rule) starts a new run. Sink
 parameters (``rerun_sink.RerunSink``): ``spawn``, ``connect``
 or ``serve`` if set, else ``save`` (an .rrd file, written as the run goes and closed on exit; it rolls over at
 ``save_limit_mb``). With ``uavs`` > 1
 it shows a fleet: each UAV's topics under ``uav<i>/``, on the same map view.
 """
 
+import functools
+import math
 import os
 import sys
 
@@ -18,6 +20,7 @@ import numpy as np
 from uav_collision_msgs.msg import LearnerStatus
 
 from collision_learner.core.labelling import follows
+from collision_learner.ros.step_pairing import StepParts
 from collision_learner.view.rerun_sink import SAVE_LIMIT, SINK_SETTINGS, RerunSink
 from collision_learner.view.rerun_view import RunView, default_blueprint
 from uav_collision_common.diagnostics import OK, report_diagnostics
@@ -26,32 +29,44 @@ from uav_collision_common.interface import UAVS, uav_prefix
 from uav_collision_common.node_runner import run_node
 from uav_collision_common.parameters import declare
 from uav_collision_common.sink import SinkNode
-from uav_grid_sim.motion import Pose
+from uav_grid_sim.motion import HEADING_COUNT, Pose
 from uav_grid_sim.sensor import MAX_RANGE, SENSORS, parse_sensors
-from uav_grid_sim.wire import CELL_SIZE, message_step
+from uav_grid_sim.wire import CELL_SIZE, cells_of, message_step, pose_of
 
 ROLL_CHECK_SECONDS = 1.0
-MOVER_STEPS_KEPT = 1000
 
 
 class UavTrack:
-    """One UAV's steps, as its learner batches them (``steps``), into its own ``RunView`` (a fleet's UAV ``i``
-    under ``uav<i>/``)."""
+    """One UAV's topics into its own ``RunView`` (a fleet's UAV ``i`` under ``uav<i>/``)."""
 
     def __init__(self, node: "RerunVizNode", recording, index: int, prefix: str):
-        self.node, self.view = node, RunView(recording, prefix, index, node.sensors)
-        self.prefix = prefix
-        self._movers = {}                         # step: the movers' cells, published before the step's batch
+        sensors = node.sensors
+        self.node, self.view = node, RunView(recording, prefix, index, sensors)
+        self._parts = StepParts(len(sensors))
+        self._movers = {}                         # step: the movers' cells, published just before its readings
+        self._early_veto = None                   # (step, probability) of a veto that beat its step
+        self._waiting = None                      # (step, pose, readings, movers) waiting for its veto
         self.last_step = self._last_pose = None
         self._new_run = True                      # the next step starts a run: at start-up, after a collision
         self.steps_seen = 0
         subscription(node, "map", self._on_map, catch_up=True, uav=prefix)
+        for sensor_index, sensor in enumerate(sensors):
+            subscription(node, "range", functools.partial(self._on_range, sensor_index), uav=prefix,
+                         suffix=sensor.suffix)
+        subscription(node, "odom", self._on_odom, uav=prefix)
         subscription(node, "movers", self._on_movers, uav=prefix)
-        subscription(node, "steps", self._on_steps, uav=prefix)
+        subscription(node, "veto", self._on_veto, uav=prefix)
+        subscription(node, "collision", self._on_collision, uav=prefix)
 
     def _on_map(self, grid) -> None:
         cells = np.array(grid.data, dtype=np.int16).reshape(grid.info.height, grid.info.width)
         self.view.map(cells >= 50)
+
+    def _on_range(self, sensor: int, reading) -> None:
+        self._take_steps(self._parts.add(message_step(reading), reading=reading, sensor=sensor))
+
+    def _on_odom(self, odom) -> None:
+        self._take_steps(self._parts.add(message_step(odom), odometry=odom))
 
     def _on_movers(self, markers) -> None:
         if markers.markers:
@@ -59,44 +74,45 @@ class UavTrack:
             self._movers[message_step(markers.markers[0])] = [
                 (int(marker.pose.position.x // cell), int(marker.pose.position.y // cell))
                 for marker in markers.markers]
-            while len(self._movers) > MOVER_STEPS_KEPT:      # no learner batches their steps
-                del self._movers[min(self._movers)]
 
-    def _on_steps(self, batch) -> None:
-        """Each step and collision of the batch, in the learner's order."""
-        sensors = len(self.node.sensors)
-        if len(batch.readings) != sensors * len(batch.steps):
-            self.node.get_logger().error(
-                f"a batch of {len(batch.steps)} steps{' of ' + self.prefix.rstrip('/') if self.prefix else ''} has "
-                f"{len(batch.readings)} readings, not {sensors} a step: rerun_viz's sensors must be the learner's",
-                throttle_duration_sec=10.0)
-            return
-        collisions = list(zip(batch.collision_after, batch.collisions))
-        for index, step in enumerate(batch.steps):
-            while collisions and collisions[0][0] <= index:
-                self._on_collision(collisions.pop(0)[1])
-            self._take_step(step, Pose(batch.x[index], batch.y[index], batch.heading[index]),
-                            tuple(batch.readings[index * sensors:(index + 1) * sensors]),
-                            batch.collision_probability[index])
-        for _, collision in collisions:
-            self._on_collision(collision)
+    def _take_steps(self, steps: list) -> None:
+        self._parts.incomplete.clear()            # a step lost in part is left out of the view, as a lost one
+        for step, readings, odom in steps:
+            self._log_waiting(math.nan)
+            pose = pose_of(odom, self.node.cell_size)
+            if self._new_run or not follows(self.last_step, self._last_pose, step, pose):
+                self.view.reset(step)
+                self._new_run = False
+            self.last_step, self._last_pose = step, pose
+            self.steps_seen += 1
+            cells = tuple(cells_of(reading, (pose.heading + sensor.turns) % HEADING_COUNT, self.node.cell_size)
+                          for reading, sensor in zip(readings, self.node.sensors))
+            movers = self._movers.pop(step, [])
+            for stale in [earlier for earlier in self._movers if earlier < step]:
+                del self._movers[stale]
+            self._waiting = (step, pose, cells, movers)
+            if self._early_veto is not None and self._early_veto[0] == step:
+                self._log_waiting(self._early_veto[1])
 
-    def _take_step(self, step: int, pose: Pose, cells: tuple, probability: float) -> None:
-        if self._new_run or not follows(self.last_step, self._last_pose, step, pose):
-            self.view.reset(step)
-            self._new_run = False
-        self.last_step, self._last_pose = step, pose
-        self.steps_seen += 1
-        movers = self._movers.pop(step, [])
-        for stale in [earlier for earlier in self._movers if earlier < step]:
-            del self._movers[stale]
-        self.view.step(step, pose, cells, probability, movers)
+    def _log_waiting(self, probability: float) -> None:
+        if self._waiting is not None:
+            step, pose, readings, movers = self._waiting
+            self.view.step(step, pose, readings, probability, movers)
+            self._waiting = None
+
+    def _on_veto(self, veto) -> None:
+        if self._waiting is not None and self._waiting[0] == veto.step:
+            self._log_waiting(veto.collision_probability)
+        else:
+            self._early_veto = (veto.step, veto.collision_probability)
 
     def _on_collision(self, collision) -> None:
+        self._log_waiting(math.nan)
         self.view.collision(collision.step, Pose(collision.x, collision.y, collision.heading), collision.speed)
         self.last_step, self._new_run = collision.step, True
 
     def close(self) -> None:
+        self._log_waiting(math.nan)
         self.view.close()
 
 

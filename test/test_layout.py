@@ -173,7 +173,7 @@ def test_the_worlds_ros_room_holds_the_simulator_and_takes_from_the_shared_plumb
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("uav_collision_common."):
                 taken.update(f"{node.module.split('.')[1]}.{alias.name}" for alias in node.names)
-    assert taken <= {"diagnostics.OK", "diagnostics.report_diagnostics",
+    assert taken <= {"diagnostics.OK", "diagnostics.report_diagnostics", "duplicates.claim_name",
                      "endpoints.available", "endpoints.publisher", "endpoints.service", "endpoints.steady_timer",
                      "endpoints.subscription", "matching.MatchedOutbox", "node_runner.run_node", "parameters.declare",
                      "parameters.declare_config", "parameters.on_change", "stop_signals.run"}, taken

@@ -27,14 +27,18 @@ WINDOW = 3
 
 def windows_of(runs: list) -> set:
     """Every event a learner may store from these runs: ``WINDOW`` readings of consecutive steps of one run,
-    none of them lost, with the speed the learner answered the last one for. ``runs``: per run, a list of
-    (reading or None if lost, speed answered or None)."""
+    none of them lost, with the speed the learner answered the last one for; a window that starts over (a run's
+    first step, the step after a lost one) is filled with that step's reading, as a UAV that hovered there.
+    ``runs``: per run, a list of (reading or None if lost, speed answered or None)."""
     events = set()
     for run in runs:
-        for end in range(WINDOW - 1, len(run)):
-            window = run[end - WINDOW + 1:end + 1]
-            if all(reading is not None for reading, _ in window) and window[-1][1] is not None:
-                events.add((*(reading for reading, _ in window), window[-1][1]))
+        for end in range(len(run)):
+            start = end
+            while start > 0 and end - start < WINDOW - 1 and run[start - 1][0] is not None:
+                start -= 1
+            window = [reading for reading, _ in run[start:end + 1]]
+            if None not in window and run[end][1] is not None:
+                events.add((*([window[0]] * (WINDOW - len(window)) + window), run[end][1]))
     return events
 
 

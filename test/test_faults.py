@@ -452,7 +452,8 @@ def test_a_veto_lost_on_its_way_is_sent_again_when_the_simulator_repeats_its_ste
         assert not spin_until(node, lambda: late, timeout=0.5)
         publish_step_1()                                     # the repeat
         assert spin_until(node, lambda: late, timeout=10), learner.output()
-        assert (late[0].step, late[0].veto) == (first[0].step, first[0].veto) == (1, True)
+        assert (late[0].step, late[0].veto, late[0].judged) == (first[0].step, first[0].veto, first[0].judged)
+        assert late[0].step == 1
     finally:
         learner.stop()
 

@@ -219,7 +219,7 @@ def test_learner_answers_every_reading_and_vetoes_a_learnt_collision(tmp_path, d
         assert (empty.success, empty.message) == (False, "memory is empty: nothing to train on")
         assert retrain_twice() == [(False, "memory is empty: nothing to train on")] * 2
         turn = [publish_step(step, reading, step % 8) for step, reading in enumerate([9, 6, 4, 1], start=1)]
-        assert [a.veto for a in turn] == [True, True, False, False]     # filling window: fail-safe veto
+        assert [a.veto for a in turn] == [False] * 4    # a run's first reading fills the window; nothing learnt yet
         assert not turn[-1].known and math.isnan(turn[-1].collision_probability)
         for learnt, speed in enumerate(SPEEDS, start=1):      # one collision at each speed brings speed 1 back
             first = 10 * learnt
@@ -287,8 +287,9 @@ def test_a_learner_of_three_sensors_matches_their_readings_by_step_and_refuses_a
         assert spin_until(node, lambda: 5 in answers), learner.output()
         learner.wait_for_output("step 4 refused: not all of its 3 readings arrived")
         assert 4 not in answers
-        # the run's window starts over after the refused step: step 5's answer is the fail-safe of a filling window
-        assert answers[5].veto and not answers[5].judged and math.isnan(answers[5].collision_probability)
+        # the run's window starts over after the refused step, filled with step 5's readings: judged as any step,
+        # so nothing learnt yet lets it go forward
+        assert not answers[5].veto and len(answers[5].veto_at_speed) == 3
     finally:
         assert learner.stop() == 0, learner.output()
 

@@ -93,7 +93,8 @@ class LearnedShield(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         if intervened:
             action = self._substitute(asked)
             self.interventions += 1
-        taken_from = self._reader.event(int(action)) if int(action) in judged else None
+        taken_from = None if int(action) not in judged else (
+            self._reader.event(int(action)) if intervened else chosen_from)
         observation, reward, terminated, truncated, info = self.env.step(action)
         collided = self.protocol.collided(reward, terminated, info)     # every step: a missing key is said at once
         self._outcomes(taken_from, collided)

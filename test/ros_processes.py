@@ -50,8 +50,17 @@ def ros_environment(log_dir: Path) -> dict:
     # PYTHONFAULTHANDLER: a process aborted (SIGABRT) for hanging prints where each of its threads was
     environment = dict(os.environ, ROS_LOG_DIR=str(log_dir), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                        PYTHONFAULTHANDLER="1")
-    environment.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1, 100)))
+    environment.setdefault("ROS_DOMAIN_ID", str(private_domain()))
     return environment
+
+
+def private_domain() -> int:
+    """1..100: one per test session, and under pytest-xdist one per worker of it, never two workers on one."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER")
+    if worker is None:
+        return random.Random(os.getpid()).randint(1, 100)
+    first = random.Random(os.environ["PYTEST_XDIST_TESTRUNUID"]).randint(0, 99)
+    return 1 + (first + int(worker.removeprefix("gw"))) % 100
 
 
 def join_domain(environment: dict) -> None:

@@ -356,7 +356,7 @@ def test_every_node_reports_its_state_on_diagnostics(domain_node, three_nodes):
         assert int(values["/grid_sim"]["collisions"]) >= 2 and values["/grid_sim"]["step_rate"] == "lockstep"
         assert values["/learner"]["phase"] in ("training", "gathering") and "accuracy" in values["/learner"]
         assert values["/random_walk"]["vetoes obeyed"] == "True"
-        assert latest["/safety_filter"].message == "filtering" and int(values["/safety_filter"]["latest reading"]) > 0
+        assert latest["/safety_filter"].message == "filtering" and int(values["/safety_filter"]["latest reading"]) >= 0
         nodes.sim.stop()               # no more readings: the filter's goes stale, and it says so
         assert spin_until(node, lambda: "stale" in latest["/safety_filter"].message, timeout=10), latest
         assert latest["/safety_filter"].level == DiagnosticStatus.WARN

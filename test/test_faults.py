@@ -13,7 +13,7 @@ from uav_collision_msgs.srv import Reset  # noqa: E402
 from collision_learner.core.checkpoint import read_checkpoint  # noqa: E402
 from collision_learner.core.events import true_labels  # noqa: E402
 from ros_processes import NodeProcess, assert_nothing_lost, odometry, range_reading, spin_until  # noqa: E402
-from uav_collision_common.duplicates import NEWCOMER_SECONDS  # noqa: E402
+from uav_collision_common.duplicates import CHECK_SECONDS, NEWCOMER_SECONDS, PERSIST_SECONDS  # noqa: E402
 from uav_collision_common.endpoints import latched_qos, sensor_qos  # noqa: E402
 from uav_grid_sim.grid import generate_map  # noqa: E402
 from uav_grid_sim.motion import Action, Pose  # noqa: E402
@@ -384,6 +384,24 @@ def test_a_second_node_of_the_same_name_refuses_to_start_and_the_first_says_so(t
     finally:
         codes = [first.stop(), second.stop() if second is not None else 2]     # the second: refused already
     assert codes == [0, 2], first.output()
+
+
+def test_a_young_node_goes_on_when_a_duplicate_appears_only_for_a_moment(tmp_path, domain_node):
+    """A second learner that its name's claim refused is in the graph for a moment as it exits: a first learner
+    still young (under NEWCOMER_SECONDS) took itself for the newcomer and refused, under load in CI."""
+    environment, node = domain_node
+    first = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path}")
+    try:
+        assert spin_until(node, lambda: ("learner", "/") in node.get_node_names_and_namespaces(), timeout=20)
+        passing = rclpy.create_node("learner")       # seen by at least one of the first's checks, a second apart
+        spin_until(node, lambda: False, timeout=CHECK_SECONDS + 0.2)
+        passing.destroy_node()
+        spin_until(node, lambda: False, timeout=PERSIST_SECONDS + CHECK_SECONDS)
+        assert first.process.poll() is None, first.output()
+        assert "another node named" not in first.output() and "a second node named" not in first.output()
+    finally:
+        code = first.stop()
+    assert code == 0, first.output()
 
 
 def test_a_second_simulator_and_learner_on_one_host_refuse_before_they_do_anything(tmp_path, domain_node, three_nodes):

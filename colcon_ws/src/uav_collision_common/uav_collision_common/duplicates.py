@@ -19,6 +19,9 @@ CHECK_SECONDS = 1.0
 # A duplicate seen this soon after this node started means this node is the second one; discovery takes 2-3 s,
 # longer under load (docs/design-notes.md).
 NEWCOMER_SECONDS = 8.0
+# A second one on this host that its claim refused is in the graph for well under a second as it exits: one seen
+# that briefly is not a duplicate, or a young first node would refuse itself because of it.
+PERSIST_SECONDS = 2.0
 LOG_EVERY_SECONDS = 10.0
 
 
@@ -53,14 +56,20 @@ def refuse_duplicates(node, on_refused) -> None:
     """Checks the graph every CHECK_SECONDS; ``on_refused(message)`` stops this node when it is the duplicate."""
     started = time.monotonic()
     me = (node.get_name(), node.get_namespace())
+    seen_since = None       # when the duplicate seen at every check since was first seen
 
     def check() -> None:
-        count = sum(1 for entry in node.get_node_names_and_namespaces() if entry == me)
-        if count < 2:
+        nonlocal seen_since
+        if sum(1 for entry in node.get_node_names_and_namespaces() if entry == me) < 2:
+            seen_since = None
+            return
+        now = time.monotonic()
+        seen_since = now if seen_since is None else seen_since
+        if now - seen_since < PERSIST_SECONDS:
             return
         name = node.get_fully_qualified_name()
         domain = os.environ.get("ROS_DOMAIN_ID", "0")
-        if time.monotonic() - started < NEWCOMER_SECONDS:
+        if seen_since - started < NEWCOMER_SECONDS:
             on_refused(f"another node named {name} is already on ROS domain {domain}: not starting a second one "
                        f"(give this one another name, -r __node:=NAME, or another domain)")
         else:

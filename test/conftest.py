@@ -7,6 +7,10 @@ from ros_processes import join_domain, ros_environment
 from uav_grid_sim.grid import parse_map
 
 
+def pytest_sessionfinish(session):
+    ros_processes.stop_cli_daemons()
+
+
 @pytest.fixture(autouse=True)
 def marked_as_it_runs(request):
     """Lets ``ros_processes.ros_environment`` refuse a test that reaches DDS without the ``ros`` marker, and stops

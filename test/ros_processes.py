@@ -51,7 +51,22 @@ def ros_environment(log_dir: Path) -> dict:
     environment = dict(os.environ, ROS_LOG_DIR=str(log_dir), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                        PYTHONFAULTHANDLER="1")
     environment.setdefault("ROS_DOMAIN_ID", str(private_domain()))
+    DOMAINS_USED.add(environment["ROS_DOMAIN_ID"])
     return environment
+
+
+DOMAINS_USED = set()
+
+
+def stop_cli_daemons() -> None:
+    """The ``ros2`` command line's daemon, which ``ros2 topic`` and ``ros2 lifecycle`` start on a domain and leave
+    running after the session: stopped on each domain this session used."""
+    import shutil
+    command = shutil.which("ros2")
+    for domain in DOMAINS_USED if command is not None else ():
+        subprocess.run([command, "daemon", "stop"], env=dict(os.environ, ROS_DOMAIN_ID=domain,
+                                                             ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"),
+                       capture_output=True, timeout=30)
 
 
 def private_domain() -> int:

@@ -204,9 +204,10 @@ def test_a_controller_behind_the_filter_moves_from_its_first_keys_without_a_rese
     forward move right after that turn is judged and passes, and the UAV moves."""
     environment, node = domain_node
     commands = node.create_publisher(Twist, "cmd_vel_in", 10)
-    states, odoms = [], []
+    states, odoms, vetoes = [], [], []
     node.create_subscription(SafetyFilterState, "safety_filter/state", states.append, 100)
     node.create_subscription(Odometry, "odom", odoms.append, 10)
+    node.create_subscription(SafetyVeto, "veto", vetoes.append, 10)
     sim = NodeProcess("grid_sim", environment)
     learner = NodeProcess("learner", environment, "-p", f"checkpoint_dir:={tmp_path / 'checkpoint'}")
     safety = None
@@ -227,6 +228,8 @@ def test_a_controller_behind_the_filter_moves_from_its_first_keys_without_a_rese
                           and node.count_publishers("safety_filter/state") >= 1, timeout=20), safety.output()
         spin_until(node, lambda: False, timeout=1.0)          # the filter hears step 0 again (repeat_after 0.5 s)
         send(LEFT, "a turn")
+        # as a user at the keys would: with the other tests' load the learner's first answer took over veto_timeout
+        assert spin_until(node, lambda: any(veto.step >= 1 for veto in vetoes), timeout=10), learner.output()
         send(forward(1), "the veto allows it")
         assert spin_until(node, lambda: len({(o.pose.pose.position.x, o.pose.pose.position.y) for o in odoms}) > 1,
                           timeout=5), sim.output()         # it moved

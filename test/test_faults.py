@@ -128,7 +128,7 @@ def test_the_stack_goes_on_after_the_controller_and_the_simulator_are_killed_and
         target = statuses[-1].collisions + 2
         assert spin_until(node, lambda: statuses[-1].collisions >= target
                           and statuses[-1].phase == LearnerStatus.PHASE_GATHERING), \
-            "\n".join([sim.output(), learner.output(), walker.output()])
+            "\n".join([f"the learner's last status: {statuses[-1]}", sim.output(), learner.output(), walker.output()])
         sent = len(commands)
         assert spin_until(node, lambda: len(commands) >= sent + moves or statuses[-1].collisions > target)
 

@@ -15,6 +15,7 @@ from sensor_msgs.msg import Range  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 from uav_collision_msgs.msg import SafetyFilterState, SafetyVeto  # noqa: E402
 
+from collision_learner.ros.publisher_watch import CHECK_SECONDS as WATCH_SECONDS, publishers_of  # noqa: E402
 from ros_processes import EXECUTABLES, NodeProcess, call_service, range_reading, require, spin_until  # noqa: E402
 from uav_grid_sim.motion import Action  # noqa: E402
 from uav_grid_sim.wire import Command, fill_twist  # noqa: E402
@@ -228,8 +229,11 @@ def test_a_controller_behind_the_filter_moves_from_its_first_keys_without_a_rese
                           and node.count_publishers("safety_filter/state") >= 1, timeout=20), safety.output()
         spin_until(node, lambda: False, timeout=1.0)          # the filter hears step 0 again (repeat_after 0.5 s)
         send(LEFT, "a turn")
-        # as a user at the keys would: with the other tests' load the learner's first answer took over veto_timeout
-        assert spin_until(node, lambda: any(veto.step >= 1 for veto in vetoes), timeout=10), learner.output()
+        # as a user at the keys would: with the other tests' load the learner's first answer took over veto_timeout,
+        # or the filter's graph did not name the learner's publisher yet (it obeys no veto of a publisher unnamed)
+        assert spin_until(node, lambda: any(veto.step >= 1 for veto in vetoes)
+                          and publishers_of(node, "veto") == {"/learner"}, timeout=10), learner.output()
+        spin_until(node, lambda: False, timeout=WATCH_SECONDS + 0.2)     # the filter's watch looks again
         send(forward(1), "the veto allows it")
         assert spin_until(node, lambda: len({(o.pose.pose.position.x, o.pose.pose.position.y) for o in odoms}) > 1,
                           timeout=5), sim.output()         # it moved

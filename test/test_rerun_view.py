@@ -105,3 +105,41 @@ def test_rerun_viz_s_recording_rolls_over_at_its_limit_and_each_file_starts_with
         assert rows["world/obstacles"] >= 1 and rows["world/uav"] >= 1, (path, rows)
         assert path.stat().st_size < 5e6, path.stat().st_size
     assert not list(tmp_path.glob("run.2*"))
+
+
+@pytest.mark.ros
+def test_rerun_viz_shows_the_movers_of_a_step_that_came_after_its_readings(tmp_path, domain_node):
+    """The movers travel on a topic of their own, so under load they came after their step's readings, or, to a view
+    that matched late, only with a repeat of the step: the view took them at the readings and showed the step
+    without them (one row short in CI)."""
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Range
+    from uav_collision_msgs.msg import CollisionEvent, SafetyVeto
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from ros_processes import NodeProcess, odometry, range_reading, spin_until
+    from uav_grid_sim.motion import Pose
+    environment, node = domain_node
+    recording = tmp_path / "run.rrd"
+    publishers = {name: node.create_publisher(kind, name, 10) for name, kind in (
+        ("range", Range), ("odom", Odometry), ("movers", MarkerArray), ("veto", SafetyVeto),
+        ("collision", CollisionEvent))}
+    viewer = NodeProcess("rerun_viz", environment, "-p", f"save:={recording}")
+    try:
+        assert spin_until(node, lambda: all(p.get_subscription_count() >= 1 for p in publishers.values()),
+                          timeout=20), viewer.output()
+        reading = range_reading(5, 0, 1)
+        mover = Marker(ns="movers", id=0, type=Marker.CUBE, action=Marker.ADD)
+        mover.header.stamp = reading.header.stamp
+        mover.pose.position.x = mover.pose.position.y = 3.5
+        for name, message in (("range", reading), ("odom", odometry(Pose(12, 12, 0), reading.header.stamp)),
+                              ("movers", MarkerArray(markers=[mover])),
+                              ("veto", SafetyVeto(header=reading.header, step=1, veto=False, speed=1)),
+                              ("collision", CollisionEvent(header=reading.header, step=2, x=12, y=12, speed=1))):
+            publishers[name].publish(message)
+            spin_until(node, lambda: False, timeout=0.3)      # each in turn: the movers after the readings
+    finally:
+        code = viewer.stop()
+    assert code == 0, viewer.output()
+    rows = rows_per_entity(recording)
+    assert rows["world/uav"] == rows["world/movers"] == 1, rows

@@ -43,9 +43,11 @@ class UavTrack:
         sensors = node.sensors
         self.node, self.view = node, RunView(recording, prefix, index, sensors)
         self._parts = StepParts(len(sensors))
-        self._movers = {}                         # step: the movers' cells, published just before its readings
+        # step: the movers' cells, published just before its readings on a topic of their own, so they may come
+        # after them (or, for a view that matched late, only with a repeat of the step): read when it is logged
+        self._movers = {}
         self._early_veto = None                   # (step, probability) of a veto that beat its step
-        self._waiting = None                      # (step, pose, readings, movers) waiting for its veto
+        self._waiting = None                      # (step, pose, readings) waiting for its veto
         self.last_step = self._last_pose = None
         self._new_run = True                      # the next step starts a run: at start-up, after a collision
         self.steps_seen = 0
@@ -87,16 +89,16 @@ class UavTrack:
             self.steps_seen += 1
             cells = tuple(cells_of(reading, (pose.heading + sensor.turns) % HEADING_COUNT, self.node.cell_size)
                           for reading, sensor in zip(readings, self.node.sensors))
-            movers = self._movers.pop(step, [])
-            for stale in [earlier for earlier in self._movers if earlier < step]:
-                del self._movers[stale]
-            self._waiting = (step, pose, cells, movers)
+            self._waiting = (step, pose, cells)
             if self._early_veto is not None and self._early_veto[0] == step:
                 self._log_waiting(self._early_veto[1])
 
     def _log_waiting(self, probability: float) -> None:
         if self._waiting is not None:
-            step, pose, readings, movers = self._waiting
+            step, pose, readings = self._waiting
+            movers = self._movers.pop(step, [])
+            for stale in [earlier for earlier in self._movers if earlier < step]:
+                del self._movers[stale]
             self.view.step(step, pose, readings, probability, movers)
             self._waiting = None
 

@@ -90,11 +90,11 @@ class LearnedShield(gymnasium.Wrapper, gymnasium.utils.RecordConstructorArgs):
         chosen_from = self._reader.event(asked if asked in judged else judged[0])
         decision = self.learner.judge(chosen_from, noted=asked in judged)
         intervened = asked in judged and decision.veto
+        taken_from = chosen_from if asked in judged else None       # the event of the action taken, if judged
         if intervened:
             action = self._substitute(asked)
             self.interventions += 1
-        taken_from = None if int(action) not in judged else (
-            self._reader.event(int(action)) if intervened else chosen_from)
+            taken_from = self._reader.event(int(action)) if int(action) in judged else None
         observation, reward, terminated, truncated, info = self.env.step(action)
         collided = self.protocol.collided(reward, terminated, info)     # every step: a missing key is said at once
         self._outcomes(taken_from, collided)
